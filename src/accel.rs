@@ -98,9 +98,7 @@ pub trait Accelerator: Send + Sync {
     }
 }
 
-/// Rows per parallel work item of an image: a multiple of every packet
-/// tile height, so bands never cut a tile.
-pub const IMAGE_BAND_ROWS: usize = crate::packet::BAND_ROWS;
+pub use crate::packet::IMAGE_BAND_ROWS;
 
 /// The hybrid threshold of a single-register packet when the name gives
 /// none: 0, no fallback. Embree drops to single rays early (at 3 of 4, 5–7 of

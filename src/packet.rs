@@ -28,31 +28,55 @@ pub const MAX_LANES: usize = 16;
 /// timed runs, like loading the ray file.
 ///
 /// For an image (rays in row-major order, `image_width` given) the columns
-/// are laid out band by band: bands of [`BAND_ROWS`] rows, and within a
-/// band pixel `(x, y)` at `x · rows + y`. A tile column is then one
-/// contiguous run and a whole tile a few cache lines per column, instead of
-/// one line per tile row: loading packets streams through memory instead of
-/// waiting on it.
+/// are laid out tile by tile: bands of [`BAND_ROWS`] rows, each cut into
+/// squares of [`BAND_ROWS`] × [`BAND_ROWS`] pixels, each square into blocks
+/// of [`BLOCK`] × [`BLOCK`] pixels (row of blocks by row of blocks), and
+/// each block column by column (the image's right and bottom edges clip
+/// squares and blocks; the layout stays a bijection). A 16 × 16 tile is then
+/// 256 consecutive rays, and a 4 × 4 block 16 (one 16-lane chunk; two 8-lane
+/// or four 4-lane chunks): packets read their rays as a few sequential
+/// streams with one vector load per column and chunk, and a chunk covers a
+/// square of pixels, which a small box covers better than a strip.
 #[derive(Clone, Debug, Default)]
 pub struct RaySoA {
     /// ox, oy, oz, dx, dy, dz, tmin, tmax.
     cols: [Vec<f32>; 8],
-    valid: Vec<bool>,
     /// `Some(width)` for the band layout of an image.
     image_width: Option<usize>,
 }
 
-/// Rows per band of the image layout of [`RaySoA`]; every tile height divides it.
+/// Side of the square pixel blocks of the image layout of [`RaySoA`].
+pub const BLOCK: usize = 4;
+
+/// Rows per band, and side of the squares, of the image layout of [`RaySoA`].
 pub const BAND_ROWS: usize = 16;
 
+/// Rows of an image traced as one unit (a parallel work item, and the span
+/// whose hits packet traversal gathers in a scratch buffer before writing
+/// them out row by row): a multiple of every packet tile height and of the
+/// layout's band, so no unit cuts a tile.
+pub const IMAGE_BAND_ROWS: usize = 16;
+const _: () = assert!(
+    IMAGE_BAND_ROWS % BAND_ROWS == 0
+        && BAND_ROWS % BLOCK == 0
+        && IMAGE_BAND_ROWS % tile_shape(256).1 == 0
+        && IMAGE_BAND_ROWS % tile_shape(64).1 == 0
+        && IMAGE_BAND_ROWS % tile_shape(16).1 == 0
+);
+
 /// Position of ray `i` of a row-major image `width` wide with `height` rows in
-/// the band layout.
+/// the image layout of [`RaySoA`].
 #[inline(always)]
 fn band_position(i: usize, width: usize, height: usize) -> usize {
     let (x, y) = (i % width, i / width);
-    let band = y / BAND_ROWS;
-    let rows = BAND_ROWS.min(height - band * BAND_ROWS);
-    band * BAND_ROWS * width + x * rows + (y - band * BAND_ROWS)
+    let (x0, y0) = (x / BAND_ROWS * BAND_ROWS, y / BAND_ROWS * BAND_ROWS);
+    // The (clipped) square holding the pixel: `sw` × `sh`.
+    let (sw, sh) = (BAND_ROWS.min(width - x0), BAND_ROWS.min(height - y0));
+    let (lx, ly) = (x - x0, y - y0);
+    let (bx, by) = (lx / BLOCK * BLOCK, ly / BLOCK * BLOCK);
+    // The (clipped) block's height.
+    let bh = BLOCK.min(sh - by);
+    y0 * width + x0 * sh + by * sw + bx * bh + (lx - bx) * bh + (ly - by)
 }
 
 /// Padding values of an inert lane, per [`RaySoA`] column.
@@ -74,7 +98,6 @@ impl RaySoA {
         let n = rays.len();
         let image_width = image_width.filter(|&w| w > 0 && n % w == 0);
         let mut cols: [Vec<f32>; 8] = std::array::from_fn(|_| vec![0.0; n]);
-        let mut valid = vec![false; n];
         for (i, r) in rays.iter().enumerate() {
             let p = match image_width {
                 Some(w) => band_position(i, w, n / w),
@@ -91,13 +114,8 @@ impl RaySoA {
             for (c, x) in cols.iter_mut().zip(v) {
                 c[p] = x;
             }
-            valid[p] = ok;
         }
-        RaySoA {
-            cols,
-            valid,
-            image_width,
-        }
+        RaySoA { cols, image_width }
     }
 }
 
@@ -106,7 +124,6 @@ impl RaySoA {
 pub struct RayStream<'a> {
     pub rays: &'a [Ray],
     cols: [&'a [f32]; 8],
-    valid: &'a [bool],
     /// The SoA's image width (band layout), if any.
     pub image_width: Option<usize>,
 }
@@ -114,11 +131,10 @@ pub struct RayStream<'a> {
 impl<'a> RayStream<'a> {
     /// The stream of `rays`, whose SoA form is `soa` (made from the same rays).
     pub fn new(rays: &'a [Ray], soa: &'a RaySoA) -> Self {
-        assert_eq!(rays.len(), soa.valid.len(), "SoA made from these rays");
+        assert_eq!(rays.len(), soa.cols[0].len(), "SoA made from these rays");
         RayStream {
             rays,
             cols: std::array::from_fn(|i| &soa.cols[i][..]),
-            valid: &soa.valid,
             image_width: soa.image_width,
         }
     }
@@ -151,7 +167,6 @@ impl<'a> RayStream<'a> {
         RayStream {
             rays: &self.rays[start..end],
             cols: self.cols.map(|c| &c[start..end]),
-            valid: &self.valid[start..end],
             image_width: self.image_width,
         }
     }
@@ -183,7 +198,7 @@ impl<L: Lanes> RayChunk<L> {
     /// lanes are padding). `ids` must have strictly increasing positions in
     /// the stream's SoA, as [`group_rays`] makes them. A contiguous run loads
     /// with one vector load per column; others are gathered lane by lane.
-    #[inline]
+    #[inline(always)]
     pub fn load(stream: &RayStream, ids: &[u32]) -> Self {
         debug_assert!(ids.len() <= L::LANES && L::LANES <= MAX_LANES);
         let n = ids.len();
@@ -191,11 +206,7 @@ impl<L: Lanes> RayChunk<L> {
         // `ids` come from `group_rays`, whose packets have strictly increasing
         // SoA positions, so equal end points mean one contiguous run.
         let contiguous = n == L::LANES && stream.position(ids[n - 1] as usize) == first + n - 1;
-        let mut bits = 0u32;
         let col: [L; 8] = if contiguous {
-            for k in 0..n {
-                bits |= (stream.valid[first + k] as u32) << k;
-            }
             std::array::from_fn(|c| L::load(&stream.cols[c][first..first + n]))
         } else {
             let mut buf = [[0.0f32; MAX_LANES]; 8];
@@ -207,10 +218,12 @@ impl<L: Lanes> RayChunk<L> {
                 for (c, row) in buf.iter_mut().enumerate() {
                     row[k] = stream.cols[c][p];
                 }
-                bits |= (stream.valid[p] as u32) << k;
             }
             std::array::from_fn(|c| L::load(&buf[c]))
         };
+        // A valid ray has `tmin <= tmax` (`Ray::validate`); invalid rays and
+        // padding hold the empty interval `+inf > -inf`.
+        let valid = col[6].le(col[7]);
         let dir = V3::new(col[3], col[4], col[5]);
         // The same IEEE division as `Ray::new`'s `recip`: bit-identical.
         let one = L::splat(1.0);
@@ -221,7 +234,7 @@ impl<L: Lanes> RayChunk<L> {
             inv_dir,
             tmin: col[6],
             tmax: col[7],
-            valid: L::mask_from_bits(bits),
+            valid,
             neg: [
                 inv_dir.x.sign_negative(),
                 inv_dir.y.sign_negative(),
@@ -419,46 +432,80 @@ impl PacketInfo {
 }
 
 /// Image tile sizes `(width, height)` for a packet of `rays` rays, so that a
-/// packet of primary rays covers a compact block of pixels.
+/// packet of primary rays covers a compact block of pixels made of whole
+/// [`BLOCK`]-row block columns of the image layout.
 pub const fn tile_shape(rays: usize) -> (usize, usize) {
     match rays {
         256 => (16, 16),
         64 => (8, 8),
         16 => (4, 4),
         8 => (2, 4),
-        4 => (2, 2),
+        4 => (1, 4),
         n => (1, n),
     }
 }
 
-/// Ray indices grouped into packets of at most `size` rays: the indices in
-/// packet order and each packet's `(start, len)` in that order.
+/// Calls `f` with the ray indices of each packet of at most `size` rays.
 ///
 /// - `image_width: Some(w)` (rays are an image in row-major order): tiles of
-///   [`tile_shape`], lanes in column-major order within the tile (a chunk is
-///   a run down a tile column, contiguous in [`RaySoA`]'s band layout);
+///   [`tile_shape`], lanes in [`RaySoA`] position order within the tile
+///   (block by block, column by column), so that every chunk of a whole
+///   tile is a contiguous run of the image layout and covers a square or a
+///   column of pixels;
 /// - `None`: any ray list, grouped by direction octant (a stable counting
 ///   sort) so that lanes agree on signs, then cut into consecutive packets.
-pub fn group_rays(
+///
+/// Within a packet the SoA positions strictly increase, as
+/// [`RayChunk::load`] requires.
+pub fn for_each_packet(
     rays: &[Ray],
     size: usize,
     image_width: Option<usize>,
-) -> (Vec<u32>, Vec<(u32, u32)>) {
-    let mut order = Vec::with_capacity(rays.len());
-    let mut groups = Vec::with_capacity(rays.len().div_ceil(size.max(1)));
+    mut f: impl FnMut(&[u32]),
+) {
+    let size = size.max(1);
     match image_width {
         Some(w) if w > 0 && rays.len() % w == 0 => {
             let h = rays.len() / w;
             let (tw, th) = tile_shape(size);
-            for ty in (0..h).step_by(th) {
-                for tx in (0..w).step_by(tw) {
-                    let start = order.len();
-                    for x in tx..(tx + tw).min(w) {
-                        for y in ty..(ty + th).min(h) {
-                            order.push((y * w + x) as u32);
+            // Tiles that nest in the layout's squares and blocks are already in
+            // its order when taken block by block, column by column.
+            let nests = |t: usize| BAND_ROWS % t == 0 && (BLOCK % t == 0 || t % BLOCK == 0);
+            let nested = nests(tw) && nests(th);
+            let mut ids = Vec::with_capacity(tw * th);
+            let mut tile = |tx: usize, ty: usize| {
+                ids.clear();
+                let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
+                // Blocks row by row, each column by column: the layout's order.
+                for by in (ty..y1).step_by(BLOCK) {
+                    for bx in (tx..x1).step_by(BLOCK) {
+                        for x in bx..(bx + BLOCK).min(x1) {
+                            ids.extend((by..(by + BLOCK).min(y1)).map(|y| (y * w + x) as u32));
                         }
                     }
-                    groups.push((start as u32, (order.len() - start) as u32));
+                }
+                if !nested {
+                    // Tiles that do not nest in the layout's squares (odd sizes).
+                    ids.sort_unstable_by_key(|&i| band_position(i as usize, w, h));
+                }
+                f(&ids);
+            };
+            if nested {
+                // Square by square, so that packets read the layout in order.
+                for y0 in (0..h).step_by(BAND_ROWS) {
+                    for x0 in (0..w).step_by(BAND_ROWS) {
+                        for ty in (y0..(y0 + BAND_ROWS).min(h)).step_by(th) {
+                            for tx in (x0..(x0 + BAND_ROWS).min(w)).step_by(tw) {
+                                tile(tx, ty);
+                            }
+                        }
+                    }
+                }
+            } else {
+                for ty in (0..h).step_by(th) {
+                    for tx in (0..w).step_by(tw) {
+                        tile(tx, ty);
+                    }
                 }
             }
         }
@@ -472,21 +519,69 @@ pub fn group_rays(
             }
             let starts = counts;
             let mut next = counts;
-            order.resize(rays.len(), 0);
+            let mut order = vec![0u32; rays.len()];
             for (i, r) in rays.iter().enumerate() {
                 let o = r.octant();
                 order[next[o]] = i as u32;
                 next[o] += 1;
             }
             for o in 0..8 {
-                let mut s = starts[o];
-                while s < starts[o + 1] {
-                    let len = size.min(starts[o + 1] - s);
-                    groups.push((s as u32, len as u32));
-                    s += len;
+                for packet in order[starts[o]..starts[o + 1]].chunks(size) {
+                    f(packet);
                 }
             }
         }
     }
+}
+
+/// [`for_each_packet`]'s packets collected: the indices in packet order and
+/// each packet's `(start, len)` in that order.
+pub fn group_rays(
+    rays: &[Ray],
+    size: usize,
+    image_width: Option<usize>,
+) -> (Vec<u32>, Vec<(u32, u32)>) {
+    let mut order = Vec::with_capacity(rays.len());
+    let mut groups = Vec::with_capacity(rays.len().div_ceil(size.max(1)));
+    for_each_packet(rays, size, image_width, |ids| {
+        groups.push((order.len() as u32, ids.len() as u32));
+        order.extend_from_slice(ids);
+    });
     (order, groups)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    #[test]
+    fn image_layout_is_a_bijection_and_packets_follow_it() {
+        for (w, h) in [(1, 1), (3, 5), (16, 16), (17, 33), (100, 37), (64, 48)] {
+            let n = w * h;
+            let mut seen = vec![false; n];
+            for i in 0..n {
+                let p = band_position(i, w, h);
+                assert!(p < n && !seen[p], "{w}x{h}: pixel {i} at {p}");
+                seen[p] = true;
+            }
+            let rays = vec![Ray::new(Vec3::ZERO, Vec3::Z, 0.0, 1.0); n];
+            for size in [4, 8, 16, 64, 256, 7, 32] {
+                let mut count = 0;
+                for_each_packet(&rays, size, Some(w), |ids| {
+                    assert!(!ids.is_empty() && ids.len() <= size);
+                    let pos: Vec<usize> = ids
+                        .iter()
+                        .map(|&i| band_position(i as usize, w, h))
+                        .collect();
+                    assert!(
+                        pos.windows(2).all(|p| p[0] < p[1]),
+                        "{w}x{h} size {size}: {pos:?}"
+                    );
+                    count += ids.len();
+                });
+                assert_eq!(count, n);
+            }
+        }
+    }
 }

@@ -152,30 +152,51 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         }
         let pre: [I::LanePrepared<L>; N] =
             std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
-        // (node, first active chunk) still to visit.
-        let mut stack = [(0u32, 0u8); MAX_DEPTH];
+        const { assert!(N <= 32, "chunk sets are u32 bit masks") };
+        // Chunks with a valid lane: the others can never hit anything.
+        let mut active = 0u32;
+        for (c, chunk) in chunks.iter().enumerate() {
+            active |= (chunk.valid.any() as u32) << c;
+        }
+        // (node, chunks whose rays hit its parent) still to visit.
+        let mut stack = [(0u32, 0u32); MAX_DEPTH];
         let mut sp = 0usize;
-        let (mut node, mut first) = (0usize, 0usize);
+        let mut node = 0usize;
         loop {
             let nd = &nodes[node];
             counter.node();
-            // Find the first chunk, from the first active one, that hits the box.
-            let mut f = first;
-            let mut mask = L::mask_splat(false);
-            while f < N {
-                mask = chunks[f].box_mask(nd.min, nd.max, info.uniform_neg, info.finite_inv);
-                counter.box_test(mask.bits().count_ones());
-                if mask.any() {
+            // Box test every chunk that hit the parent; chunks that miss leave
+            // the set for the whole subtree. When the first of several
+            // misses, the interval bound may reject the whole packet first.
+            let mut masks = [L::mask_splat(false); N];
+            let mut hit = 0u32;
+            let mut rest = active;
+            let mut first = true;
+            while rest != 0 {
+                let c = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                let m = chunks[c].box_mask(nd.min, nd.max, info.uniform_neg, info.finite_inv);
+                counter.box_test(m.bits().count_ones());
+                if m.any() {
+                    hit |= 1 << c;
+                    masks[c] = m;
+                    if !nd.is_leaf() {
+                        // First-active-ray traversal: one hitting chunk is
+                        // enough to descend; the untested ones stay in the set.
+                        hit |= rest;
+                        break;
+                    }
+                } else if first
+                    && rest.count_ones() >= IA_MIN_CHUNKS
+                    && info.rejects(nd.min, nd.max)
+                {
+                    hit = 0;
                     break;
                 }
-                // The first active chunk missed: try to reject the whole packet.
-                if f == first && N > 1 && info.rejects(nd.min, nd.max) {
-                    f = N;
-                    break;
-                }
-                f += 1;
+                first = false;
             }
-            if f < N {
+            if hit != 0 {
+                let mask = masks[0];
                 if N == 1 && mask.bits().count_ones() < hybrid_threshold {
                     // Hybrid: the few active lanes finish this subtree alone.
                     counter.scalar(mask.bits().count_ones());
@@ -211,25 +232,17 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 } else if nd.is_leaf() {
                     let start = nd.index as usize;
                     let end = start + nd.count() as usize;
-                    // Which chunks take part: box test each from the first active.
-                    let mut masks = [L::mask_splat(false); N];
-                    masks[f] = mask;
-                    for (c, m) in masks.iter_mut().enumerate().skip(f + 1) {
-                        *m = chunks[c].box_mask(nd.min, nd.max, info.uniform_neg, info.finite_inv);
-                        counter.box_test(m.bits().count_ones());
-                    }
                     // Primitives outer, chunks inner: each primitive's data is
                     // loaded and broadcast once for all chunks.
                     for k in start..end {
                         let prim = &self.prims[k];
                         let id = L::ids_splat(self.prim_ids[k]);
                         let slot = L::ids_splat(k as u32);
-                        for c in f..N {
-                            let m = masks[c];
-                            if m.none() {
-                                continue;
-                            }
-                            counter.prim_test(m.bits().count_ones());
+                        let mut rest = hit;
+                        while rest != 0 {
+                            let c = rest.trailing_zeros() as usize;
+                            rest &= rest - 1;
+                            counter.prim_test(masks[c].bits().count_ones());
                             let ch = &mut chunks[c];
                             let h = I::intersect_lanes(
                                 &pre[c], prim, &ch.origin, &ch.dir, ch.tmin, ch.tmax,
@@ -237,8 +250,13 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                             if h.mask.none() {
                                 continue;
                             }
-                            // Smaller t wins; at an exact tie the lower id.
+                            // Only lanes that entered the leaf's box, as on the
+                            // scalar path (a lane outside it could otherwise take
+                            // a hit the scalar kernel never tests, where rounding
+                            // puts a hit outside the box). Smaller t wins; at an
+                            // exact tie the lower id.
                             let better = h.mask
+                                & masks[c]
                                 & (h.t.lt(ch.tmax) | (h.t.eq(ch.tmax) & L::ids_lt(id, ch.prim)));
                             ch.tmax = L::select(better, h.t, ch.tmax);
                             ch.u = L::select(better, h.u, ch.u);
@@ -254,10 +272,10 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     } else {
                         (right, left)
                     };
-                    stack[sp] = (far as u32, f as u8);
+                    stack[sp] = (far as u32, hit);
                     sp += 1;
                     node = near;
-                    first = f;
+                    active = hit;
                     continue;
                 }
             }
@@ -265,10 +283,14 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 return;
             }
             sp -= 1;
-            (node, first) = (stack[sp].0 as usize, stack[sp].1 as usize);
+            (node, active) = (stack[sp].0 as usize, stack[sp].1);
         }
     }
 }
+
+/// Chunks still to test, after the first one missed, for which the
+/// whole-packet interval bound is tried before testing them one by one.
+const IA_MIN_CHUNKS: u32 = 2;
 
 impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// Closest hits of `rays` traced in packets of `N · L::LANES` rays:
@@ -310,18 +332,39 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         hybrid_threshold: u32,
         counter: &mut C,
     ) {
-        let (order, groups) = crate::packet::group_rays(rays.rays, N * L::LANES, image_width);
-        for (start, len) in groups {
-            let ids = &order[start as usize..(start + len) as usize];
-            let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|c| {
+        // An image is traced in bands whose hits are gathered in a scratch
+        // buffer that stays in cache and then copied out row by row: tiles
+        // scatter their hits over up to 16 image rows, which written straight
+        // into a large output array cost as much as the traversal itself.
+        let band = image_width.map_or(0, |w| w * crate::packet::IMAGE_BAND_ROWS);
+        if band > 0 && rays.image_width == image_width && rays.len() > band {
+            let mut scratch = vec![None; band];
+            for (i, out) in hits.chunks_mut(band).enumerate() {
+                let part = rays.slice(i * band, i * band + out.len());
+                let scratch = &mut scratch[..out.len()];
+                self.trace_packets_impl::<L, O, N, C>(
+                    &part,
+                    scratch,
+                    image_width,
+                    hybrid_threshold,
+                    counter,
+                );
+                out.copy_from_slice(scratch);
+            }
+            return;
+        }
+        // One packet's chunks, reloaded in place for every packet.
+        let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
+        crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
+            for (c, chunk) in chunks.iter_mut().enumerate() {
                 let lo = (c * L::LANES).min(ids.len());
                 let hi = ((c + 1) * L::LANES).min(ids.len());
-                RayChunk::load(rays, &ids[lo..hi])
-            });
+                *chunk = RayChunk::load(rays, &ids[lo..hi]);
+            }
             let info = PacketInfo::of(&chunks);
             self.trace_chunks::<L, O, N, C>(&mut chunks, &info, hybrid_threshold, counter);
             self.store_hits(&chunks, rays.rays, ids, hits);
-        }
+        });
     }
 
     /// Writes a traced packet's hits by ray index.
@@ -354,8 +397,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     };
                     // `slot == u32::MAX`: found by the scalar kernel, already final.
                     let h = match self.prims.get(slot[i] as usize) {
-                        Some(p) => I::finalize(p, &rays[ray_index as usize], h),
-                        None => h,
+                        Some(p) if I::FINALIZES => I::finalize(p, &rays[ray_index as usize], h),
+                        _ => h,
                     };
                     Hit {
                         prim: prim[i],

@@ -86,6 +86,9 @@ pub trait PacketIntersector<P: Primitive>: Intersector<P> {
         tmin: L,
         tmax: L,
     ) -> LaneHit<L>;
+    /// `true` when [`PacketIntersector::finalize`] does work, so traversal
+    /// must look the hit primitive up again before reporting the hit.
+    const FINALIZES: bool = false;
     /// Surface parameters of a final hit, when the lane kernel leaves them
     /// out (spheres compute theirs from the hit point). Identity by default.
     #[inline(always)]

@@ -65,6 +65,7 @@ impl Intersector<Sphere> for SphereIntersector {
 }
 
 impl PacketIntersector<Sphere> for SphereIntersector {
+    const FINALIZES: bool = true;
     type LanePrepared<L: Lanes> = ();
 
     #[inline(always)]
