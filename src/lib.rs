@@ -18,6 +18,8 @@
 //!   scored against, and [`score`]: the protocol's error columns.
 //! - [`scene`]: OBJ loading, the protocol's scenes and cameras, procedural
 //!   scenes; [`accel`]: accelerators by stable name.
+//! - [`stress`]: the numerical-stability stress cases (stiff and extreme
+//!   scenes and rays) and their leak and self-hit counts.
 //!
 //! ```
 //! use glam::Vec3;
@@ -61,6 +63,7 @@ pub mod report;
 pub mod scene;
 pub mod score;
 pub mod simd;
+pub mod stress;
 
 pub use isa::isa;
 

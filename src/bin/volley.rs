@@ -109,6 +109,19 @@ enum Command {
         /// Print the stable accelerator names and exit.
         #[arg(long)]
         list: bool,
+        /// Run the numerical-stability stress cases instead of scenes: closed meshes
+        /// hit at shared vertices and edges, extreme offsets and scales, grazing,
+        /// sliver and degenerate triangles, bounce origins, invalid rays. Prints
+        /// leaks and self-hits beside the error and throughput columns.
+        #[arg(long)]
+        stress: bool,
+        /// With --stress: the cases' size, `large` (over 10^7 rays in all) or
+        /// `small` (the size the tests run).
+        #[arg(long, default_value = "large", value_parser = ["small", "large"])]
+        stress_size: String,
+        /// With --stress: only the cases whose name starts with this (repeatable).
+        #[arg(long)]
+        case: Vec<String>,
     },
     /// Write the protocol's primary and bounce ray sets of a scene as .rays files.
     Rays {
@@ -211,6 +224,28 @@ fn run(cli: Cli) -> Result<()> {
             json,
             plot,
             list,
+            stress,
+            stress_size,
+            case,
+        } if stress => cmd_stress(
+            &accel,
+            threads,
+            runs,
+            json.as_deref(),
+            &stress_size,
+            &case,
+            (scene, rays, plot, list),
+        ),
+        Command::Report {
+            scene,
+            rays,
+            accel,
+            threads,
+            runs,
+            json,
+            plot,
+            list,
+            ..
         } => cmd_report(
             &scene,
             &rays,
@@ -691,6 +726,79 @@ fn cmd_report(
     if let Some(path) = plot {
         report::plot::write(&rows, path)?;
         eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `volley report --stress`: the stress cases, their table and the totals
+/// per accelerator. `ignored` holds the options that apply to scenes only.
+fn cmd_stress(
+    accels: &[String],
+    threads: usize,
+    runs: usize,
+    json: Option<&Path>,
+    size: &str,
+    cases: &[String],
+    ignored: (Vec<String>, Vec<String>, Option<PathBuf>, bool),
+) -> Result<()> {
+    let (scenes, rays, plot, list) = ignored;
+    if list || plot.is_some() || scenes != [scene::DEFAULT_SCENE] || rays != ["both"] {
+        return Err("--stress runs its own cases: --scene, --rays, --plot and --list do not apply".into());
+    }
+    if runs < 5 {
+        return Err(format!("--runs {runs}: the protocol asks for at least 5 runs").into());
+    }
+    if threads == 0 {
+        return Err("--threads must be at least 1".into());
+    }
+    let names = match accels {
+        [] => volley::stress::default_accelerators(),
+        [a] if a == "all" => report::all_accelerators("tri"),
+        named => named.to_vec(),
+    };
+    for a in &names {
+        report::check_name(a, "tri")?;
+    }
+    let known = volley::stress::case_names();
+    for c in cases {
+        if !known.iter().any(|k| k.starts_with(c.as_str())) {
+            return Err(format!("--case {c}: no stress case starts with it; cases: {}", known.join(", ")).into());
+        }
+    }
+    let size = if size == "small" {
+        volley::stress::StressSize::Small
+    } else {
+        volley::stress::StressSize::Large
+    };
+    eprintln!("volley report --stress: generating cases ...");
+    let all: Vec<_> = volley::stress::cases(size)
+        .into_iter()
+        .filter(|c| cases.is_empty() || cases.iter().any(|p| c.name.starts_with(p.as_str())))
+        .collect();
+    let total: usize = all.iter().map(|c| c.rays.len()).sum();
+    eprintln!(
+        "volley report --stress: {} cases, {total} rays, isa {}, {threads} thread{}, {runs} runs each",
+        all.len(),
+        volley::isa(),
+        if threads == 1 { "" } else { "s" },
+    );
+    let bar = progress((all.len() * names.len()) as u64, "stress");
+    let rows = report::stress::run(&all, &names, runs, threads, |case, accel| {
+        bar.set_message(format!("{case} {accel}"));
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    print!("{}", report::stress::table(&rows));
+    println!("\nTotals over all {} cases ({total} rays per accelerator):", all.len());
+    print!("{}", report::stress::summary(&rows));
+    println!(
+        "\nisa {}; Mrays/s is the median of {runs} runs; errors are against the f64 watertight reference; \
+         leaks: must-hit rays that missed; self-hits: rays leaving a triangle that hit it.",
+        volley::isa()
+    );
+    if let Some(path) = json {
+        write_text(path, &report::stress::to_json(&rows))?;
+        eprintln!("wrote {} rows to {}", rows.len(), path.display());
     }
     Ok(())
 }
