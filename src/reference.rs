@@ -46,8 +46,13 @@ impl RefPrimitive for Triangle {
         (a.min(b).min(c), a.max(b).max(c))
     }
 
-    /// The watertight test in f64, double-sided.
+    /// The watertight test in f64, double-sided. Zero-area triangles never
+    /// hit ([`Triangle::is_degenerate`]): their edge functions are rounding
+    /// noise, in f64 as in f32.
     fn intersect_f64(&self, o: DVec3, d: DVec3, tmin: f64, tmax: f64) -> Option<(f64, f64, f64)> {
+        if self.is_degenerate() {
+            return None;
+        }
         let ad = d.abs();
         let kz = if ad.x > ad.y && ad.x > ad.z {
             0

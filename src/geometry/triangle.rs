@@ -37,6 +37,25 @@ impl Triangle {
     pub fn vertices(&self) -> [Vec3; 3] {
         [self.v0, self.v1, self.v2]
     }
+
+    /// Whether the triangle has zero area: a repeated vertex or three
+    /// collinear vertices. Decided in f64, where the vertex differences and
+    /// the cross product's terms of f32 coordinates of similar magnitude are
+    /// exact, so exactly collinear f32 vertices give exactly zero.
+    ///
+    /// Both triangle tests need this. Their edge functions (watertight) or
+    /// determinant (Möller–Trumbore) are computed from rounded sheared or
+    /// crossed coordinates, so for a zero-area triangle they are rounding
+    /// noise rather than zero, and can agree in sign: the stress suite's
+    /// `degenerate` case found the watertight test (and the f64 reference)
+    /// hitting exactly collinear triangles on about one ray in ten aimed at
+    /// them.
+    #[inline]
+    pub fn is_degenerate(&self) -> bool {
+        let a = self.v0.as_dvec3();
+        let n = (self.v1.as_dvec3() - a).cross(self.v2.as_dvec3() - a);
+        n == glam::DVec3::ZERO
+    }
 }
 
 impl Primitive for Triangle {
@@ -118,7 +137,9 @@ impl PacketIntersector<Triangle> for MollerTrumbore {
         let q = s.cross(e1);
         let v = d.dot(q) * inv_det;
         m = m & v.ge(zero) & (u + v).le(one);
-        if m.none() {
+        // Zero-area triangles never hit (see `Triangle::is_degenerate`);
+        // tested only here, once per triangle for lanes that passed so far.
+        if m.none() || tri.is_degenerate() {
             return miss;
         }
         let t = e2.dot(q) * inv_det;
@@ -284,9 +305,11 @@ impl PacketIntersector<Triangle> for Watertight {
         let det = u + v + ww;
         // Zero: ray parallel to the triangle or triangle degenerate. NaN: bad input.
         let mut m = !(any_neg & any_pos) & !det.eq(zero) & !det.is_nan();
-        if m.none() {
+        // Zero-area triangles never hit (see `Triangle::is_degenerate`):
+        // tested once per triangle, only when some lane passed the signs.
+        if m.none() || tri.is_degenerate() {
             return LaneHit {
-                mask: m,
+                mask: L::mask_splat(false),
                 t: tmax,
                 u: zero,
                 v: zero,

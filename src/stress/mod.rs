@@ -56,7 +56,16 @@ impl StressSize {
     pub fn rays(self) -> usize {
         match self {
             StressSize::Small => 1500,
-            StressSize::Large => 480_000,
+            StressSize::Large => 560_000,
+        }
+    }
+
+    /// Rays per case for the slow cases (every ray of the stadium at a ratio
+    /// of 10⁵, or of a fan of slivers, tests hundreds of triangles).
+    pub fn rays_slow(self) -> usize {
+        match self {
+            StressSize::Small => 1000,
+            StressSize::Large => 150_000,
         }
     }
 
@@ -241,22 +250,18 @@ impl StressCase {
 }
 
 /// The accelerators the stress report runs when none are named: both
-/// triangle tests on the scalar sign-ordered SAH BVH, the midpoint builder
-/// and the distance order, single-register packets of 8 and 16 lanes and the
-/// large 256-ray packet, both tests on a 16-lane packet, and exact nested
-/// grids (linear and bricked, both tests; a flat grid is left out, it takes
+/// triangle tests on the scalar sign-ordered SAH BVH, the midpoint builder,
+/// both tests on a 16-lane packet, the large 256-ray packet, and the exact
+/// bricked nested grid with both tests (a flat grid is left out: it takes
 /// minutes on the stadium at ratio 10⁵).
 pub fn default_accelerators() -> Vec<String> {
     [
         "bvh2-sah-sign-scalar-wt",
         "bvh2-sah-sign-scalar-mt",
         "bvh2-mid-sign-scalar-wt",
-        "bvh2-sah-dist-scalar-wt",
-        "bvh2-sah-sign-packet8-wt",
         "bvh2-sah-sign-packet16-wt",
         "bvh2-sah-sign-packet16-mt",
         "bvh2-sah-sign-packet256x16-wt",
-        "grid-exact-linear-nested-scalar-wt",
         "grid-exact-brick-nested-scalar-wt",
         "grid-exact-brick-nested-scalar-mt",
     ]

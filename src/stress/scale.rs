@@ -19,7 +19,7 @@ pub fn cases(size: StressSize) -> Vec<StressCase> {
     };
     ratios
         .iter()
-        .map(|&(ratio, label)| stadium(ratio, label, size.rays()))
+        .map(|&(ratio, label)| stadium(ratio, label, size.rays_slow()))
         .collect()
 }
 

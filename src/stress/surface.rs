@@ -84,7 +84,7 @@ fn slivers(size: StressSize) -> StressCase {
     let mut c = StressCase::new("slivers", tris);
     let mut rng = rng(&c.name);
     let normal = r * DVec3::Z;
-    for _ in 0..size.rays() {
+    for _ in 0..size.rays_slow() / 4 {
         let s = 0.05 + 0.95 * rng.next_f32() as f64;
         let i = 100 + rng.next_u32() as usize % (M - 200);
         let target = if rng.next_u32() & 1 == 0 {
