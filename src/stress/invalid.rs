@@ -29,7 +29,7 @@ pub fn invalid_rays() -> Vec<(Ray, InvalidRay)> {
         (Ray::new(o, d, -2.0, -1.0), InvalidRay::EmptyInterval),
         (Ray::new(o, d, nan, 1.0), InvalidRay::EmptyInterval),
         (Ray::new(o, d, 0.0, nan), InvalidRay::EmptyInterval),
-        (Ray::new(o, d, inf, inf), InvalidRay::EmptyInterval),
+        (Ray::new(o, d, 0.0, -inf), InvalidRay::EmptyInterval),
     ]
 }
 
@@ -57,14 +57,24 @@ pub fn cases(size: StressSize) -> Vec<StressCase> {
                 let (r, _) = bad[rng.next_u32() as usize % bad.len()];
                 c.push(r, Expect::Miss);
             } else {
-                let t = c.tris[rng.next_u32() as usize % c.tris.len()];
-                let p = (t.v0 + t.v1 + t.v2) / 3.0;
-                let o = p + unit_vector(&mut rng) * 1.5;
-                // Degenerate or edge-on soup triangles cannot be required to hit.
-                let n = t.normal();
-                let facing = n.length() > 1e-12
-                    && ((o - p).dot(n)).abs() > 0.05 * (o - p).length() * n.length();
-                let e = if facing { Expect::Hit } else { Expect::Any };
+                // A well-shaped triangle (no sliver: this case is about
+                // lanes, not conditioning), seen at more than 3 degrees.
+                let (o, p) = loop {
+                    let t = c.tris[rng.next_u32() as usize % c.tris.len()];
+                    let p = (t.v0 + t.v1 + t.v2) / 3.0;
+                    let o = p + unit_vector(&mut rng) * 1.5;
+                    let n = t.normal();
+                    let longest = [t.v1 - t.v0, t.v2 - t.v1, t.v0 - t.v2]
+                        .iter()
+                        .map(|e| e.length_squared())
+                        .fold(0.0, f32::max);
+                    let shaped = n.length() > 0.1 * longest;
+                    let facing = (o - p).dot(n).abs() > 0.05 * (o - p).length() * n.length();
+                    if shaped && facing {
+                        break (o, p);
+                    }
+                };
+                let e = Expect::Hit;
                 c.push(Ray::infinite(o, p - o), e);
             }
         }
