@@ -84,7 +84,8 @@ fn same_t_within_tolerance(
         return false;
     };
     let o = case.rays[i].origin;
-    let scale = scale_from(&case.tris[h.prim as usize], o).max(scale_from(&case.tris[r.prim as usize], o));
+    let scale =
+        scale_from(&case.tris[h.prim as usize], o).max(scale_from(&case.tris[r.prim as usize], o));
     h.prim != r.prim && (h.t as f64 - r.t).abs() <= T_TOL * r.t.max(1.0) + SCALE_TOL * scale
 }
 
@@ -159,7 +160,11 @@ fn degenerate_triangles_and_invalid_rays_never_hit_and_no_hit_is_nan() {
             }
         }
         if t.case.name == "degenerate" {
-            assert_eq!(t.refs.iter().flatten().count(), 0, "the reference hits none");
+            assert_eq!(
+                t.refs.iter().flatten().count(),
+                0,
+                "the reference hits none"
+            );
             assert!(t.case.tris.iter().all(Triangle::is_degenerate));
         }
     }
@@ -185,7 +190,10 @@ fn the_offset_removes_self_hits() {
 
 #[test]
 fn identical_triangles_tie_to_the_lowest_id() {
-    let t = traced().iter().find(|t| t.case.name == "identical").unwrap();
+    let t = traced()
+        .iter()
+        .find(|t| t.case.name == "identical")
+        .unwrap();
     for (name, (hits, _)) in ACCELS.iter().zip(&t.runs) {
         for h in hits.iter().flatten() {
             assert_eq!(h.prim, 0, "{name}");
@@ -197,9 +205,15 @@ fn identical_triangles_tie_to_the_lowest_id() {
 fn invalid_rays_are_named_and_do_not_disturb_other_lanes() {
     for (ray, err) in invalid::invalid_rays() {
         assert_eq!(ray.validate(), Err(err), "{ray:?}");
-        assert_eq!(Ray::checked(ray.origin, ray.dir, ray.tmin, ray.tmax), Err(err));
+        assert_eq!(
+            Ray::checked(ray.origin, ray.dir, ray.tmin, ray.tmax),
+            Err(err)
+        );
     }
-    let t = traced().iter().find(|t| t.case.name == "invalid-rays").unwrap();
+    let t = traced()
+        .iter()
+        .find(|t| t.case.name == "invalid-rays")
+        .unwrap();
     let valid: Vec<usize> = (0..t.case.rays.len())
         .filter(|&i| t.case.expect[i] != Expect::Miss)
         .collect();
@@ -228,7 +242,11 @@ fn invalid_geometry_is_an_error_naming_the_primitive() {
         (0..20)
             .map(|i| {
                 let x = i as f32;
-                Triangle::new(Vec3::new(x, 0.0, 0.0), Vec3::new(x + 1.0, 0.0, 0.0), Vec3::Y)
+                Triangle::new(
+                    Vec3::new(x, 0.0, 0.0),
+                    Vec3::new(x + 1.0, 0.0, 0.0),
+                    Vec3::Y,
+                )
             })
             .collect::<Vec<_>>()
     };

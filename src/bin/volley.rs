@@ -743,7 +743,9 @@ fn cmd_stress(
 ) -> Result<()> {
     let (scenes, rays, plot, list) = ignored;
     if list || plot.is_some() || scenes != [scene::DEFAULT_SCENE] || rays != ["both"] {
-        return Err("--stress runs its own cases: --scene, --rays, --plot and --list do not apply".into());
+        return Err(
+            "--stress runs its own cases: --scene, --rays, --plot and --list do not apply".into(),
+        );
     }
     if runs < 5 {
         return Err(format!("--runs {runs}: the protocol asks for at least 5 runs").into());
@@ -762,7 +764,11 @@ fn cmd_stress(
     let known = volley::stress::case_names();
     for c in cases {
         if !known.iter().any(|k| k.starts_with(c.as_str())) {
-            return Err(format!("--case {c}: no stress case starts with it; cases: {}", known.join(", ")).into());
+            return Err(format!(
+                "--case {c}: no stress case starts with it; cases: {}",
+                known.join(", ")
+            )
+            .into());
         }
     }
     let size = if size == "small" {
@@ -789,7 +795,10 @@ fn cmd_stress(
     })?;
     bar.finish_and_clear();
     print!("{}", report::stress::table(&rows));
-    println!("\nTotals over all {} cases ({total} rays per accelerator):", all.len());
+    println!(
+        "\nTotals over all {} cases ({total} rays per accelerator):",
+        all.len()
+    );
     print!("{}", report::stress::summary(&rows));
     println!(
         "\nisa {}; Mrays/s is the median of {runs} runs; errors are against the f64 watertight reference; \

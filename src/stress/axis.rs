@@ -59,7 +59,11 @@ fn zeros(size: StressSize) -> StressCase {
         if i % 4 < 2 && zeros < 3 {
             o -= d.normalize() * 2.0;
         }
-        let expect = if zeros == 3 { Expect::Miss } else { Expect::Any };
+        let expect = if zeros == 3 {
+            Expect::Miss
+        } else {
+            Expect::Any
+        };
         c.push(Ray::infinite(o, d), expect);
     }
     c
@@ -80,7 +84,8 @@ fn box_faces(size: StressSize) -> StressCase {
         let d = direction(&mut rng, zeros);
         // A point of the box, then the zero axes moved onto a face plane
         // (box min or max, or the coordinate of one vertex).
-        let mut o = b.min + (b.max - b.min) * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let mut o =
+            b.min + (b.max - b.min) * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
         let vertex = verts[(rng.next_u32() % 3) as usize];
         let pick = rng.next_u32() % 3;
         for a in 0..3 {

@@ -16,14 +16,35 @@ pub fn invalid_rays() -> Vec<(Ray, InvalidRay)> {
     let d = Vec3::new(0.3, -0.5, 0.8);
     let (nan, inf) = (f32::NAN, f32::INFINITY);
     vec![
-        (Ray::infinite(Vec3::new(nan, 0.5, 0.5), d), InvalidRay::NonFiniteOrigin),
-        (Ray::infinite(Vec3::new(0.5, inf, 0.5), d), InvalidRay::NonFiniteOrigin),
-        (Ray::infinite(Vec3::new(0.5, 0.5, -inf), d), InvalidRay::NonFiniteOrigin),
-        (Ray::infinite(o, Vec3::new(nan, 1.0, 0.0)), InvalidRay::NonFiniteDirection),
-        (Ray::infinite(o, Vec3::new(0.0, 0.0, inf)), InvalidRay::NonFiniteDirection),
-        (Ray::infinite(o, Vec3::new(-inf, 1.0, 1.0)), InvalidRay::NonFiniteDirection),
+        (
+            Ray::infinite(Vec3::new(nan, 0.5, 0.5), d),
+            InvalidRay::NonFiniteOrigin,
+        ),
+        (
+            Ray::infinite(Vec3::new(0.5, inf, 0.5), d),
+            InvalidRay::NonFiniteOrigin,
+        ),
+        (
+            Ray::infinite(Vec3::new(0.5, 0.5, -inf), d),
+            InvalidRay::NonFiniteOrigin,
+        ),
+        (
+            Ray::infinite(o, Vec3::new(nan, 1.0, 0.0)),
+            InvalidRay::NonFiniteDirection,
+        ),
+        (
+            Ray::infinite(o, Vec3::new(0.0, 0.0, inf)),
+            InvalidRay::NonFiniteDirection,
+        ),
+        (
+            Ray::infinite(o, Vec3::new(-inf, 1.0, 1.0)),
+            InvalidRay::NonFiniteDirection,
+        ),
         (Ray::infinite(o, Vec3::ZERO), InvalidRay::ZeroDirection),
-        (Ray::infinite(o, Vec3::new(-0.0, 0.0, -0.0)), InvalidRay::ZeroDirection),
+        (
+            Ray::infinite(o, Vec3::new(-0.0, 0.0, -0.0)),
+            InvalidRay::ZeroDirection,
+        ),
         (Ray::infinite(o, -Vec3::ZERO), InvalidRay::ZeroDirection),
         (Ray::new(o, d, 2.0, 1.0), InvalidRay::EmptyInterval),
         (Ray::new(o, d, -2.0, -1.0), InvalidRay::EmptyInterval),

@@ -20,7 +20,9 @@ pub struct IndexedMesh {
 /// Why an indexed mesh cannot become triangles.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum MeshError {
-    #[error("triangle {triangle}: vertex index {index} out of range (the mesh has {vertex_count} vertices)")]
+    #[error(
+        "triangle {triangle}: vertex index {index} out of range (the mesh has {vertex_count} vertices)"
+    )]
     IndexOutOfRange {
         triangle: usize,
         index: u32,
@@ -329,7 +331,11 @@ mod tests {
                 *all.entry((a.min(b), a.max(b))).or_default() += 1;
             }
         }
-        assert!(all.values().all(|&c| c == 2), "{}: every edge twice", s.name);
+        assert!(
+            all.values().all(|&c| c == 2),
+            "{}: every edge twice",
+            s.name
+        );
         assert_eq!(edges.len(), all.len());
         // Euler characteristic: 2 for the sphere and cube, 0 for the torus.
         let chi = s.mesh.vertices.len() as i64 - all.len() as i64 + s.mesh.faces.len() as i64;

@@ -201,9 +201,9 @@ pub fn cases_by_name(size: StressSize, prefix: Option<&str>) -> Vec<StressCase> 
 
 /// A seeded generator for one case.
 pub(crate) fn rng(case: &str) -> Pcg32 {
-    let seed = case
-        .bytes()
-        .fold(0xcbf29ce484222325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3));
+    let seed = case.bytes().fold(0xcbf29ce484222325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100000001b3)
+    });
     Pcg32::new(seed, 0x57)
 }
 
@@ -226,12 +226,9 @@ impl StressCase {
     /// The case as a scene (for building accelerators by name), with a
     /// camera looking at its box.
     pub fn scene(&self) -> crate::scene::Scene {
-        let b = self
-            .tris
-            .iter()
-            .fold(crate::aabb::Aabb::EMPTY, |a, t| {
-                a.union(&<Triangle as crate::geometry::Primitive>::bounds(t))
-            });
+        let b = self.tris.iter().fold(crate::aabb::Aabb::EMPTY, |a, t| {
+            a.union(&<Triangle as crate::geometry::Primitive>::bounds(t))
+        });
         let (center, diag) = if b.is_empty() {
             (glam::Vec3::ZERO, 1.0)
         } else {

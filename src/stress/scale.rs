@@ -39,11 +39,12 @@ fn stadium(ratio: f32, label: &str, n: usize) -> StressCase {
     for i in 0..n {
         // A point inside an object triangle (barycentrics at least 0.05).
         let t = object[rng.next_u32() as usize % object.len()];
-        let (u, v) = (
-            0.05 + 0.9 * rng.next_f32(),
-            0.05 + 0.9 * rng.next_f32(),
-        );
-        let (u, v) = if u + v > 0.95 { (0.95 - v, 0.95 - u) } else { (u, v) };
+        let (u, v) = (0.05 + 0.9 * rng.next_f32(), 0.05 + 0.9 * rng.next_f32());
+        let (u, v) = if u + v > 0.95 {
+            (0.95 - v, 0.95 - u)
+        } else {
+            (u, v)
+        };
         let target = t.v0 + (t.v1 - t.v0) * u + (t.v2 - t.v0) * v;
         let ray = if i % 2 == 0 {
             // From anywhere above the floor in the stadium's box.

@@ -21,7 +21,9 @@ fn tilt() -> DMat3 {
 /// vertices computed once in f64 and shared.
 fn tilted_grid(n: usize) -> Vec<Triangle> {
     let r = tilt();
-    let p = |i: usize, j: usize| (r * DVec3::new(i as f64 / n as f64, j as f64 / n as f64, 0.0)).as_vec3();
+    let p = |i: usize, j: usize| {
+        (r * DVec3::new(i as f64 / n as f64, j as f64 / n as f64, 0.0)).as_vec3()
+    };
     let mut t = Vec::with_capacity(2 * n * n);
     for i in 0..n {
         for j in 0..n {
@@ -97,8 +99,8 @@ fn slivers(size: StressSize) -> StressCase {
             place(far(i) * s + (far(i + 1) - far(i)) * s * w)
         };
         let side = if rng.next_u32() & 1 == 0 { 1.0 } else { -1.0 };
-        let off = normal * side * (0.1 + rng.next_f32() as f64)
-            + unit_vector(&mut rng).as_dvec3() * 0.05;
+        let off =
+            normal * side * (0.1 + rng.next_f32() as f64) + unit_vector(&mut rng).as_dvec3() * 0.05;
         let o = (target.as_dvec3() + off).as_vec3();
         c.push(Ray::infinite(o, target - o), Expect::Hit);
     }

@@ -1,0 +1,162 @@
+//! Property tests (proptest) over random small scenes and random rays,
+//! special values included: `±0`, huge and tiny components, axis-parallel
+//! directions, origins on vertices, shared vertices and edges (vertices
+//! drawn from a coarse lattice), NaN and infinite components. The scalar
+//! BVH, single-register and large packets and a grid give the same hits,
+//! bit for bit, and agree with the f64 reference within the stated
+//! tolerances of `tests/common`.
+
+mod common;
+
+use common::check_agreement;
+use glam::Vec3;
+use proptest::prelude::*;
+use volley::accel::build_accelerator;
+use volley::bvh::BuildParams;
+use volley::geometry::Triangle;
+use volley::ray::{Hit, Ray};
+use volley::reference::Reference;
+use volley::stress::{Expect, StressCase};
+
+const ACCELS: [&str; 4] = [
+    "bvh2-sah-sign-scalar-wt",
+    "bvh2-sah-sign-packet16-wt",
+    "bvh2-sah-sign-packet64x4-wt",
+    "grid-exact-linear-flat-scalar-wt",
+];
+
+/// A coordinate: mostly a lattice point k/4 in [-1, 1] (so triangles share
+/// vertices and edges), else uniform.
+fn coord() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        3 => (-4i32..=4).prop_map(|k| k as f32 / 4.0),
+        1 => -1.0f32..1.0,
+    ]
+}
+
+fn vertex() -> impl Strategy<Value = Vec3> {
+    (coord(), coord(), coord()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+}
+
+fn scene() -> impl Strategy<Value = Vec<Triangle>> {
+    prop::collection::vec(
+        (vertex(), vertex(), vertex()).prop_map(|(a, b, c)| Triangle::new(a, b, c)),
+        0..24,
+    )
+}
+
+/// A direction component: special values or uniform.
+fn dir_component() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        2 => Just(0.0f32),
+        2 => Just(-0.0f32),
+        1 => Just(1e-30f32),
+        1 => Just(-1e30f32),
+        1 => Just(f32::NAN),
+        1 => Just(f32::INFINITY),
+        8 => -1.0f32..1.0,
+    ]
+}
+
+fn origin_component() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        1 => Just(-0.0f32),
+        1 => Just(1e7f32),
+        1 => Just(f32::NEG_INFINITY),
+        4 => coord(),
+        4 => -3.0f32..3.0,
+    ]
+}
+
+/// A ray: from a random origin or from one of the scene's vertices, in a
+/// random direction or at a vertex of the scene.
+fn rays(tris: Vec<Triangle>) -> impl Strategy<Value = (Vec<Triangle>, Vec<Ray>)> {
+    let n = tris.len().max(1);
+    let one = (
+        (origin_component(), origin_component(), origin_component()),
+        (dir_component(), dir_component(), dir_component()),
+        0..3 * n,
+        0..3 * n,
+        0u8..4,
+    );
+    prop::collection::vec(one, 1..40).prop_map(move |rs| {
+        let verts: Vec<Vec3> = tris.iter().flat_map(|t| t.vertices()).collect();
+        let rays = rs
+            .into_iter()
+            .map(|((ox, oy, oz), (dx, dy, dz), a, b, mode)| {
+                let mut o = Vec3::new(ox, oy, oz);
+                let mut d = Vec3::new(dx, dy, dz);
+                if !verts.is_empty() {
+                    match mode {
+                        // From a vertex.
+                        1 => o = verts[a % verts.len()],
+                        // At a vertex.
+                        2 => d = verts[b % verts.len()] - o,
+                        // From a vertex at another.
+                        3 => {
+                            o = verts[a % verts.len()];
+                            d = verts[b % verts.len()] - o;
+                        }
+                        _ => {}
+                    }
+                }
+                Ray::infinite(o, d)
+            })
+            .collect();
+        (tris.clone(), rays)
+    })
+}
+
+fn key(h: &Option<Hit>) -> Option<(u32, u32)> {
+    h.map(|h| (h.prim, h.t.to_bits()))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    #[test]
+    fn scalar_packet_and_grid_agree_with_each_other_and_the_reference(
+        (tris, rays) in scene().prop_flat_map(rays)
+    ) {
+        let mut case = StressCase::new("property", tris.clone());
+        for r in &rays {
+            case.push(*r, Expect::Any);
+        }
+        let scene = case.scene();
+        let reference = Reference::new(&tris);
+        let refs: Vec<_> = rays.iter().map(|r| reference.closest_hit(r)).collect();
+        let mut all = Vec::new();
+        for name in ACCELS {
+            let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+            let mut hits = vec![None; rays.len()];
+            a.trace(&rays, &mut hits);
+            for (r, h) in rays.iter().zip(&hits) {
+                if r.validate().is_err() {
+                    prop_assert!(h.is_none(), "{name}: invalid ray {r:?} hit {h:?}");
+                }
+                if let Some(h) = h {
+                    prop_assert!(h.t.is_finite() && h.u.is_finite() && h.v.is_finite(), "{name}: {h:?}");
+                    prop_assert!(!tris[h.prim as usize].is_degenerate(), "{name}: degenerate hit");
+                }
+            }
+            // Rays whose origin or direction has huge components leave the
+            // range the stated tolerances are argued for; they must agree
+            // between accelerators, not with the reference.
+            let tame: Vec<usize> = (0..rays.len())
+                .filter(|&i| rays[i].origin.abs().max_element() < 1e6
+                    && rays[i].dir.abs().max_element() < 1e6
+                    && rays[i].dir.abs().max_element() > 1e-6)
+                .collect();
+            let pick_rays: Vec<Ray> = tame.iter().map(|&i| rays[i]).collect();
+            let pick_hits: Vec<_> = tame.iter().map(|&i| hits[i]).collect();
+            let pick_refs: Vec<_> = tame.iter().map(|&i| refs[i]).collect();
+            check_agreement(name, &tris, &pick_rays, &pick_hits, &pick_refs, 1.0);
+            all.push(hits);
+        }
+        for (name, hits) in ACCELS.iter().zip(&all).skip(1) {
+            for (i, (a, b)) in all[0].iter().zip(hits).enumerate() {
+                prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}", ACCELS[0], name, i, rays[i]);
+            }
+        }
+    }
+}
