@@ -21,8 +21,8 @@ pub struct StressRow {
 
 impl StressRow {
     /// PROTOCOL.md's row plus `leaks` (rays that must hit and missed),
-    /// `must_hit`, `self_hits`, `forbidden_hits` (rays that must miss and
-    /// hit) and `non_finite` (hits with a NaN or infinite value).
+    /// `must_hit`, `self_hits` of `leaving`, `forbidden_hits` of `must_miss`
+    /// (rays that must miss and hit) and `non_finite` (hits with a NaN or infinite value).
     pub fn to_json(&self) -> Value {
         let mut v = self.row.to_json();
         let s = &self.score;
@@ -31,6 +31,7 @@ impl StressRow {
         o.insert("must_hit".into(), s.must_hit.into());
         o.insert("self_hits".into(), s.self_hits.into());
         o.insert("leaving".into(), s.leaving.into());
+        o.insert("must_miss".into(), s.must_miss.into());
         o.insert("forbidden_hits".into(), s.forbidden_hits.into());
         o.insert("non_finite".into(), s.non_finite.into());
         v
