@@ -142,6 +142,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     pub(crate) fn trace_chunks<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
         &self,
         chunks: &mut [RayChunk<L>; N],
+        pre: &mut [I::LanePrepared<L>; N],
         info: &PacketInfo,
         hybrid_threshold: u32,
         counter: &mut C,
@@ -150,8 +151,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         if nodes.is_empty() || info.valid == 0 {
             return;
         }
-        let pre: [I::LanePrepared<L>; N] =
-            std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
+        // Chunks whose per-ray constants are in `pre`: prepared on their
+        // first leaf, so chunks that reach none (background) never are.
+        let mut prepared = 0u32;
         const { assert!(N <= 32, "chunk sets are u32 bit masks") };
         // Chunks with a valid lane: the others can never hit anything.
         let mut active = 0u32;
@@ -232,6 +234,13 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 } else if nd.is_leaf() {
                     let start = nd.index as usize;
                     let end = start + nd.count() as usize;
+                    let mut fresh = hit & !prepared;
+                    prepared |= fresh;
+                    while fresh != 0 {
+                        let c = fresh.trailing_zeros() as usize;
+                        fresh &= fresh - 1;
+                        pre[c] = I::prepare_lanes(&chunks[c].origin, &chunks[c].dir);
+                    }
                     // Primitives outer, chunks inner: each primitive's data is
                     // loaded and broadcast once for all chunks.
                     for k in start..end {
@@ -355,6 +364,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         }
         // One packet's chunks, reloaded in place for every packet.
         let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
+        let mut pre: [I::LanePrepared<L>; N] =
+            std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
         crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
             for (c, chunk) in chunks.iter_mut().enumerate() {
                 let lo = (c * L::LANES).min(ids.len());
@@ -362,7 +373,13 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 *chunk = RayChunk::load(rays, &ids[lo..hi]);
             }
             let info = PacketInfo::of(&chunks);
-            self.trace_chunks::<L, O, N, C>(&mut chunks, &info, hybrid_threshold, counter);
+            self.trace_chunks::<L, O, N, C>(
+                &mut chunks,
+                &mut pre,
+                &info,
+                hybrid_threshold,
+                counter,
+            );
             self.store_hits(&chunks, rays.rays, ids, hits);
         });
     }
