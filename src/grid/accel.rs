@@ -1,23 +1,31 @@
 //! Grids behind the [`Accelerator`] interface, and their stable names.
 //!
-//! Names: `grid-{insertion}-{layout}-{nesting}-scalar-{test}[-mbox]`, for
-//! example `grid-exact-brick-nested-scalar-wt`, with insertion `exact` |
-//! `bbox`, layout `linear` | `brick`, nesting `flat` | `nested`, test `wt` |
-//! `mt` for triangles or `sphere` for spheres, and the optional suffix `-mbox`
-//! for the per-ray mailbox. Other build parameters are the
+//! Names: `grid-{insertion}-{layout}-{nesting}-{traversal}-{test}[-mbox]`,
+//! for example `grid-exact-brick-nested-scalar-wt`, with insertion `exact` |
+//! `bbox`, layout `linear` | `brick`, nesting `flat` | `nested`, traversal
+//! `scalar` | `packet{4,8,16}` (the lane-parallel DDA, one SIMD register of
+//! that many rays) | `cgt{4,8,16}` (coherent grid traversal of such
+//! packets, see [`super::packet`]), test `wt` | `mt` for triangles or
+//! `sphere` for spheres, and, for `scalar` only, the optional suffix `-mbox`
+//! for the per-ray mailbox (coherent grid traversal always mailboxes, per
+//! packet). Other build parameters are the
 //! [`GridParams`] defaults (λ = [`DEFAULT_LAMBDA`](super::DEFAULT_LAMBDA),
 //! K = 16, two nested levels).
 
 use super::layout::{Bricked, CellLayout, Linear};
 use super::overlap::CellOverlap;
-use super::{Grid, GridParams, Insertion};
+use super::packet::{GridLanes, GridPacketCounters, PacketWalk};
+use super::{Grid, GridCounters, GridParams, Insertion};
 use crate::accel::Accelerator;
 use crate::geometry::{
-    GeometryError, Intersector, MollerTrumbore, Primitive, Sphere, SphereIntersector, Triangle,
-    Watertight,
+    GeometryError, Intersector, MollerTrumbore, PacketIntersector, Primitive, Sphere,
+    SphereIntersector, Triangle, Watertight,
 };
+use crate::packet::{RaySoA, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::scene::{Geometry, Scene};
+use std::marker::PhantomData;
+use wide::{f32x4, f32x8, f32x16};
 
 /// A grid (or grid hierarchy) as an accelerator.
 pub struct GridAccelerator<P: Primitive, I: Intersector<P>, L: CellLayout> {
@@ -33,6 +41,7 @@ impl<P: CellOverlap, I: Intersector<P>, L: CellLayout> GridAccelerator<P, I, L> 
             insertion: params.insertion,
             layout: L::NAME,
             nested: params.nested,
+            traversal: GridTraversal::Scalar,
             test: I::NAME,
             mailbox,
         }
@@ -83,40 +92,60 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Accelerator for GridAcceler
         self.grid.bytes()
     }
 
-    fn stats(&self) -> Vec<(&'static str, String)> {
-        let s = self.grid.stats();
-        let p = &self.grid.params;
-        let [x, y, z] = s.resolution;
+    fn work(&self, stream: &RayStream, _: Option<usize>) -> Vec<(&'static str, String)> {
+        let mut c = GridCounters::default();
+        for r in stream.rays {
+            self.grid.closest_hit_counted(r, self.mailbox, &mut c);
+        }
+        let n = stream.len().max(1) as f64;
         vec![
-            ("insertion", s.insertion.to_string()),
-            ("layout", s.layout.to_string()),
-            (
-                "nesting",
-                if p.nested {
-                    format!(
-                        "cells over K={} objects, depth <= {}",
-                        p.max_cell_objects, p.max_nested_depth
-                    )
-                } else {
-                    "flat".to_string()
-                },
-            ),
-            ("mailbox", self.mailbox.to_string()),
-            ("lambda", format!("{}", p.lambda)),
-            ("primitives", s.primitives.to_string()),
-            ("resolution", format!("{x}x{y}x{z}")),
-            ("cells", s.cells.to_string()),
-            ("cells, all grids", s.cells_all.to_string()),
-            ("empty cells", format!("{:.1}%", 100.0 * s.empty_share)),
-            ("mean cell", format!("{:.2}", s.mean_cell)),
-            ("largest cell", s.max_cell.to_string()),
-            ("references", s.references.to_string()),
-            ("nested grids", s.nested_grids.to_string()),
-            ("nested depth", s.nested_depth.to_string()),
-            ("bytes", s.bytes.to_string()),
-            ("build ms", format!("{:.1}", s.build_ms)),
+            ("grids per ray", format!("{:.2}", c.grids as f64 / n)),
+            ("cells per ray", format!("{:.2}", c.cells as f64 / n)),
+            ("prim tests per ray", format!("{:.2}", c.prims as f64 / n)),
         ]
     }
+
+    fn stats(&self) -> Vec<(&'static str, String)> {
+        grid_stat_rows(&self.grid, self.mailbox)
+    }
+}
+
+fn grid_stat_rows<P: Primitive, I: Intersector<P>, L: CellLayout>(
+    grid: &Grid<P, I, L>,
+    mailbox: bool,
+) -> Vec<(&'static str, String)> {
+    let s = grid.stats();
+    let p = &grid.params;
+    let [x, y, z] = s.resolution;
+    vec![
+        ("insertion", s.insertion.to_string()),
+        ("layout", s.layout.to_string()),
+        (
+            "nesting",
+            if p.nested {
+                format!(
+                    "cells over K={} objects, depth <= {}",
+                    p.max_cell_objects, p.max_nested_depth
+                )
+            } else {
+                "flat".to_string()
+            },
+        ),
+        ("mailbox", mailbox.to_string()),
+        ("lambda", format!("{}", p.lambda)),
+        ("primitives", s.primitives.to_string()),
+        ("resolution", format!("{x}x{y}x{z}")),
+        ("cells", s.cells.to_string()),
+        ("cells, all grids", s.cells_all.to_string()),
+        ("empty cells", format!("{:.1}%", 100.0 * s.empty_share)),
+        ("mean cell", format!("{:.2}", s.mean_cell)),
+        ("largest cell", s.max_cell.to_string()),
+        ("references", s.references.to_string()),
+        ("nested grids", s.nested_grids.to_string()),
+        ("nested depth", s.nested_depth.to_string()),
+        ("bytes", s.bytes.to_string()),
+        ("build ms", format!("{:.1}", s.build_ms)),
+    ]
 }
 
 /// A parsed grid accelerator name.
@@ -126,19 +155,57 @@ pub struct GridSpec {
     /// `"linear"` or `"brick"`.
     pub layout: &'static str,
     pub nested: bool,
+    pub traversal: GridTraversal,
     /// `"wt"`, `"mt"` or `"sphere"`.
     pub test: &'static str,
+    /// The per-ray mailbox (scalar traversal only).
     pub mailbox: bool,
+}
+
+/// How a grid accelerator traverses: one ray at a time, or packets of
+/// `lanes` rays by the lane-parallel DDA or by coherent grid traversal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum GridTraversal {
+    Scalar,
+    Packet { lanes: usize },
+    Coherent { lanes: usize },
+}
+
+impl GridTraversal {
+    /// Every traversal, in name order.
+    pub const ALL: [GridTraversal; 7] = [
+        GridTraversal::Scalar,
+        GridTraversal::Packet { lanes: 4 },
+        GridTraversal::Packet { lanes: 8 },
+        GridTraversal::Packet { lanes: 16 },
+        GridTraversal::Coherent { lanes: 4 },
+        GridTraversal::Coherent { lanes: 8 },
+        GridTraversal::Coherent { lanes: 16 },
+    ];
+
+    /// The name slot: `scalar`, `packet{lanes}` or `cgt{lanes}`.
+    pub fn name(&self) -> String {
+        match self {
+            GridTraversal::Scalar => "scalar".to_string(),
+            GridTraversal::Packet { lanes } => format!("packet{lanes}"),
+            GridTraversal::Coherent { lanes } => format!("cgt{lanes}"),
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == name)
+    }
 }
 
 impl GridSpec {
     /// The stable name.
     pub fn name(&self) -> String {
         format!(
-            "grid-{}-{}-{}-scalar-{}{}",
+            "grid-{}-{}-{}-{}-{}{}",
             self.insertion.name(),
             self.layout,
             if self.nested { "nested" } else { "flat" },
+            self.traversal.name(),
             self.test,
             if self.mailbox { "-mbox" } else { "" }
         )
@@ -161,10 +228,17 @@ fn tests_for(kind: &str) -> &'static [&'static str] {
 }
 
 /// Every grid accelerator name valid for a scene of the given primitive kind
-/// (`"tri"` or `"sphere"`): first without mailbox, then with.
+/// (`"tri"` or `"sphere"`): the scalar ones first without mailbox, then
+/// with, then the packet traversals ([`GridTraversal::ALL`] order).
 pub fn grid_accelerator_names(kind: &str) -> Vec<String> {
     let mut names = Vec::new();
-    for mailbox in [false, true] {
+    let shapes = [
+        (GridTraversal::Scalar, false),
+        (GridTraversal::Scalar, true),
+    ]
+    .into_iter()
+    .chain(GridTraversal::ALL[1..].iter().map(|&t| (t, false)));
+    for (traversal, mailbox) in shapes {
         for insertion in Insertion::ALL {
             for layout in [Linear::NAME, Bricked::NAME] {
                 for nested in [false, true] {
@@ -173,6 +247,7 @@ pub fn grid_accelerator_names(kind: &str) -> Vec<String> {
                             insertion,
                             layout,
                             nested,
+                            traversal,
                             test,
                             mailbox,
                         };
@@ -193,9 +268,13 @@ pub fn parse_grid_name(name: &str, kind: &str) -> Option<GridSpec> {
         None => (name, false),
     };
     let parts: Vec<&str> = body.split('-').collect();
-    let ["grid", ins, layout, nest, "scalar", test] = parts.as_slice() else {
+    let ["grid", ins, layout, nest, traversal, test] = parts.as_slice() else {
         return None;
     };
+    let traversal = GridTraversal::from_name(traversal)?;
+    if mailbox && traversal != GridTraversal::Scalar {
+        return None;
+    }
     let insertion = Insertion::from_name(ins)?;
     let layout = [Linear::NAME, Bricked::NAME]
         .into_iter()
@@ -210,28 +289,192 @@ pub fn parse_grid_name(name: &str, kind: &str) -> Option<GridSpec> {
         insertion,
         layout,
         nested,
+        traversal,
         test,
         mailbox,
     })
 }
 
-fn boxed<P: CellOverlap, I: Intersector<P>>(
+fn boxed<P: CellOverlap, I: PacketIntersector<P>>(
     prims: &[P],
     spec: &GridSpec,
 ) -> Result<Box<dyn Accelerator>, GeometryError> {
+    match spec.layout {
+        "linear" => with_layout::<P, I, Linear>(prims, spec),
+        _ => with_layout::<P, I, Bricked>(prims, spec),
+    }
+}
+
+fn with_layout<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout>(
+    prims: &[P],
+    spec: &GridSpec,
+) -> Result<Box<dyn Accelerator>, GeometryError> {
+    fn packet<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes>(
+        prims: &[P],
+        params: GridParams,
+        walk: PacketWalk,
+    ) -> Result<Box<dyn Accelerator>, GeometryError> {
+        Ok(Box::new(GridPacketAccelerator::<P, I, L, W>::build(
+            prims, params, walk,
+        )?))
+    }
     let params = spec.params();
-    Ok(match spec.layout {
-        "linear" => Box::new(GridAccelerator::<P, I, Linear>::build(
-            prims,
-            params,
-            spec.mailbox,
-        )?),
-        _ => Box::new(GridAccelerator::<P, I, Bricked>::build(
-            prims,
-            params,
-            spec.mailbox,
-        )?),
-    })
+    let (walk, lanes) = match spec.traversal {
+        GridTraversal::Scalar => {
+            return Ok(Box::new(GridAccelerator::<P, I, L>::build(
+                prims,
+                params,
+                spec.mailbox,
+            )?));
+        }
+        GridTraversal::Packet { lanes } => (PacketWalk::Lanes, lanes),
+        GridTraversal::Coherent { lanes } => (PacketWalk::Coherent, lanes),
+    };
+    match lanes {
+        4 => packet::<P, I, L, f32x4>(prims, params, walk),
+        8 => packet::<P, I, L, f32x8>(prims, params, walk),
+        _ => packet::<P, I, L, f32x16>(prims, params, walk),
+    }
+}
+
+/// A grid traced with packets of `W::LANES` rays by the lane-parallel DDA
+/// or by coherent grid traversal ([`PacketWalk`]).
+pub struct GridPacketAccelerator<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes>
+{
+    pub grid: Grid<P, I, L>,
+    pub walk: PacketWalk,
+    name: String,
+    _lanes: PhantomData<W>,
+}
+
+impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes>
+    GridPacketAccelerator<P, I, L, W>
+{
+    pub fn build(prims: &[P], params: GridParams, walk: PacketWalk) -> Result<Self, GeometryError> {
+        let grid = Grid::build(prims, params)?;
+        let lanes = W::LANES;
+        let traversal = match walk {
+            PacketWalk::Lanes => GridTraversal::Packet { lanes },
+            PacketWalk::Coherent => GridTraversal::Coherent { lanes },
+        };
+        let name = GridSpec {
+            insertion: params.insertion,
+            layout: L::NAME,
+            nested: params.nested,
+            traversal,
+            test: I::NAME,
+            mailbox: false,
+        }
+        .name();
+        Ok(GridPacketAccelerator {
+            grid,
+            walk,
+            name,
+            _lanes: PhantomData,
+        })
+    }
+}
+
+impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes> Accelerator
+    for GridPacketAccelerator<P, I, L, W>
+{
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        self.grid.closest_hit(ray)
+    }
+
+    fn any_hit(&self, ray: &Ray) -> bool {
+        self.grid.any_hit(ray)
+    }
+
+    /// Converts to SoA, then traces packets (the conversion is timed here;
+    /// use [`Accelerator::trace_stream`] to do it once beforehand).
+    fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        let soa = RaySoA::new(rays, None);
+        self.trace_stream(&RayStream::new(rays, &soa), None, hits);
+    }
+
+    fn trace_image(&self, rays: &[Ray], width: usize, hits: &mut [Option<Hit>]) {
+        let soa = RaySoA::new(rays, Some(width));
+        self.trace_stream(&RayStream::new(rays, &soa), Some(width), hits);
+    }
+
+    fn trace_stream(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut [Option<Hit>],
+    ) {
+        self.grid
+            .trace_packets::<W>(stream, hits, image_width, self.walk);
+    }
+
+    fn build_ms(&self) -> f64 {
+        self.grid.build_ms
+    }
+
+    fn bytes(&self) -> usize {
+        self.grid.bytes()
+    }
+
+    fn stats(&self) -> Vec<(&'static str, String)> {
+        let mut rows = grid_stat_rows(&self.grid, false);
+        rows.push(("lanes", W::LANES.to_string()));
+        rows.push((
+            "walk",
+            match self.walk {
+                PacketWalk::Lanes => "lane-parallel DDA",
+                PacketWalk::Coherent => "coherent grid traversal",
+            }
+            .to_string(),
+        ));
+        rows
+    }
+
+    fn work(&self, stream: &RayStream, image_width: Option<usize>) -> Vec<(&'static str, String)> {
+        let mut c = GridPacketCounters::default();
+        let mut hits = vec![None; stream.len()];
+        self.grid
+            .trace_packets_counted::<W>(stream, &mut hits, image_width, self.walk, &mut c);
+        let n = stream.len().max(1) as f64;
+        let lanes = W::LANES;
+        let lane_cells = c.lane_cells + c.scalar.cells;
+        let prim_lanes = c.prim_lanes + c.scalar.prims;
+        vec![
+            ("cells per ray", format!("{:.2}", lane_cells as f64 / n)),
+            ("packet cells per ray", format!("{:.2}", c.cells as f64 / n)),
+            (
+                "prim tests per ray",
+                format!("{:.2}", prim_lanes as f64 / n),
+            ),
+            (
+                "register prim tests per ray",
+                format!("{:.2}", c.prim_tests as f64 * lanes as f64 / n),
+            ),
+            (
+                "step SIMD utilization",
+                format!("{:.1}%", 100.0 * c.step_utilization(lanes)),
+            ),
+            (
+                "prim SIMD utilization",
+                format!("{:.1}%", 100.0 * c.prim_utilization(lanes)),
+            ),
+            (
+                "packets to lane DDA",
+                format!(
+                    "{:.1}%",
+                    100.0 * c.fallback_packets as f64 / (c.packets as f64).max(1.0)
+                ),
+            ),
+            (
+                "nested walks per ray (scalar)",
+                format!("{:.3}", c.scalar_walks as f64 / n),
+            ),
+        ]
+    }
 }
 
 /// Builds the named grid accelerator over a scene; `None` if `name` is not a

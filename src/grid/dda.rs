@@ -50,7 +50,7 @@
 //! what the skipped tests would.
 
 use super::layout::CellLayout;
-use super::{CHILD, Grid};
+use super::{CHILD, Grid, GridHeader};
 use crate::aabb::FAR_SCALE;
 use crate::geometry::{Intersector, Primitive};
 use crate::ray::{Hit, Ray};
@@ -95,16 +95,16 @@ impl Counter for GridCounters {
 }
 
 /// The state of one ray's query, shared by the walks of all grids it enters.
-struct State {
-    best: Option<Hit>,
+pub(super) struct State {
+    pub(super) best: Option<Hit>,
     /// The ray's `tmax`, shrunk to the candidate's `t`.
-    tmax: f32,
-    mailbox: [u32; MAILBOX],
+    pub(super) tmax: f32,
+    pub(super) mailbox: [u32; MAILBOX],
 }
 
 /// `a·b + c`, fused where the target has FMA (one rounding), else two.
 #[inline(always)]
-fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+pub(super) fn mul_add(a: f32, b: f32, c: f32) -> f32 {
     if cfg!(target_feature = "fma") {
         a.mul_add(b, c)
     } else {
@@ -114,21 +114,21 @@ fn mul_add(a: f32, b: f32, c: f32) -> f32 {
 
 /// One axis of a walk: the per-ray constants and the DDA state.
 #[derive(Clone, Copy)]
-struct Axis {
+pub(super) struct Axis {
     /// Current cell index.
-    cell: i32,
+    pub(super) cell: i32,
     /// +1 or −1 (0: never steps).
-    step: i32,
+    pub(super) step: i32,
     /// The index that means "left the grid": `n` or −1.
-    out: i32,
+    pub(super) out: i32,
     /// Index of the next cell plane, as a float (exact: at most 1024).
-    k: f32,
+    pub(super) k: f32,
     /// `(min − o) / d`: the distance to plane 0.
-    base: f32,
+    pub(super) base: f32,
     /// `size / d`: the distance between planes (negative for `d < 0`).
-    delta: f32,
+    pub(super) delta: f32,
     /// Distance to the next plane, `base + k·delta`; `+∞` if never stepping.
-    t_next: f32,
+    pub(super) t_next: f32,
 }
 
 impl Axis {
@@ -139,7 +139,16 @@ impl Axis {
     /// reciprocal is ±∞).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn new(n: u32, p: f32, min: f32, inv_size: f32, size: f32, o: f32, d: f32, inv_d: f32) -> Self {
+    pub(super) fn new(
+        n: u32,
+        p: f32,
+        min: f32,
+        inv_size: f32,
+        size: f32,
+        o: f32,
+        d: f32,
+        inv_d: f32,
+    ) -> Self {
         let n = n as i32;
         let cell = (((p - min) * inv_size).floor() as i32).clamp(0, n - 1);
         if n > 1 && d != 0.0 && inv_d.is_finite() {
@@ -185,6 +194,42 @@ impl Axis {
     }
 }
 
+/// The ray's span in the root grid `[t0, t1]`, or `None` if it misses it.
+/// Clips the ray to the grid box; the far end is padded relative to its
+/// magnitude (also right for a negative far distance), and kept finite: a
+/// ray that never leaves the box (every moving component denormal) then
+/// still ends its walk.
+#[inline(always)]
+pub(super) fn root_span(root: &GridHeader, ray: &Ray) -> Option<(f32, f32)> {
+    let (near, far) = root.bounds.slab_interval(ray);
+    let t0 = near.max(ray.tmin);
+    let t1 = (far + far.abs() * (FAR_SCALE - 1.0))
+        .min(ray.tmax)
+        .min(f32::MAX);
+    (t0 <= t1).then_some((t0, t1))
+}
+
+/// The three axes of a walk of grid `h` starting at distance `t0`. The start
+/// point is the origin itself for a ray starting inside with tmin = 0
+/// (o + 0·d = o exactly). An infinite `t0` (tmin = −∞ and no moving axis)
+/// means the ray does not move in f32: the origin is used.
+#[inline(always)]
+pub(super) fn start_axes(h: &GridHeader, ray: &Ray, t0: f32) -> (Axis, Axis, Axis) {
+    let p = if t0.is_finite() {
+        ray.at(t0)
+    } else {
+        ray.origin
+    };
+    let b = &h.bounds;
+    let (o, d, inv) = (ray.origin, ray.dir, ray.inv_dir);
+    let (ci, cs) = (h.inv_cell_size, h.cell_size);
+    (
+        Axis::new(h.res[0], p.x, b.min.x, ci.x, cs.x, o.x, d.x, inv.x),
+        Axis::new(h.res[1], p.y, b.min.y, ci.y, cs.y, o.y, d.y, inv.y),
+        Axis::new(h.res[2], p.z, b.min.z, ci.z, cs.z, o.z, d.z, inv.z),
+    )
+}
+
 impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
     /// The query kernel. `ANY_HIT` returns at the first hit found, `MAILBOX`
     /// turns the mailbox on.
@@ -200,18 +245,8 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
         if ray.validate().is_err() {
             return None;
         }
-        // Clip the ray to the grid box. The far end is padded relative to
-        // its magnitude (also right for a negative far distance), and kept
-        // finite: a ray that never leaves the box (every moving component
-        // denormal) then still ends its walk.
-        let (near, far) = root.bounds.slab_interval(ray);
-        let t0 = near.max(ray.tmin);
-        let t1 = (far + far.abs() * (FAR_SCALE - 1.0))
-            .min(ray.tmax)
-            .min(f32::MAX);
-        if !(t0 <= t1) {
-            return None;
-        }
+        // Clip the ray to the grid box.
+        let (t0, t1) = root_span(root, ray)?;
         let pre = I::prepare(ray);
         let mut st = State {
             best: None,
@@ -225,7 +260,7 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
     /// Walks grid `g` over `[t0, t1]`. Returns `true` when the query is
     /// finished (an any-hit query found a hit).
     #[allow(clippy::too_many_arguments)]
-    fn walk<const ANY_HIT: bool, const MBOX: bool, C: Counter>(
+    pub(super) fn walk<const ANY_HIT: bool, const MBOX: bool, C: Counter>(
         &self,
         g: usize,
         ray: &Ray,
@@ -238,24 +273,10 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
         counter.grid();
         let h = &self.grids[g];
         let base = h.offsets_base as usize;
-        // The start point: the origin itself for a ray starting inside with
-        // tmin = 0 (o + 0·d = o exactly). An infinite t0 (tmin = −∞ and no
-        // moving axis) means the ray does not move in f32: use the origin.
-        let p = if t0.is_finite() {
-            ray.at(t0)
-        } else {
-            ray.origin
-        };
-
         // Per-ray constants of this grid, one axis each; three named locals
         // (not an array indexed by the stepping axis) so they stay in
         // registers through the loop.
-        let b = &h.bounds;
-        let (o, d, inv) = (ray.origin, ray.dir, ray.inv_dir);
-        let (ci, cs) = (h.inv_cell_size, h.cell_size);
-        let mut x = Axis::new(h.res[0], p.x, b.min.x, ci.x, cs.x, o.x, d.x, inv.x);
-        let mut y = Axis::new(h.res[1], p.y, b.min.y, ci.y, cs.y, o.y, d.y, inv.y);
-        let mut z = Axis::new(h.res[2], p.z, b.min.z, ci.z, cs.z, o.z, d.z, inv.z);
+        let (mut x, mut y, mut z) = start_axes(h, ray, t0);
 
         // At most one cell per step plus the first: a hard bound on the loop.
         let max_cells = (h.res[0] + h.res[1] + h.res[2]) as usize;

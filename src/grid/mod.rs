@@ -73,6 +73,7 @@ pub mod dda;
 pub mod layout;
 pub mod nested;
 pub mod overlap;
+pub mod packet;
 
 pub use accel::{
     GridAccelerator, GridSpec, build_grid_accelerator, grid_accelerator_names, parse_grid_name,
@@ -81,6 +82,7 @@ pub use dda::GridCounters;
 pub use layout::{Bricked, CellLayout, LayoutDims, Linear};
 pub use nested::FillStrategy;
 pub use overlap::CellOverlap;
+pub use packet::{GridLanes, GridPacketCounters, PacketWalk};
 
 use crate::aabb::Aabb;
 use crate::geometry::{Intersector, Primitive};

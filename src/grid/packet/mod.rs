@@ -1,0 +1,314 @@
+//! Packet traversal of the grids: SIMD registers of 4, 8 or 16 rays.
+//!
+//! Two traversals, one file each:
+//! - [`lanes`]: the lane-parallel 3D-DDA. Each lane walks its own cells
+//!   (Amanatides and Woo 1987) under an active mask, with the scalar walk's
+//!   per-ray constants, plane distances, tie rule between axes and stop rule,
+//!   so every lane visits exactly the cells the scalar walk visits and tests
+//!   exactly its primitives: the hits are the scalar grid's, bit for bit.
+//! - [`cgt`]: the coherent grid traversal of Wald, Ize, Kensler, Knoll and
+//!   Parker 2006 ("Ray tracing animated scenes using coherent grid
+//!   traversal", ACM TOG 25(3)) for packets whose lanes share the sign of
+//!   one dominant direction axis: slice by slice along that axis, the cells
+//!   the packet's rays overlap in the slice, each primitive tested once per
+//!   packet against all lanes still running.
+//!
+//! Both use the lane-generic triangle and sphere kernels of
+//! [`crate::geometry`] (a lane computes what the scalar test computes) and
+//! the closest-hit rule of [`Hit::closer_than`] (smaller `t`, at a tie the
+//! lower id), which makes the result independent of the order in which
+//! candidates are tested.
+
+mod cgt;
+mod lanes;
+
+use super::Grid;
+use super::dda::{Counter, GridCounters, NoCount};
+use super::layout::CellLayout;
+use crate::geometry::{PacketIntersector, PrimHit, Primitive};
+use crate::packet::{MAX_LANES, RayChunk, RayStream, group_rays};
+use crate::ray::{Hit, Ray};
+use crate::simd::{Lanes, Mask};
+use wide::{f32x4, f32x8, f32x16};
+
+/// Lane types the grid packet kernels run on: [`Lanes`] plus the fused
+/// multiply-add the scalar DDA recomputes plane distances with.
+pub trait GridLanes: Lanes {
+    /// `self·b + c`, fused exactly when the scalar DDA's `mul_add` is (the
+    /// target has FMA), so a lane's plane distance is the scalar one, bit
+    /// for bit.
+    fn dda_mul_add(self, b: Self, c: Self) -> Self;
+}
+
+macro_rules! grid_lanes {
+    ($t:ident) => {
+        impl GridLanes for $t {
+            #[inline(always)]
+            fn dda_mul_add(self, b: Self, c: Self) -> Self {
+                // `wide` fuses exactly when `target_feature = "fma"` is on,
+                // the condition of the scalar `mul_add`.
+                self.mul_add(b, c)
+            }
+        }
+    };
+}
+grid_lanes!(f32x4);
+grid_lanes!(f32x8);
+grid_lanes!(f32x16);
+
+/// How a packet accelerator walks the grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PacketWalk {
+    /// The lane-parallel DDA ([`lanes`]).
+    Lanes,
+    /// Coherent grid traversal ([`cgt`]), the lane DDA for packets it
+    /// cannot take.
+    Coherent,
+}
+
+/// Work counters of grid packet traversal (SIMD utilization).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GridPacketCounters {
+    /// Packets traced, and those the coherent traversal handed to the lane DDA.
+    pub packets: u64,
+    pub fallback_packets: u64,
+    /// Lane-DDA steps (one cell per active lane) or CGT slices, and the
+    /// lanes active in them.
+    pub steps: u64,
+    pub step_lanes: u64,
+    /// Cells visited by a packet (a cell shared by several lanes counts once),
+    /// and lane-cells (every lane's cell counts).
+    pub cells: u64,
+    pub lane_cells: u64,
+    /// Register-wide primitive tests and the lanes that took part.
+    pub prim_tests: u64,
+    pub prim_lanes: u64,
+    /// Nested-cell walks done on the scalar path (lane DDA) and their work.
+    pub scalar_walks: u64,
+    pub scalar: GridCounters,
+}
+
+impl GridPacketCounters {
+    /// Share of active lanes per step, for `lanes`-wide registers.
+    pub fn step_utilization(&self, lanes: usize) -> f64 {
+        self.step_lanes as f64 / (self.steps as f64 * lanes as f64).max(1.0)
+    }
+    /// Share of active lanes per primitive test.
+    pub fn prim_utilization(&self, lanes: usize) -> f64 {
+        self.prim_lanes as f64 / (self.prim_tests as f64 * lanes as f64).max(1.0)
+    }
+}
+
+pub(crate) trait PacketCount {
+    type Scalar: Counter;
+    fn scalar(&mut self) -> &mut Self::Scalar;
+    #[inline(always)]
+    fn packet(&mut self) {}
+    #[inline(always)]
+    fn fallback(&mut self) {}
+    #[inline(always)]
+    fn step(&mut self, _active: u32) {}
+    #[inline(always)]
+    fn cell(&mut self, _lanes: u32) {}
+    #[inline(always)]
+    fn prim(&mut self, _active: u32) {}
+    #[inline(always)]
+    fn scalar_walk(&mut self) {}
+}
+
+/// Counting compiled out.
+pub(crate) struct NoPacketCount(NoCount);
+
+impl PacketCount for NoPacketCount {
+    type Scalar = NoCount;
+    #[inline(always)]
+    fn scalar(&mut self) -> &mut NoCount {
+        &mut self.0
+    }
+}
+
+impl PacketCount for GridPacketCounters {
+    type Scalar = GridCounters;
+    #[inline(always)]
+    fn scalar(&mut self) -> &mut GridCounters {
+        &mut self.scalar
+    }
+    fn packet(&mut self) {
+        self.packets += 1;
+    }
+    fn fallback(&mut self) {
+        self.fallback_packets += 1;
+    }
+    fn step(&mut self, active: u32) {
+        self.steps += 1;
+        self.step_lanes += active as u64;
+    }
+    fn cell(&mut self, lanes: u32) {
+        self.cells += 1;
+        self.lane_cells += lanes as u64;
+    }
+    fn prim(&mut self, active: u32) {
+        self.prim_tests += 1;
+        self.prim_lanes += active as u64;
+    }
+    fn scalar_walk(&mut self) {
+        self.scalar_walks += 1;
+    }
+}
+
+/// The per-lane result state of a packet: the chunk's `tmax`, `prim`, `u`,
+/// `v`, plus which lanes' hits came from the scalar kernel (already final).
+pub(super) struct Candidates<'a, W: Lanes> {
+    pub chunk: &'a mut RayChunk<W>,
+    /// Bit `i`: lane `i`'s hit was found by the scalar walk.
+    pub scalar_found: u32,
+}
+
+impl<W: Lanes> Candidates<'_, W> {
+    /// Tests primitive `id` against the lanes of `mask` (their current
+    /// `tmax`) and keeps the closer hits.
+    #[inline(always)]
+    pub fn test<P: Primitive, I: PacketIntersector<P>>(
+        &mut self,
+        pre: &I::LanePrepared<W>,
+        prim: &P,
+        id: u32,
+        mask: W::Mask,
+    ) {
+        let c = &mut *self.chunk;
+        let tmax = W::select(mask, c.tmax, W::splat(f32::NEG_INFINITY));
+        let h = I::intersect_lanes(pre, prim, &c.origin, &c.dir, c.tmin, tmax);
+        if h.mask.none() {
+            return;
+        }
+        let idv = W::ids_splat(id);
+        // Smaller t wins; at an exact tie the lower id (`Hit::closer_than`).
+        let better = h.mask & (h.t.lt(c.tmax) | (h.t.eq(c.tmax) & W::ids_lt(idv, c.prim)));
+        c.tmax = W::select(better, h.t, c.tmax);
+        c.u = W::select(better, h.u, c.u);
+        c.v = W::select(better, h.v, c.v);
+        c.prim = W::ids_select(better, idv, c.prim);
+        self.scalar_found &= !better.bits();
+    }
+
+    /// Lane `i`'s candidate as a hit.
+    #[inline]
+    pub fn best(&self, i: usize) -> Option<Hit> {
+        let c = &*self.chunk;
+        let prim = W::ids_lane(c.prim, i);
+        (prim != u32::MAX).then(|| Hit {
+            prim,
+            t: c.tmax.lane(i),
+            u: c.u.lane(i),
+            v: c.v.lane(i),
+        })
+    }
+
+    /// Makes `hit` lane `i`'s candidate (a hit of the scalar kernel).
+    #[inline]
+    pub fn set_scalar(&mut self, i: usize, hit: Hit) {
+        let c = &mut *self.chunk;
+        c.tmax.set_lane(i, hit.t);
+        c.u.set_lane(i, hit.u);
+        c.v.set_lane(i, hit.v);
+        let m = W::mask_from_bits(1 << i);
+        c.prim = W::ids_select(m, W::ids_splat(hit.prim), c.prim);
+        self.scalar_found |= 1 << i;
+    }
+}
+
+impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
+    /// Closest hits of `rays` traced in packets of `W::LANES` rays (image
+    /// tiles when `image_width` is given, else octant groups), by `walk`.
+    pub fn trace_packets<W: GridLanes>(
+        &self,
+        rays: &RayStream,
+        hits: &mut [Option<Hit>],
+        image_width: Option<usize>,
+        walk: PacketWalk,
+    ) {
+        let mut c = NoPacketCount(NoCount);
+        self.trace_packets_impl::<W, _>(rays, hits, image_width, walk, &mut c)
+    }
+
+    /// [`Grid::trace_packets`], also counting the work and SIMD utilization.
+    pub fn trace_packets_counted<W: GridLanes>(
+        &self,
+        rays: &RayStream,
+        hits: &mut [Option<Hit>],
+        image_width: Option<usize>,
+        walk: PacketWalk,
+        counters: &mut GridPacketCounters,
+    ) {
+        self.trace_packets_impl::<W, _>(rays, hits, image_width, walk, counters)
+    }
+
+    fn trace_packets_impl<W: GridLanes, C: PacketCount>(
+        &self,
+        rays: &RayStream,
+        hits: &mut [Option<Hit>],
+        image_width: Option<usize>,
+        walk: PacketWalk,
+        counter: &mut C,
+    ) {
+        let (order, groups) = group_rays(rays.rays, W::LANES, image_width);
+        for (start, len) in groups {
+            let ids = &order[start as usize..(start + len) as usize];
+            let mut chunk = RayChunk::<W>::load(rays, ids);
+            let mut st = Candidates {
+                chunk: &mut chunk,
+                scalar_found: 0,
+            };
+            counter.packet();
+            match walk {
+                PacketWalk::Lanes => self.lane_walk(&mut st, rays.rays, ids, counter),
+                PacketWalk::Coherent => {
+                    if !self.coherent_walk(&mut st, rays.rays, ids, counter) {
+                        counter.fallback();
+                        self.lane_walk(&mut st, rays.rays, ids, counter);
+                    }
+                }
+            }
+            let scalar_found = st.scalar_found;
+            self.store_lane_hits(&chunk, scalar_found, rays.rays, ids, hits);
+        }
+    }
+
+    /// Writes a traced packet's hits by ray index, finalizing those found by
+    /// the lane kernels.
+    fn store_lane_hits<W: Lanes>(
+        &self,
+        c: &RayChunk<W>,
+        scalar_found: u32,
+        rays: &[Ray],
+        ids: &[u32],
+        hits: &mut [Option<Hit>],
+    ) {
+        let mut prim = [0u32; MAX_LANES];
+        let (mut t, mut u, mut v) = ([0.0f32; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
+        W::ids_store(c.prim, &mut prim);
+        c.tmax.store(&mut t);
+        c.u.store(&mut u);
+        c.v.store(&mut v);
+        for (i, &r) in ids.iter().enumerate() {
+            hits[r as usize] = (prim[i] != u32::MAX).then(|| {
+                let h = PrimHit {
+                    t: t[i],
+                    u: u[i],
+                    v: v[i],
+                };
+                let h = if scalar_found >> i & 1 != 0 {
+                    h
+                } else {
+                    I::finalize(&self.prims[prim[i] as usize], &rays[r as usize], h)
+                };
+                Hit {
+                    prim: prim[i],
+                    t: h.t,
+                    u: h.u,
+                    v: h.v,
+                }
+            });
+        }
+    }
+}
