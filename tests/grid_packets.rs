@@ -66,23 +66,32 @@ fn check_grid<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout>(
         hit += scalar.iter().filter(|h| h.is_some()).count();
         let soa = RaySoA::new(rays, *width);
         let stream = RayStream::new(rays, &soa);
-        for walk in [PacketWalk::Lanes, PacketWalk::Coherent] {
-            let run = |lanes: usize, hits: &mut Vec<Option<Hit>>| match lanes {
-                4 => grid.trace_packets::<f32x4>(&stream, hits, *width, walk),
-                8 => grid.trace_packets::<f32x8>(&stream, hits, *width, walk),
-                _ => grid.trace_packets::<f32x16>(&stream, hits, *width, walk),
-            };
-            for lanes in [4, 8, 16] {
-                let mut hits = vec![None; rays.len()];
-                run(lanes, &mut hits);
-                let what = format!(
-                    "{label} {}-{} {:?}x{lanes} {set}",
-                    params.insertion.name(),
-                    L::NAME,
-                    walk
-                );
-                assert_identical(&what, rays, &scalar, &hits);
+        // (walk, rays per packet, lanes)
+        let shapes = [
+            (PacketWalk::Lanes, 4, 4),
+            (PacketWalk::Lanes, 8, 8),
+            (PacketWalk::Lanes, 16, 16),
+            (PacketWalk::Coherent, 4, 4),
+            (PacketWalk::Coherent, 8, 8),
+            (PacketWalk::Coherent, 16, 16),
+            (PacketWalk::Coherent, 64, 16),
+            (PacketWalk::Coherent, 256, 16),
+        ];
+        for (walk, size, lanes) in shapes {
+            let mut hits = vec![None; rays.len()];
+            match (size, lanes) {
+                (4, _) => grid.trace_packets::<f32x4, 1>(&stream, &mut hits, *width, walk),
+                (8, _) => grid.trace_packets::<f32x8, 1>(&stream, &mut hits, *width, walk),
+                (16, _) => grid.trace_packets::<f32x16, 1>(&stream, &mut hits, *width, walk),
+                (64, _) => grid.trace_packets::<f32x16, 4>(&stream, &mut hits, *width, walk),
+                _ => grid.trace_packets::<f32x16, 16>(&stream, &mut hits, *width, walk),
             }
+            let what = format!(
+                "{label} {}-{} {walk:?} {size}x{lanes} {set}",
+                params.insertion.name(),
+                L::NAME,
+            );
+            assert_identical(&what, rays, &scalar, &hits);
         }
     }
     hit
@@ -230,7 +239,7 @@ fn packet_names_trace_report_work_and_ignore_thread_count() {
         .filter(|n| n.starts_with("grid-exact-brick-nested-") && n.ends_with("-wt"))
         .filter(|n| !n.contains("-scalar-"))
         .collect();
-    assert_eq!(names.len(), 6, "{names:?}");
+    assert_eq!(names.len(), 8, "{names:?}");
     let scalar = build_accelerator(
         "grid-exact-brick-nested-scalar-wt",
         &scene,

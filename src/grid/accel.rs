@@ -5,7 +5,8 @@
 //! `bbox`, layout `linear` | `brick`, nesting `flat` | `nested`, traversal
 //! `scalar` | `packet{4,8,16}` (the lane-parallel DDA, one SIMD register of
 //! that many rays) | `cgt{4,8,16}` (coherent grid traversal of such
-//! packets, see [`super::packet`]), test `wt` | `mt` for triangles or
+//! packets) | `cgt64x16`, `cgt256x16` (of 8 × 8 and 16 × 16 tiles in
+//! 16-lane registers; see [`super::packet`]), test `wt` | `mt` for triangles or
 //! `sphere` for spheres, and, for `scalar` only, the optional suffix `-mbox`
 //! for the per-ray mailbox (coherent grid traversal always mailboxes, per
 //! packet). Other build parameters are the
@@ -167,28 +168,47 @@ pub struct GridSpec {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum GridTraversal {
     Scalar,
-    Packet { lanes: usize },
-    Coherent { lanes: usize },
+    Packet {
+        lanes: usize,
+    },
+    /// Packets of `rays` rays in registers of `lanes`.
+    Coherent {
+        rays: usize,
+        lanes: usize,
+    },
 }
 
 impl GridTraversal {
     /// Every traversal, in name order.
-    pub const ALL: [GridTraversal; 7] = [
+    pub const ALL: [GridTraversal; 9] = [
         GridTraversal::Scalar,
         GridTraversal::Packet { lanes: 4 },
         GridTraversal::Packet { lanes: 8 },
         GridTraversal::Packet { lanes: 16 },
-        GridTraversal::Coherent { lanes: 4 },
-        GridTraversal::Coherent { lanes: 8 },
-        GridTraversal::Coherent { lanes: 16 },
+        GridTraversal::Coherent { rays: 4, lanes: 4 },
+        GridTraversal::Coherent { rays: 8, lanes: 8 },
+        GridTraversal::Coherent {
+            rays: 16,
+            lanes: 16,
+        },
+        GridTraversal::Coherent {
+            rays: 64,
+            lanes: 16,
+        },
+        GridTraversal::Coherent {
+            rays: 256,
+            lanes: 16,
+        },
     ];
 
-    /// The name slot: `scalar`, `packet{lanes}` or `cgt{lanes}`.
+    /// The name slot: `scalar`, `packet{lanes}`, `cgt{lanes}` (one
+    /// register) or `cgt{rays}x{lanes}`.
     pub fn name(&self) -> String {
         match self {
             GridTraversal::Scalar => "scalar".to_string(),
             GridTraversal::Packet { lanes } => format!("packet{lanes}"),
-            GridTraversal::Coherent { lanes } => format!("cgt{lanes}"),
+            GridTraversal::Coherent { rays, lanes } if rays == lanes => format!("cgt{lanes}"),
+            GridTraversal::Coherent { rays, lanes } => format!("cgt{rays}x{lanes}"),
         }
     }
 
@@ -309,17 +329,23 @@ fn with_layout<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout>(
     prims: &[P],
     spec: &GridSpec,
 ) -> Result<Box<dyn Accelerator>, GeometryError> {
-    fn packet<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes>(
+    fn packet<
+        P: CellOverlap,
+        I: PacketIntersector<P>,
+        L: CellLayout,
+        W: GridLanes,
+        const N: usize,
+    >(
         prims: &[P],
         params: GridParams,
         walk: PacketWalk,
     ) -> Result<Box<dyn Accelerator>, GeometryError> {
-        Ok(Box::new(GridPacketAccelerator::<P, I, L, W>::build(
+        Ok(Box::new(GridPacketAccelerator::<P, I, L, W, N>::build(
             prims, params, walk,
         )?))
     }
     let params = spec.params();
-    let (walk, lanes) = match spec.traversal {
+    let (walk, rays, lanes) = match spec.traversal {
         GridTraversal::Scalar => {
             return Ok(Box::new(GridAccelerator::<P, I, L>::build(
                 prims,
@@ -327,35 +353,45 @@ fn with_layout<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout>(
                 spec.mailbox,
             )?));
         }
-        GridTraversal::Packet { lanes } => (PacketWalk::Lanes, lanes),
-        GridTraversal::Coherent { lanes } => (PacketWalk::Coherent, lanes),
+        GridTraversal::Packet { lanes } => (PacketWalk::Lanes, lanes, lanes),
+        GridTraversal::Coherent { rays, lanes } => (PacketWalk::Coherent, rays, lanes),
     };
-    match lanes {
-        4 => packet::<P, I, L, f32x4>(prims, params, walk),
-        8 => packet::<P, I, L, f32x8>(prims, params, walk),
-        _ => packet::<P, I, L, f32x16>(prims, params, walk),
+    match (rays, lanes) {
+        (4, _) => packet::<P, I, L, f32x4, 1>(prims, params, walk),
+        (8, _) => packet::<P, I, L, f32x8, 1>(prims, params, walk),
+        (16, _) => packet::<P, I, L, f32x16, 1>(prims, params, walk),
+        (64, _) => packet::<P, I, L, f32x16, 4>(prims, params, walk),
+        _ => packet::<P, I, L, f32x16, 16>(prims, params, walk),
     }
 }
 
-/// A grid traced with packets of `W::LANES` rays by the lane-parallel DDA
-/// or by coherent grid traversal ([`PacketWalk`]).
-pub struct GridPacketAccelerator<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes>
-{
+/// A grid traced with packets of `N` registers of `W::LANES` rays by the
+/// lane-parallel DDA or by coherent grid traversal ([`PacketWalk`]).
+pub struct GridPacketAccelerator<
+    P: Primitive,
+    I: PacketIntersector<P>,
+    L: CellLayout,
+    W: GridLanes,
+    const N: usize,
+> {
     pub grid: Grid<P, I, L>,
     pub walk: PacketWalk,
     name: String,
     _lanes: PhantomData<W>,
 }
 
-impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes>
-    GridPacketAccelerator<P, I, L, W>
+impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N: usize>
+    GridPacketAccelerator<P, I, L, W, N>
 {
     pub fn build(prims: &[P], params: GridParams, walk: PacketWalk) -> Result<Self, GeometryError> {
         let grid = Grid::build(prims, params)?;
         let lanes = W::LANES;
         let traversal = match walk {
             PacketWalk::Lanes => GridTraversal::Packet { lanes },
-            PacketWalk::Coherent => GridTraversal::Coherent { lanes },
+            PacketWalk::Coherent => GridTraversal::Coherent {
+                rays: N * lanes,
+                lanes,
+            },
         };
         let name = GridSpec {
             insertion: params.insertion,
@@ -375,8 +411,8 @@ impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes>
     }
 }
 
-impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes> Accelerator
-    for GridPacketAccelerator<P, I, L, W>
+impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N: usize> Accelerator
+    for GridPacketAccelerator<P, I, L, W, N>
 {
     fn name(&self) -> &str {
         &self.name
@@ -409,7 +445,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes> Acceler
         hits: &mut [Option<Hit>],
     ) {
         self.grid
-            .trace_packets::<W>(stream, hits, image_width, self.walk);
+            .trace_packets::<W, N>(stream, hits, image_width, self.walk);
     }
 
     fn build_ms(&self) -> f64 {
@@ -422,6 +458,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes> Acceler
 
     fn stats(&self) -> Vec<(&'static str, String)> {
         let mut rows = grid_stat_rows(&self.grid, false);
+        rows.push(("packet rays", (N * W::LANES).to_string()));
         rows.push(("lanes", W::LANES.to_string()));
         rows.push((
             "walk",
@@ -438,7 +475,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes> Acceler
         let mut c = GridPacketCounters::default();
         let mut hits = vec![None; stream.len()];
         self.grid
-            .trace_packets_counted::<W>(stream, &mut hits, image_width, self.walk, &mut c);
+            .trace_packets_counted::<W, N>(stream, &mut hits, image_width, self.walk, &mut c);
         let n = stream.len().max(1) as f64;
         let lanes = W::LANES;
         let lane_cells = c.lane_cells + c.scalar.cells;

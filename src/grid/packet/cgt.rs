@@ -2,12 +2,14 @@
 //! tracing animated scenes using coherent grid traversal" (ACM TOG 25(3),
 //! SIGGRAPH 2006).
 //!
-//! A packet whose lanes all travel the same way along one axis `K` (the
-//! dominant axis of their summed direction) walks the grid slice by slice
+//! A packet of `N` registers of rays (one register, or a 64- or 256-ray
+//! image tile as in the paper) whose lanes all travel the same way along one
+//! axis `K` (the dominant axis of their summed direction) walks the grid
+//! slice by slice
 //! along `K`. In each slice it takes the rectangle of cells, in the other two
 //! axes `U` and `V`, that the lanes' segments inside the slice overlap, and
 //! visits every cell of it: each primitive is tested once per packet (a
-//! packet mailbox, as in the paper) against every lane still running. The
+//! packet mailbox, as in the paper) against every register with a lane still running. The
 //! walk ends when every lane's candidate is closer than the next slice's
 //! start, or the slices run out. A refined cell is walked the same way: its
 //! child grid's slices over the lanes' segments in the parent slice.
@@ -69,26 +71,46 @@ pub const MARGIN: f32 = 1.0 / 256.0;
 pub const MAX_SPREAD: f32 = 1.0;
 
 /// Entries of the per-packet mailbox (direct-mapped by `id mod MBOX`).
-const MBOX: usize = 128;
+const MBOX: usize = 256;
 
-/// What a slice walk reads: the packet's lanes by axis.
-struct Frame<W: Lanes> {
+/// One register's lanes by axis.
+struct Reg<W: Lanes> {
     o: [W; 3],
     d: [W; 3],
     inv_k: W,
+    /// Each lane's span in the root grid (empty for lanes that miss it).
+    t0: W,
+    t1: W,
+}
+
+/// What a slice walk reads: the packet's registers and its axes.
+struct Frame<W: Lanes, const N: usize> {
+    regs: [Reg<W>; N],
     /// The dominant axis and the other two.
     k: usize,
     u: usize,
     v: usize,
+    backwards: bool,
+}
+
+/// The packet's shared state: the lanes still running per register.
+struct Run<'a, 'b, W: Lanes, P, I: PacketIntersector<P>, const N: usize>
+where
+    P: Primitive,
+{
+    cands: &'a mut [Candidates<'b, W>; N],
+    pre: [I::LanePrepared<W>; N],
+    live: [u32; N],
+    mbox: [u32; MBOX],
 }
 
 impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
-    /// Traces one register of rays (lane `i` is `rays[ids[i]]`) slice by
-    /// slice, updating the candidates in place; `false` (nothing done) if
-    /// the packet does not qualify.
-    pub(super) fn coherent_walk<W: GridLanes, C: PacketCount>(
+    /// Traces a packet of `N` registers of rays (lane `i` of register `r` is
+    /// `rays[ids[r · W::LANES + i]]`) slice by slice, updating the candidates
+    /// in place; `false` (nothing done) if the packet does not qualify.
+    pub(super) fn coherent_walk<W: GridLanes, const N: usize, C: PacketCount>(
         &self,
-        st: &mut Candidates<W>,
+        cands: &mut [Candidates<W>; N],
         rays: &[Ray],
         ids: &[u32],
         counter: &mut C,
@@ -96,17 +118,22 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         let Some(root) = self.grids.first() else {
             return true;
         };
-        let c = &*st.chunk;
-        let valid = c.valid.bits();
-        if valid == 0 {
+        let inf = W::splat(f32::INFINITY);
+        let ninf = W::splat(f32::NEG_INFINITY);
+        let zero = W::splat(0.0);
+        let mut valid = [0u32; N];
+        let mut sum = [0.0f32; 3];
+        for (r, c) in cands.iter().enumerate() {
+            valid[r] = c.chunk.valid.bits();
+            let d = [c.chunk.dir.x, c.chunk.dir.y, c.chunk.dir.z];
+            for a in 0..3 {
+                sum[a] += W::select(c.chunk.valid, d[a], zero).reduce_add();
+            }
+        }
+        if valid.iter().all(|&v| v == 0) {
             return true;
         }
-        let vm = c.valid;
-        let o = [c.origin.x, c.origin.y, c.origin.z];
-        let d = [c.dir.x, c.dir.y, c.dir.z];
-        let zero = W::splat(0.0);
-        let sum = |a: usize| W::select(vm, d[a], zero).reduce_add().abs();
-        let (sx, sy, sz) = (sum(0), sum(1), sum(2));
+        let [sx, sy, sz] = sum.map(f32::abs);
         let k = if sx >= sy && sx >= sz {
             0
         } else if sy >= sz {
@@ -115,80 +142,95 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             2
         };
         let (u, v) = ((k + 1) % 3, (k + 2) % 3);
-        let neg = c.neg[k].bits() & valid;
-        let inv_k = c.inv_dir.get(k);
-        let finite = (inv_k.abs().lt(W::splat(f32::INFINITY)) & vm).bits();
-        if (neg != 0 && neg != valid) || finite != valid {
+        // Every valid lane: the same sign along K and a finite reciprocal;
+        // and the slopes' spread, in cells per slice, small.
+        let (mut negs, mut count) = (0u32, 0u32);
+        let mut slope_lo = [f32::INFINITY; 3];
+        let mut slope_hi = [f32::NEG_INFINITY; 3];
+        for (r, c) in cands.iter().enumerate() {
+            let ch = &*c.chunk;
+            let vm = ch.valid;
+            let inv_k = ch.inv_dir.get(k);
+            if (inv_k.abs().lt(inf) & vm).bits() != valid[r] {
+                return false;
+            }
+            negs += (ch.neg[k] & vm).bits().count_ones();
+            count += valid[r].count_ones();
+            for a in [u, v] {
+                let slope = ch.dir.get(a) * inv_k;
+                slope_lo[a] = slope_lo[a].min(W::select(vm, slope, inf).reduce_min());
+                slope_hi[a] = slope_hi[a].max(W::select(vm, slope, ninf).reduce_max());
+            }
+        }
+        if negs != 0 && negs != count {
             return false;
         }
-        // The slopes' spread, in cells per slice.
-        let spread = |a: usize| {
-            let slope = d[a] * inv_k;
-            let hi = W::select(vm, slope, W::splat(f32::NEG_INFINITY)).reduce_max();
-            let lo = W::select(vm, slope, W::splat(f32::INFINITY)).reduce_min();
-            (hi - lo) * root.cell_size[k] * root.inv_cell_size[a]
-        };
+        let spread =
+            |a: usize| (slope_hi[a] - slope_lo[a]) * root.cell_size[k] * root.inv_cell_size[a];
         if !(spread(u) + spread(v) <= MAX_SPREAD) {
             return false;
         }
         // Each lane's span in the root grid, as the scalar walk clips it.
-        let mut t0 = [f32::INFINITY; MAX_LANES];
-        let mut t1 = [f32::NEG_INFINITY; MAX_LANES];
-        let mut live = 0u32;
-        for (i, &r) in ids.iter().enumerate() {
-            if valid >> i & 1 == 0 {
-                continue;
+        let mut live = [0u32; N];
+        let regs: [Reg<W>; N] = std::array::from_fn(|r| {
+            let ch = &*cands[r].chunk;
+            let mut t0 = [f32::INFINITY; MAX_LANES];
+            let mut t1 = [f32::NEG_INFINITY; MAX_LANES];
+            let lo = (r * W::LANES).min(ids.len());
+            let hi = ((r + 1) * W::LANES).min(ids.len());
+            for (i, &id) in ids[lo..hi].iter().enumerate() {
+                if valid[r] >> i & 1 == 0 {
+                    continue;
+                }
+                if let Some((a, b)) = root_span(root, &rays[id as usize]) {
+                    t0[i] = a;
+                    t1[i] = b;
+                    live[r] |= 1 << i;
+                }
             }
-            if let Some((a, b)) = root_span(root, &rays[r as usize]) {
-                t0[i] = a;
-                t1[i] = b;
-                live |= 1 << i;
+            Reg {
+                o: [ch.origin.x, ch.origin.y, ch.origin.z],
+                d: [ch.dir.x, ch.dir.y, ch.dir.z],
+                inv_k: ch.inv_dir.get(k),
+                t0: W::load(&t0),
+                t1: W::load(&t1),
             }
-        }
-        if live == 0 {
+        });
+        if live.iter().all(|&l| l == 0) {
             return true;
         }
         let frame = Frame {
-            o,
-            d,
-            inv_k,
+            regs,
             k,
             u,
             v,
+            backwards: negs != 0,
         };
-        let pre = I::prepare_lanes(&c.origin, &c.dir);
-        let mut mbox = [u32::MAX; MBOX];
-        let mut live = live;
-        self.slices::<W, C>(
-            0,
-            &frame,
-            W::load(&t0),
-            W::load(&t1),
-            &mut live,
-            true,
-            st,
-            &pre,
-            &mut mbox,
-            counter,
-        );
+        let pre = std::array::from_fn(|r| {
+            let ch = &*cands[r].chunk;
+            I::prepare_lanes(&ch.origin, &ch.dir)
+        });
+        let mut run = Run::<W, P, I, N> {
+            cands,
+            pre,
+            live,
+            mbox: [u32::MAX; MBOX],
+        };
+        let spans: [(W, W); N] = std::array::from_fn(|r| (frame.regs[r].t0, frame.regs[r].t1));
+        self.slices::<W, N, C>(0, &frame, &spans, true, &mut run, counter);
         true
     }
 
-    /// Walks grid `g` slice by slice over the lanes' spans `[t0, t1]`.
-    /// `live`: the lanes still running (primitives are tested against all
-    /// of them); at the root (`root`), lanes that stop are removed from it.
-    #[allow(clippy::too_many_arguments)]
-    fn slices<W: GridLanes, C: PacketCount>(
+    /// Walks grid `g` slice by slice over the lanes' spans `[t0, t1]` (per
+    /// register). At the root (`root`), lanes that stop are removed from
+    /// `run.live`; primitives are always tested against all live lanes.
+    fn slices<W: GridLanes, const N: usize, C: PacketCount>(
         &self,
         g: usize,
-        f: &Frame<W>,
-        t0: W,
-        t1: W,
-        live: &mut u32,
+        f: &Frame<W, N>,
+        spans: &[(W, W); N],
         root: bool,
-        st: &mut Candidates<W>,
-        pre: &I::LanePrepared<W>,
-        mbox: &mut [u32; MBOX],
+        run: &mut Run<W, P, I, N>,
         counter: &mut C,
     ) {
         let h = &self.grids[g];
@@ -199,52 +241,79 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         let inf = W::splat(f32::INFINITY);
         let ninf = W::splat(f32::NEG_INFINITY);
         // Lanes with a non-empty span here; the others only take part in tests.
-        let mut walking = *live & t0.le(t1).bits();
-        if walking == 0 {
+        let mut walking = [0u32; N];
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for r in 0..N {
+            let (t0, t1) = spans[r];
+            walking[r] = run.live[r] & t0.le(t1).bits();
+            if walking[r] == 0 {
+                continue;
+            }
+            // First and last slice: the K coordinate at the spans' ends.
+            let reg = &f.regs[r];
+            let kc = |t: W| (reg.o[k] + t * reg.d[k] - W::splat(kmin)) * W::splat(ics);
+            let (ka, kb) = (kc(t0), kc(t1));
+            let wm = W::mask_from_bits(walking[r]);
+            lo = lo.min(W::select(wm, ka.min(kb), inf).reduce_min());
+            hi = hi.max(W::select(wm, ka.max(kb), ninf).reduce_max());
+        }
+        if walking.iter().all(|&w| w == 0) {
             return;
         }
-        let wm = W::mask_from_bits(walking);
-        // First and last slice: the K coordinate at the spans' ends, widened.
-        let kc = |t: W| (f.o[k] + t * f.d[k] - W::splat(kmin)) * W::splat(ics);
-        let (ka, kb) = (kc(t0), kc(t1));
-        let lo = W::select(wm, ka.min(kb), inf).reduce_min() - MARGIN;
-        let hi = W::select(wm, ka.max(kb), ninf).reduce_max() + MARGIN;
         let (first, last) = (
-            (lo.floor() as i32).clamp(0, n - 1),
-            (hi.floor() as i32).clamp(0, n - 1),
+            ((lo - MARGIN).floor() as i32).clamp(0, n - 1),
+            ((hi + MARGIN).floor() as i32).clamp(0, n - 1),
         );
-        let backwards = f.inv_k.lane(walking.trailing_zeros() as usize) < 0.0;
-        let (mut s, end, step) = if backwards {
+        let (mut s, end, step) = if f.backwards {
             (last, first, -1)
         } else {
             (first, last, 1)
         };
-        // Slice `s`'s widened entry and exit distances, per lane.
-        let plane = |i: f32| W::splat(kmin + i * cs);
-        let bounds = |s: i32| {
-            let ta = (plane(s as f32 - MARGIN) - f.o[k]) * f.inv_k;
-            let tb = (plane(s as f32 + 1.0 + MARGIN) - f.o[k]) * f.inv_k;
+        // Slice `s`'s widened entry and exit distances in register `r`.
+        let bounds = |r: usize, s: i32| {
+            let reg = &f.regs[r];
+            let ta = (W::splat(kmin + (s as f32 - MARGIN) * cs) - reg.o[k]) * reg.inv_k;
+            let tb = (W::splat(kmin + (s as f32 + 1.0 + MARGIN) * cs) - reg.o[k]) * reg.inv_k;
             (ta.min(tb), ta.max(tb))
         };
         let (umin, uics, un) = (h.bounds.min[u], h.inv_cell_size[u], h.res[u] as i32);
         let (vmin, vics, vn) = (h.bounds.min[v], h.inv_cell_size[v], h.res[v] as i32);
-        let (mut t_in, mut t_out) = bounds(s);
+        let idx = |x: f32, min: f32, ics: f32, n: i32, w: f32| {
+            (((x - min) * ics + w).floor() as i32).clamp(0, n - 1)
+        };
+        // The lanes' segments in the current slice, ending at their candidates.
+        let mut seg: [(W, W); N] = [(inf, ninf); N];
+        let mut in_slice = [0u32; N];
         loop {
-            counter.step(walking.count_ones());
-            // The lanes' segments in this slice, ending at their candidates.
-            let a = t0.max(t_in);
-            let b = t1.min(st.chunk.tmax).min(t_out);
-            let m = W::mask_from_bits(walking) & a.le(b);
-            if m.any() {
-                let at = |t: W, ax: usize| f.o[ax] + t * f.d[ax];
+            let (mut ulo, mut uhi) = (f32::INFINITY, f32::NEG_INFINITY);
+            let (mut vlo, mut vhi) = (f32::INFINITY, f32::NEG_INFINITY);
+            let mut lanes = 0;
+            for r in 0..N {
+                in_slice[r] = 0;
+                if walking[r] == 0 {
+                    continue;
+                }
+                counter.step(walking[r].count_ones());
+                let (t_in, t_out) = bounds(r, s);
+                let (t0, t1) = spans[r];
+                let a = t0.max(t_in);
+                let b = t1.min(run.cands[r].chunk.tmax).min(t_out);
+                let m = W::mask_from_bits(walking[r]) & a.le(b);
+                in_slice[r] = m.bits();
+                if m.none() {
+                    continue;
+                }
+                seg[r] = (a, b);
+                lanes += in_slice[r].count_ones();
+                let reg = &f.regs[r];
+                let at = |t: W, ax: usize| reg.o[ax] + t * reg.d[ax];
                 let (ua, ub, va, vb) = (at(a, u), at(b, u), at(a, v), at(b, v));
-                let ulo = W::select(m, ua.min(ub), inf).reduce_min();
-                let uhi = W::select(m, ua.max(ub), ninf).reduce_max();
-                let vlo = W::select(m, va.min(vb), inf).reduce_min();
-                let vhi = W::select(m, va.max(vb), ninf).reduce_max();
-                let idx = |x: f32, min: f32, ics: f32, n: i32, w: f32| {
-                    (((x - min) * ics + w).floor() as i32).clamp(0, n - 1)
-                };
+                ulo = ulo.min(W::select(m, ua.min(ub), inf).reduce_min());
+                uhi = uhi.max(W::select(m, ua.max(ub), ninf).reduce_max());
+                vlo = vlo.min(W::select(m, va.min(vb), inf).reduce_min());
+                vhi = vhi.max(W::select(m, va.max(vb), ninf).reduce_max());
+            }
+            if lanes > 0 {
                 let (u0, u1) = (
                     idx(ulo, umin, uics, un, -MARGIN),
                     idx(uhi, umin, uics, un, MARGIN),
@@ -253,42 +322,51 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                     idx(vlo, vmin, vics, vn, -MARGIN),
                     idx(vhi, vmin, vics, vn, MARGIN),
                 );
-                let lanes = m.bits().count_ones();
                 for cv in v0..=v1 {
                     for cu in u0..=u1 {
                         let mut cell = [0u32; 3];
                         cell[k] = s as u32;
                         cell[u] = cu as u32;
                         cell[v] = cv as u32;
-                        counter.cell(lanes);
+                        counter.cell_lanes(lanes);
                         let slot = base + L::index(&h.dims, cell[0], cell[1], cell[2]);
-                        let (lo, hi) =
+                        let (first, end) =
                             (self.offsets[slot] as usize, self.offsets[slot + 1] as usize);
-                        if lo == hi {
+                        if first == end {
                             continue;
                         }
-                        let head = self.items[lo];
+                        counter.cell();
+                        let head = self.items[first];
                         if head & CHILD != 0 {
+                            // The child grid over the lanes' segments in this slice.
                             let child = (head & !CHILD) as usize;
-                            let (ca, cb) = (W::select(m, a, inf), W::select(m, b, ninf));
-                            self.slices::<W, C>(
-                                child, f, ca, cb, live, false, st, pre, mbox, counter,
-                            );
+                            let sub: [(W, W); N] = std::array::from_fn(|r| {
+                                let m = W::mask_from_bits(in_slice[r]);
+                                (W::select(m, seg[r].0, inf), W::select(m, seg[r].1, ninf))
+                            });
+                            self.slices::<W, N, C>(child, f, &sub, false, run, counter);
                             continue;
                         }
-                        for &id in &self.items[lo..hi] {
-                            let e = &mut mbox[id as usize % MBOX];
+                        for &id in &self.items[first..end] {
+                            let e = &mut run.mbox[id as usize % MBOX];
                             if *e == id {
                                 continue;
                             }
                             *e = id;
-                            counter.prim(live.count_ones());
-                            st.test::<P, I>(
-                                pre,
-                                &self.prims[id as usize],
-                                id,
-                                W::mask_from_bits(*live),
-                            );
+                            let prim = &self.prims[id as usize];
+                            for r in 0..N {
+                                let live = run.live[r];
+                                if live == 0 {
+                                    continue;
+                                }
+                                counter.prim(live.count_ones());
+                                run.cands[r].test::<P, I>(
+                                    &run.pre[r],
+                                    prim,
+                                    id,
+                                    W::mask_from_bits(live),
+                                );
+                            }
                         }
                     }
                 }
@@ -297,15 +375,22 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 return;
             }
             s += step;
-            (t_in, t_out) = bounds(s);
             // Lanes go on while the next slice starts before their candidate
             // and within their span (NaN stops), as in the scalar walk.
-            let go = (t_in.lt(st.chunk.tmax) & t_in.le(t1)).bits();
-            if root {
-                *live &= go;
+            let mut any = false;
+            for r in 0..N {
+                if walking[r] == 0 {
+                    continue;
+                }
+                let (t_in, _) = bounds(r, s);
+                let go = (t_in.lt(run.cands[r].chunk.tmax) & t_in.le(spans[r].1)).bits();
+                if root {
+                    run.live[r] &= go;
+                }
+                walking[r] &= go & run.live[r];
+                any |= walking[r] != 0;
             }
-            walking &= go & *live;
-            if walking == 0 {
+            if !any {
                 return;
             }
         }

@@ -139,7 +139,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         let base = root.offsets_base as usize;
         let max_cells = (root.res[0] + root.res[1] + root.res[2]) as usize;
         let mut act = W::mask_from_bits(active);
-        let (mut cx, mut cy, mut cz) = ([0.0f32; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
+        let (mut cx, mut cy, mut cz) = ([0i32; MAX_LANES], [0; MAX_LANES], [0; MAX_LANES]);
         let mut slot = [0usize; MAX_LANES];
         let (mut tn_a, mut te_a, mut t1_a) =
             ([0.0f32; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
@@ -157,19 +157,26 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             let pick_z = !(pick_x | pick_y);
             let tn = W::select(pick_x, x.t_next, W::select(pick_y, y.t_next, z.t_next));
 
-            // Storage slots of the lanes' cells.
-            x.cell.store(&mut cx);
-            y.cell.store(&mut cy);
-            z.cell.store(&mut cz);
+            // Storage slots of the lanes' cells; lanes in empty cells have
+            // nothing to test.
+            x.cell.store_int(&mut cx);
+            y.cell.store_int(&mut cy);
+            z.cell.store_int(&mut cz);
             let mut todo = bits;
+            let mut full = 0u32;
             while todo != 0 {
                 let i = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
-                slot[i] = base + L::index(&root.dims, cx[i] as u32, cy[i] as u32, cz[i] as u32);
+                let s = base + L::index(&root.dims, cx[i] as u32, cy[i] as u32, cz[i] as u32);
+                slot[i] = s;
+                if self.offsets[s] != self.offsets[s + 1] {
+                    full |= 1 << i;
+                }
             }
+            counter.cell_lanes(bits.count_ones());
             let mut have_lane_state = false;
-            // Distinct cells, each with the mask of its lanes.
-            let mut todo = bits;
+            // Distinct non-empty cells, each with the mask of its lanes.
+            let mut todo = full;
             while todo != 0 {
                 let i = todo.trailing_zeros() as usize;
                 let s = slot[i];
@@ -183,11 +190,8 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                     }
                 }
                 todo &= !m;
-                counter.cell(m.count_ones());
+                counter.cell();
                 let (first, end) = (self.offsets[s] as usize, self.offsets[s + 1] as usize);
-                if first == end {
-                    continue;
-                }
                 let head = self.items[first];
                 if head & CHILD != 0 {
                     // Refined cell: each of its lanes walks the child grid on

@@ -38,6 +38,8 @@ pub trait GridLanes: Lanes {
     /// target has FMA), so a lane's plane distance is the scalar one, bit
     /// for bit.
     fn dda_mul_add(self, b: Self, c: Self) -> Self;
+    /// Writes lanes holding exact integers (cell indices) as `i32`s.
+    fn store_int(self, out: &mut [i32; MAX_LANES]);
 }
 
 macro_rules! grid_lanes {
@@ -48,6 +50,11 @@ macro_rules! grid_lanes {
                 // `wide` fuses exactly when `target_feature = "fma"` is on,
                 // the condition of the scalar `mul_add`.
                 self.mul_add(b, c)
+            }
+            #[inline(always)]
+            fn store_int(self, out: &mut [i32; MAX_LANES]) {
+                let n = <$t as Lanes>::LANES;
+                out[..n].copy_from_slice(self.trunc_int().as_array());
             }
         }
     };
@@ -76,8 +83,9 @@ pub struct GridPacketCounters {
     /// lanes active in them.
     pub steps: u64,
     pub step_lanes: u64,
-    /// Cells visited by a packet (a cell shared by several lanes counts once),
-    /// and lane-cells (every lane's cell counts).
+    /// Non-empty cells whose contents a packet visited (a cell shared by
+    /// several lanes counts once), and lane-cells (every lane's cell
+    /// counts, empty or not).
     pub cells: u64,
     pub lane_cells: u64,
     /// Register-wide primitive tests and the lanes that took part.
@@ -109,7 +117,10 @@ pub(crate) trait PacketCount {
     #[inline(always)]
     fn step(&mut self, _active: u32) {}
     #[inline(always)]
-    fn cell(&mut self, _lanes: u32) {}
+    fn cell(&mut self) {}
+    /// Lane-cells visited (every lane's cell counts).
+    #[inline(always)]
+    fn cell_lanes(&mut self, _lanes: u32) {}
     #[inline(always)]
     fn prim(&mut self, _active: u32) {}
     #[inline(always)]
@@ -143,8 +154,10 @@ impl PacketCount for GridPacketCounters {
         self.steps += 1;
         self.step_lanes += active as u64;
     }
-    fn cell(&mut self, lanes: u32) {
+    fn cell(&mut self) {
         self.cells += 1;
+    }
+    fn cell_lanes(&mut self, lanes: u32) {
         self.lane_cells += lanes as u64;
     }
     fn prim(&mut self, active: u32) {
@@ -218,9 +231,10 @@ impl<W: Lanes> Candidates<'_, W> {
 }
 
 impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
-    /// Closest hits of `rays` traced in packets of `W::LANES` rays (image
-    /// tiles when `image_width` is given, else octant groups), by `walk`.
-    pub fn trace_packets<W: GridLanes>(
+    /// Closest hits of `rays` traced in packets of `N` registers of
+    /// `W::LANES` rays (image tiles when `image_width` is given, else octant
+    /// groups), by `walk`. The lane DDA walks each register on its own.
+    pub fn trace_packets<W: GridLanes, const N: usize>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -228,11 +242,11 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         walk: PacketWalk,
     ) {
         let mut c = NoPacketCount(NoCount);
-        self.trace_packets_impl::<W, _>(rays, hits, image_width, walk, &mut c)
+        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, &mut c)
     }
 
     /// [`Grid::trace_packets`], also counting the work and SIMD utilization.
-    pub fn trace_packets_counted<W: GridLanes>(
+    pub fn trace_packets_counted<W: GridLanes, const N: usize>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -240,10 +254,10 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         walk: PacketWalk,
         counters: &mut GridPacketCounters,
     ) {
-        self.trace_packets_impl::<W, _>(rays, hits, image_width, walk, counters)
+        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, counters)
     }
 
-    fn trace_packets_impl<W: GridLanes, C: PacketCount>(
+    fn trace_packets_impl<W: GridLanes, const N: usize, C: PacketCount>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -251,26 +265,40 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         walk: PacketWalk,
         counter: &mut C,
     ) {
-        let (order, groups) = group_rays(rays.rays, W::LANES, image_width);
+        let (order, groups) = group_rays(rays.rays, N * W::LANES, image_width);
         for (start, len) in groups {
             let ids = &order[start as usize..(start + len) as usize];
-            let mut chunk = RayChunk::<W>::load(rays, ids);
-            let mut st = Candidates {
-                chunk: &mut chunk,
-                scalar_found: 0,
+            let lane_ids = |r: usize| {
+                let lo = (r * W::LANES).min(ids.len());
+                let hi = ((r + 1) * W::LANES).min(ids.len());
+                &ids[lo..hi]
             };
-            counter.packet();
-            match walk {
-                PacketWalk::Lanes => self.lane_walk(&mut st, rays.rays, ids, counter),
-                PacketWalk::Coherent => {
-                    if !self.coherent_walk(&mut st, rays.rays, ids, counter) {
+            let mut chunks: [RayChunk<W>; N] =
+                std::array::from_fn(|r| RayChunk::load(rays, lane_ids(r)));
+            let mut found = [0u32; N];
+            {
+                let mut cands = chunks.each_mut().map(|chunk| Candidates {
+                    chunk,
+                    scalar_found: 0,
+                });
+                counter.packet();
+                let coherent = walk == PacketWalk::Coherent
+                    && self.coherent_walk::<W, N, C>(&mut cands, rays.rays, ids, counter);
+                if !coherent {
+                    if walk == PacketWalk::Coherent {
                         counter.fallback();
-                        self.lane_walk(&mut st, rays.rays, ids, counter);
+                    }
+                    for (r, c) in cands.iter_mut().enumerate() {
+                        self.lane_walk(c, rays.rays, lane_ids(r), counter);
                     }
                 }
+                for (f, c) in found.iter_mut().zip(&cands) {
+                    *f = c.scalar_found;
+                }
             }
-            let scalar_found = st.scalar_found;
-            self.store_lane_hits(&chunk, scalar_found, rays.rays, ids, hits);
+            for (r, c) in chunks.iter().enumerate() {
+                self.store_lane_hits(c, found[r], rays.rays, lane_ids(r), hits);
+            }
         }
     }
 
