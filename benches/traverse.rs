@@ -1,6 +1,7 @@
 //! Traversal throughput in rays (criterion `Throughput::Elements`): volley's
 //! scalar BVHs in every child order and its packet kernels at each width
-//! against obvhs's BVH2 and CWBVH, on primary rays (the protocol camera at
+//! against obvhs's BVH2 and CWBVH, and the bricked nested grid scalar, by
+//! the lane-parallel DDA and by coherent grid traversal, on primary rays (the protocol camera at
 //! 320 × 180) and diffuse bounce rays of the default procedural scene and,
 //! when the data is found, the bunny and the kitchen. Single thread.
 
@@ -28,7 +29,7 @@ fn bounce_rays(scene: &Scene, primary: &[Ray]) -> Vec<Ray> {
 
 /// volley's accelerators, then obvhs's (through the same adapter the report
 /// uses: obvhs's own traversal and triangle test).
-const ACCELERATORS: [&str; 12] = [
+const ACCELERATORS: [&str; 15] = [
     "bvh2-sah-sign-scalar-wt",
     "bvh2-sah-left-scalar-wt",
     "bvh2-sah-rsign-scalar-wt",
@@ -39,6 +40,9 @@ const ACCELERATORS: [&str; 12] = [
     "bvh2-sah-sign-packet16-wt",
     "bvh2-sah-sign-packet64x8-wt",
     "bvh2-sah-sign-packet256x16-wt",
+    "grid-exact-brick-nested-scalar-wt",
+    "grid-exact-brick-nested-packet16-wt",
+    "grid-exact-brick-nested-cgt64x16-wt",
     "obvhs-bvh2-medium",
     "obvhs-cwbvh-medium",
 ];

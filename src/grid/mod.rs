@@ -14,10 +14,16 @@
 //! - [`nested`]: the notes' nested grids (a grid per cell with more than K
 //!   objects, recursively, depth-limited) and the flat storage of all grids.
 //! - [`dda`]: traversal, closest hit and any hit, optional mailboxing.
+//! - [`packet`]: SIMD packets of rays: the lane-parallel DDA and the
+//!   coherent grid traversal of Wald, Ize, Kensler, Knoll and Parker 2006,
+//!   both with the scalar walk's hits, bit for bit.
 //! - [`check`]: structural invariants and the brute-force cell contents the
 //!   tests compare against.
-//! - [`accel`]: the [`Accelerator`](crate::accel::Accelerator) wrapper and
-//!   the stable names `grid-{exact|bbox}-{linear|brick}-{flat|nested}-scalar-{wt|mt|sphere}[-mbox]`.
+//! - [`accel`]: the [`Accelerator`](crate::accel::Accelerator) wrappers and
+//!   the stable names
+//!   `grid-{exact|bbox}-{linear|brick}-{flat|nested}-{traversal}-{wt|mt|sphere}[-mbox]`,
+//!   traversal `scalar`, `packet{4,8,16}`, `cgt{4,8,16}`, `cgt64x16` or
+//!   `cgt256x16` (the mailbox suffix for `scalar` only).
 //!
 //! # Storage
 //!
