@@ -128,7 +128,8 @@ pub fn all_accelerators(kind: &str) -> Vec<String> {
 ///   hybrid threshold swept on 16 lanes, the large packet in the other
 ///   orders, on the midpoint tree and with Möller–Trumbore;
 /// - three uniform grids: exact and bounding-box insertion, and a bricked
-///   nested grid;
+///   nested grid, the latter also by coherent grid traversal (64-ray
+///   tiles);
 /// - obvhs's BVH2 and CWBVH at its fast, medium and slow presets.
 ///
 /// `all` selects [`all_accelerators`] (every order and test for every
@@ -175,6 +176,9 @@ pub fn default_accelerators(kind: &str) -> Vec<String> {
     ] {
         names.push(format!("grid-{grid}-scalar-{test}"));
     }
+    // The bricked nested grid by coherent grid traversal, its best
+    // measured packet shape on primary rays.
+    names.push(format!("grid-exact-brick-nested-cgt64x16-{test}"));
     #[cfg(feature = "compare")]
     if test == "wt" {
         for kind in ["bvh2", "cwbvh"] {
