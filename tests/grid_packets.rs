@@ -17,8 +17,8 @@ use volley::geometry::{
     MollerTrumbore, PacketIntersector, Sphere, SphereIntersector, Triangle, Watertight,
 };
 use volley::grid::{
-    Bricked, CellLayout, CellOverlap, Grid, GridParams, Insertion, Linear, PacketWalk,
-    grid_accelerator_names, parse_grid_name,
+    Bricked, CellLayout, CellOverlap, Grid, GridCounters, GridPacketCounters, GridParams,
+    Insertion, Linear, PacketWalk, grid_accelerator_names, parse_grid_name,
 };
 use volley::packet::{RaySoA, RayStream};
 use volley::protocol;
@@ -278,11 +278,52 @@ fn packet_names_trace_report_work_and_ignore_thread_count() {
         }
         let cells: f64 = work
             .iter()
-            .find(|(k, _)| *k == "cells per ray")
+            .find(|(k, _)| *k == "lane cells per ray")
             .unwrap()
             .1
             .parse()
             .unwrap();
         assert!(cells > 0.0, "{name}: cells per ray {cells}");
+    }
+}
+
+/// The lane DDA does the scalar walk's work, lane by lane: the same number
+/// of cells visited and of primitive tests (lane tests plus those of nested
+/// walks on the scalar path), on flat and coarse nested grids.
+#[test]
+fn lane_dda_visits_the_scalar_cells_and_tests() {
+    let scene = scene::load_scene("flake").unwrap();
+    let tris = scene.triangles().unwrap();
+    let sets = triangle_sets(&scene, tris, 48, 32);
+    let coarse = GridParams {
+        lambda: 0.5,
+        max_cell_objects: 4,
+        ..GridParams::new(Insertion::Exact, true)
+    };
+    for params in [GridParams::new(Insertion::Exact, false), coarse] {
+        let grid = Grid::<Triangle, Watertight, Bricked>::build(tris, params).unwrap();
+        for (set, rays, width) in &sets {
+            let mut scalar = GridCounters::default();
+            for r in rays {
+                grid.closest_hit_counted(r, false, &mut scalar);
+            }
+            let soa = RaySoA::new(rays, *width);
+            let stream = RayStream::new(rays, &soa);
+            let mut c = GridPacketCounters::default();
+            let mut hits = vec![None; rays.len()];
+            grid.trace_packets_counted::<f32x8, 1>(
+                &stream,
+                &mut hits,
+                *width,
+                PacketWalk::Lanes,
+                &mut c,
+            );
+            assert_eq!(c.lane_cells + c.scalar.cells, scalar.cells, "{set}: cells");
+            assert_eq!(c.prim_lanes + c.scalar.prims, scalar.prims, "{set}: tests");
+            assert!(c.step_lanes <= c.steps * 8 && c.prim_lanes <= c.prim_tests * 8);
+            if params.nested {
+                assert!(c.scalar_walks > 0, "{set}: coarse grid has nested walks");
+            }
+        }
     }
 }

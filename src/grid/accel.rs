@@ -481,7 +481,10 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
         let lane_cells = c.lane_cells + c.scalar.cells;
         let prim_lanes = c.prim_lanes + c.scalar.prims;
         vec![
-            ("cells per ray", format!("{:.2}", lane_cells as f64 / n)),
+            (
+                "lane cells per ray",
+                format!("{:.2}", lane_cells as f64 / n),
+            ),
             ("packet cells per ray", format!("{:.2}", c.cells as f64 / n)),
             (
                 "prim tests per ray",

@@ -83,9 +83,11 @@ pub struct GridPacketCounters {
     /// lanes active in them.
     pub steps: u64,
     pub step_lanes: u64,
-    /// Non-empty cells whose contents a packet visited (a cell shared by
-    /// several lanes counts once), and lane-cells (every lane's cell
-    /// counts, empty or not).
+    /// Non-empty cells whose contents a packet read (a cell shared by
+    /// several lanes counts once), and lane-cells: in the lane DDA every
+    /// lane's cell, empty or not (the scalar walk's cell count); in coherent
+    /// traversal every cell of a slice's rectangle once per lane whose
+    /// segment lies in the slice.
     pub cells: u64,
     pub lane_cells: u64,
     /// Register-wide primitive tests and the lanes that took part.
