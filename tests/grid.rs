@@ -1005,11 +1005,11 @@ fn invalid_and_extreme_rays_miss_or_terminate() {
 #[test]
 fn names_parse_and_build() {
     let tri_names = grid_accelerator_names("tri");
-    assert_eq!(tri_names.len(), 2 * 2 * 2 * 2 * 10);
+    assert_eq!(tri_names.len(), 2 * 2 * 2 * 2 * 13);
     assert!(tri_names.contains(&"grid-exact-brick-nested-scalar-wt".to_string()));
     assert!(tri_names.contains(&"grid-bbox-linear-flat-scalar-mt-mbox".to_string()));
     let sphere_names = grid_accelerator_names("sphere");
-    assert_eq!(sphere_names.len(), 8 * 10);
+    assert_eq!(sphere_names.len(), 8 * 13);
     for n in &tri_names {
         assert_eq!(&parse_grid_name(n, "tri").unwrap().name(), n);
         assert!(parse_grid_name(n, "sphere").is_none());

@@ -71,6 +71,8 @@ fn check_grid<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout>(
             (PacketWalk::Lanes, 4, 4),
             (PacketWalk::Lanes, 8, 8),
             (PacketWalk::Lanes, 16, 16),
+            (PacketWalk::LanesUnion, 4, 4),
+            (PacketWalk::LanesUnion, 16, 16),
             (PacketWalk::Coherent, 4, 4),
             (PacketWalk::Coherent, 8, 8),
             (PacketWalk::Coherent, 16, 16),
@@ -239,7 +241,7 @@ fn packet_names_trace_report_work_and_ignore_thread_count() {
         .filter(|n| n.starts_with("grid-exact-brick-nested-") && n.ends_with("-wt"))
         .filter(|n| !n.contains("-scalar-"))
         .collect();
-    assert_eq!(names.len(), 8, "{names:?}");
+    assert_eq!(names.len(), 11, "{names:?}");
     let scalar = build_accelerator(
         "grid-exact-brick-nested-scalar-wt",
         &scene,

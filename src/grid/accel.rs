@@ -4,7 +4,8 @@
 //! for example `grid-exact-brick-nested-scalar-wt`, with insertion `exact` |
 //! `bbox`, layout `linear` | `brick`, nesting `flat` | `nested`, traversal
 //! `scalar` | `packet{4,8,16}` (the lane-parallel DDA, one SIMD register of
-//! that many rays) | `cgt{4,8,16}` (coherent grid traversal of such
+//! that many rays) | `packet{4,8,16}u` (the same, each cell tested against
+//! every active lane) | `cgt{4,8,16}` (coherent grid traversal of such
 //! packets) | `cgt64x16`, `cgt256x16` (of 8 × 8 and 16 × 16 tiles in
 //! 16-lane registers; see [`super::packet`]), test `wt` | `mt` for triangles or
 //! `sphere` for spheres, and, for `scalar` only, the optional suffix `-mbox`
@@ -171,6 +172,10 @@ pub enum GridTraversal {
     Packet {
         lanes: usize,
     },
+    /// The lane DDA testing each cell against every active lane.
+    PacketUnion {
+        lanes: usize,
+    },
     /// Packets of `rays` rays in registers of `lanes`.
     Coherent {
         rays: usize,
@@ -180,11 +185,14 @@ pub enum GridTraversal {
 
 impl GridTraversal {
     /// Every traversal, in name order.
-    pub const ALL: [GridTraversal; 9] = [
+    pub const ALL: [GridTraversal; 12] = [
         GridTraversal::Scalar,
         GridTraversal::Packet { lanes: 4 },
         GridTraversal::Packet { lanes: 8 },
         GridTraversal::Packet { lanes: 16 },
+        GridTraversal::PacketUnion { lanes: 4 },
+        GridTraversal::PacketUnion { lanes: 8 },
+        GridTraversal::PacketUnion { lanes: 16 },
         GridTraversal::Coherent { rays: 4, lanes: 4 },
         GridTraversal::Coherent { rays: 8, lanes: 8 },
         GridTraversal::Coherent {
@@ -201,12 +209,13 @@ impl GridTraversal {
         },
     ];
 
-    /// The name slot: `scalar`, `packet{lanes}`, `cgt{lanes}` (one
+    /// The name slot: `scalar`, `packet{lanes}`, `packet{lanes}u`, `cgt{lanes}` (one
     /// register) or `cgt{rays}x{lanes}`.
     pub fn name(&self) -> String {
         match self {
             GridTraversal::Scalar => "scalar".to_string(),
             GridTraversal::Packet { lanes } => format!("packet{lanes}"),
+            GridTraversal::PacketUnion { lanes } => format!("packet{lanes}u"),
             GridTraversal::Coherent { rays, lanes } if rays == lanes => format!("cgt{lanes}"),
             GridTraversal::Coherent { rays, lanes } => format!("cgt{rays}x{lanes}"),
         }
@@ -354,6 +363,7 @@ fn with_layout<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout>(
             )?));
         }
         GridTraversal::Packet { lanes } => (PacketWalk::Lanes, lanes, lanes),
+        GridTraversal::PacketUnion { lanes } => (PacketWalk::LanesUnion, lanes, lanes),
         GridTraversal::Coherent { rays, lanes } => (PacketWalk::Coherent, rays, lanes),
     };
     match (rays, lanes) {
@@ -388,6 +398,7 @@ impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const
         let lanes = W::LANES;
         let traversal = match walk {
             PacketWalk::Lanes => GridTraversal::Packet { lanes },
+            PacketWalk::LanesUnion => GridTraversal::PacketUnion { lanes },
             PacketWalk::Coherent => GridTraversal::Coherent {
                 rays: N * lanes,
                 lanes,
@@ -464,6 +475,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
             "walk",
             match self.walk {
                 PacketWalk::Lanes => "lane-parallel DDA",
+                PacketWalk::LanesUnion => "lane-parallel DDA, cells against all active lanes",
                 PacketWalk::Coherent => "coherent grid traversal",
             }
             .to_string(),

@@ -14,10 +14,11 @@
 //! Per step the lanes are grouped by cell: each distinct non-empty cell's
 //! primitives are tested once, against the mask of lanes in it, each lane
 //! with its current `tmax`, in the cell's order: what the scalar walk of
-//! each of those lanes tests, with the same bounds. (Testing the union of
-//! the lanes' cells against all active lanes would test more pairs; it is
-//! not what is done here, so that exactness holds by construction rather
-//! than by the insertion pad's argument.) A lane whose cell is refined walks
+//! each of those lanes tests, with the same bounds. The alternative, each
+//! cell's primitives against every active lane (`packet{4,8,16}u`), tests
+//! more pairs in fuller registers; its hits are still the scalar ones, but
+//! by the argument of coherent traversal (every extra test is a hit of the
+//! ray or none, see [`cgt`](super::cgt)), not by construction. A lane whose cell is refined walks
 //! that cell's child grid on the scalar path over its span in the cell, as
 //! the scalar walk does. Hence every lane ends with the scalar grid's hit,
 //! bit for bit (tests/grid_packets.rs).
@@ -96,8 +97,10 @@ impl AxisInit {
 
 impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
     /// Traces one register of rays (lane `i` is `rays[ids[i]]`) by the lane
-    /// DDA, updating the candidates in place.
-    pub(super) fn lane_walk<W: GridLanes, C: PacketCount>(
+    /// DDA, updating the candidates in place. `UNION`: each cell's
+    /// primitives are tested against every active lane, not only the lanes
+    /// in the cell (the ablation of the module docs).
+    pub(super) fn lane_walk<W: GridLanes, const UNION: bool, C: PacketCount>(
         &self,
         st: &mut Candidates<W>,
         rays: &[Ray],
@@ -231,9 +234,9 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                         }
                     }
                 } else {
-                    let mask = W::mask_from_bits(m);
+                    let mask = if UNION { act } else { W::mask_from_bits(m) };
                     for &id in &self.items[first..end] {
-                        counter.prim(m.count_ones());
+                        counter.prim(mask.bits().count_ones());
                         st.test::<P, I>(&pre, &self.prims[id as usize], id, mask);
                     }
                 }

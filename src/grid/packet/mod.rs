@@ -68,6 +68,8 @@ grid_lanes!(f32x16);
 pub enum PacketWalk {
     /// The lane-parallel DDA ([`lanes`]).
     Lanes,
+    /// The lane DDA testing each visited cell against every active lane.
+    LanesUnion,
     /// Coherent grid traversal ([`cgt`]), the lane DDA for packets it
     /// cannot take.
     Coherent,
@@ -291,7 +293,11 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                         counter.fallback();
                     }
                     for (r, c) in cands.iter_mut().enumerate() {
-                        self.lane_walk(c, rays.rays, lane_ids(r), counter);
+                        if walk == PacketWalk::LanesUnion {
+                            self.lane_walk::<W, true, C>(c, rays.rays, lane_ids(r), counter);
+                        } else {
+                            self.lane_walk::<W, false, C>(c, rays.rays, lane_ids(r), counter);
+                        }
                     }
                 }
                 for (f, c) in found.iter_mut().zip(&cands) {
