@@ -77,6 +77,20 @@ pub trait Accelerator: Send + Sync {
         }
     }
 
+    /// Occlusion for a stream: `occluded[i]` is whether ray `i` hits
+    /// anything in its interval ([`Accelerator::any_hit`] per ray; packet
+    /// accelerators trace any-hit packets).
+    fn occluded_stream(
+        &self,
+        stream: &RayStream,
+        _image_width: Option<usize>,
+        occluded: &mut [bool],
+    ) {
+        for (o, r) in occluded.iter_mut().zip(stream.rays) {
+            *o = self.any_hit(r);
+        }
+    }
+
     /// [`Accelerator::trace_stream`] split over the current rayon pool:
     /// bands of [`IMAGE_BAND_ROWS`] rows for an image, else chunks of `chunk`
     /// rays. The hits do not depend on the thread count.
@@ -199,6 +213,16 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
     ) {
         self.bvh
             .trace_packets::<L, O, N>(stream, hits, image_width, self.hybrid_threshold);
+    }
+
+    fn occluded_stream(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        occluded: &mut [bool],
+    ) {
+        self.bvh
+            .occluded_packets::<L, O, N>(stream, occluded, image_width);
     }
 
     fn build_ms(&self) -> f64 {

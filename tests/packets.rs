@@ -2,7 +2,8 @@
 //! lane width, packet shape, child order and intersector, the same triangle
 //! and bit-identical t, u, v for every ray (the lane kernels are the scalar
 //! kernels' arithmetic), on fixed scenes and random ones, with invalid rays
-//! mixed into packets; and results independent of the thread count.
+//! mixed into packets; any-hit packets give the scalar occlusion answer;
+//! and results independent of the thread count.
 
 mod common;
 
@@ -72,6 +73,17 @@ fn check_scene(scene: &Scene, sets: &[(Vec<Ray>, Option<usize>)]) {
             scalar.trace(rays, &mut s_hits);
             packet.trace_stream(&stream, *image_width, &mut p_hits);
             assert_same(&format!("{} {name}", scene.name), rays, &s_hits, &p_hits);
+            // Any-hit packets answer exactly the scalar any-hit query.
+            let mut occluded = vec![false; rays.len()];
+            packet.occluded_stream(&stream, *image_width, &mut occluded);
+            for (i, (r, o)) in rays.iter().zip(&occluded).enumerate() {
+                assert_eq!(
+                    *o,
+                    scalar.any_hit(r),
+                    "{} {name}: occlusion of ray {i} {r:?}",
+                    scene.name
+                );
+            }
         }
     }
 }

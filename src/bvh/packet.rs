@@ -138,8 +138,19 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// [`PacketIntersector::finalize`]). `hybrid_threshold > 0` (single-chunk
     /// packets only) hands subtrees to the scalar kernel when fewer lanes than
     /// that hit a node.
+    ///
+    /// With `ANY` (occlusion), a lane stops at its first hit: it keeps that
+    /// primitive in `prim` and its interval is emptied, so no later box or
+    /// primitive test accepts it; chunks whose lanes are all done leave the
+    /// traversal, and the packet stops when none is left.
     #[inline(always)]
-    pub(crate) fn trace_chunks<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
+    pub(crate) fn trace_chunks<
+        L: Lanes,
+        O: PacketOrder,
+        const N: usize,
+        const ANY: bool,
+        C: PacketCounter,
+    >(
         &self,
         chunks: &mut [RayChunk<L>; N],
         pre: &mut [I::LanePrepared<L>; N],
@@ -160,6 +171,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         for (c, chunk) in chunks.iter().enumerate() {
             active |= (chunk.valid.any() as u32) << c;
         }
+        // Chunks with a lane still looking for a hit (any-hit only).
+        let mut alive = active;
         // (node, chunks whose rays hit its parent) still to visit.
         let mut stack = [(0u32, 0u32); MAX_DEPTH];
         let mut sp = 0usize;
@@ -214,7 +227,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                             v: c.v.lane(i),
                         });
                         let pre = I::prepare(&ray);
-                        let found = self.walk::<O, false, _>(
+                        let found = self.walk::<O, ANY, _>(
                             &ray,
                             &pre,
                             node,
@@ -259,6 +272,18 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                             if h.mask.none() {
                                 continue;
                             }
+                            if ANY {
+                                // The first hit is enough: record it and empty
+                                // the lane's interval.
+                                let got = h.mask & masks[c];
+                                ch.prim = L::ids_select(got, id, ch.prim);
+                                ch.slot = L::ids_select(got, slot, ch.slot);
+                                ch.tmin = L::select(got, L::splat(f32::INFINITY), ch.tmin);
+                                if ch.tmin.le(ch.tmax).none() {
+                                    alive &= !(1 << c);
+                                }
+                                continue;
+                            }
                             // Only lanes that entered the leaf's box, as on the
                             // scalar path (a lane outside it could otherwise take
                             // a hit the scalar kernel never tests, where rounding
@@ -288,11 +313,16 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     continue;
                 }
             }
-            if sp == 0 {
-                return;
+            loop {
+                if sp == 0 || (ANY && alive == 0) {
+                    return;
+                }
+                sp -= 1;
+                (node, active) = (stack[sp].0 as usize, stack[sp].1 & alive);
+                if active != 0 {
+                    break;
+                }
             }
-            sp -= 1;
-            (node, active) = (stack[sp].0 as usize, stack[sp].1);
         }
     }
 }
@@ -331,6 +361,41 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         counters: &mut PacketCounters,
     ) {
         self.trace_packets_impl::<L, O, N, _>(rays, hits, image_width, hybrid_threshold, counters)
+    }
+
+    /// Occlusion for `rays` in packets of `N · L::LANES` rays: `occluded[i]`
+    /// is whether ray `i` hits anything in its interval, exactly
+    /// [`Bvh::any_hit`] per ray. Packets as in [`Bvh::trace_packets`].
+    pub fn occluded_packets<L: Lanes, O: PacketOrder, const N: usize>(
+        &self,
+        rays: &RayStream,
+        occluded: &mut [bool],
+        image_width: Option<usize>,
+    ) {
+        assert_eq!(rays.len(), occluded.len(), "one answer per ray");
+        let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
+        let mut pre: [I::LanePrepared<L>; N] =
+            std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
+        crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
+            for (c, chunk) in chunks.iter_mut().enumerate() {
+                let lo = (c * L::LANES).min(ids.len());
+                let hi = ((c + 1) * L::LANES).min(ids.len());
+                *chunk = RayChunk::load(rays, &ids[lo..hi]);
+            }
+            let info = PacketInfo::of(&chunks);
+            self.trace_chunks::<L, O, N, true, _>(
+                &mut chunks,
+                &mut pre,
+                &info,
+                0,
+                &mut NoPacketCount,
+            );
+            for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
+                for (i, &ray) in lane_ids.iter().enumerate() {
+                    occluded[ray as usize] = L::ids_lane(c.prim, i) != u32::MAX;
+                }
+            }
+        });
     }
 
     fn trace_packets_impl<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
@@ -373,7 +438,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 *chunk = RayChunk::load(rays, &ids[lo..hi]);
             }
             let info = PacketInfo::of(&chunks);
-            self.trace_chunks::<L, O, N, C>(
+            self.trace_chunks::<L, O, N, false, C>(
                 &mut chunks,
                 &mut pre,
                 &info,
