@@ -18,6 +18,9 @@
 //!   scored against, and [`score`]: the protocol's error columns.
 //! - [`scene`]: OBJ loading, the protocol's scenes and cameras, procedural
 //!   scenes; [`accel`]: accelerators by stable name.
+//! - [`robustness`]: the promises on arbitrary input (no panic, clear
+//!   errors, agreement) as checks, for the fuzz targets and their
+//!   regression tests.
 //!
 //! ```
 //! use glam::Vec3;
@@ -58,6 +61,7 @@ pub mod ray;
 pub mod reference;
 #[cfg(feature = "cli")]
 pub mod report;
+pub mod robustness;
 pub mod scene;
 pub mod score;
 pub mod simd;

@@ -50,9 +50,19 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<Vec<Triangle>, SceneError> {
     };
     // tobj 4.0.5 computes `vt * 2 + 1` and `vn * 3 + 2` unchecked for a
     // relative texture-coordinate or normal index that points before the
-    // first one (e.g. `f 1/-3 ...` after one `vt`), which panics with
-    // overflow checks on (debug builds) and errors otherwise. catch_unwind
-    // turns that, and any other panic inside tobj, into a Parse error: no
+    // first one (e.g. `f 1/-3 ...` after one `vt`) or a huge one, which
+    // panics with overflow checks on (debug builds) and errors otherwise.
+    // Such files are found before tobj sees them and get the rescan's error
+    // (found by fuzzing: a caught panic still runs the panic hook, which
+    // aborts under a fuzzer or with `panic = "abort"`).
+    if has_overflowing_slot(bytes) {
+        if let Some(e) = rescan(path, bytes) {
+            return Err(e);
+        }
+        // No error: every such slot is in a model without texture
+        // coordinates or normals, which tobj skips without arithmetic.
+    }
+    // catch_unwind turns any other panic inside tobj into a Parse error: no
     // input may panic the caller. The default panic hook still prints the
     // panic message to stderr.
     let parsed = std::panic::catch_unwind(|| {
@@ -177,10 +187,56 @@ struct Counts {
 /// The error of a file tobj rejected, with the line and details when the
 /// rescan finds them; `fallback` (tobj's message) otherwise.
 fn locate_error(path: &Path, bytes: &[u8], fallback: &str) -> SceneError {
-    let parse = |line: Option<usize>, message: String| SceneError::Parse {
+    rescan(path, bytes).unwrap_or_else(|| SceneError::Parse {
         path: path.to_path_buf(),
-        line,
-        message,
+        line: None,
+        message: fallback.to_string(),
+    })
+}
+
+/// Whether a face's texture or normal slot resolves to an index tobj's
+/// unchecked `vt * 2 + 1` or `vn * 3 + 2` would overflow on: before the
+/// first (relative index past the start; -1 is tobj's "missing" marker) or
+/// huge. Counts `vt` and `vn` lines as tobj does; stops at the first line
+/// that is not UTF-8, where tobj stops reading.
+fn has_overflowing_slot(bytes: &[u8]) -> bool {
+    if !bytes.contains(&b'/') {
+        return false; // no face has texture or normal slots
+    }
+    let mut counts = Counts::default();
+    for raw in bytes.split(|&b| b == b'\n') {
+        let Ok(line) = std::str::from_utf8(raw) else {
+            return false;
+        };
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("vt") => counts.vt += 1,
+            Some("vn") => counts.vn += 1,
+            Some("f") | Some("l") => {
+                let overflows = |s: Option<(i64, isize)>| {
+                    s.is_some_and(|(_, r)| !(-1..=isize::MAX / 4).contains(&r))
+                };
+                if words
+                    .filter_map(|t| parse_face_vertex(t, &counts))
+                    .any(|fv| overflows(fv.vt) || overflows(fv.vn))
+                {
+                    return true;
+                }
+            }
+            _ => {}
+        }
+    }
+    false
+}
+
+/// The first error tobj would raise, following its rules, or `None`.
+fn rescan(path: &Path, bytes: &[u8]) -> Option<SceneError> {
+    let parse = |line: Option<usize>, message: String| {
+        Some(SceneError::Parse {
+            path: path.to_path_buf(),
+            line,
+            message,
+        })
     };
     let mut counts = Counts::default();
     let mut pending: Vec<PendingFace> = Vec::new();
@@ -239,7 +295,7 @@ fn locate_error(path: &Path, bytes: &[u8], fallback: &str) -> SceneError {
             Some("o") | Some("g") => {
                 if !pending.is_empty() {
                     if let Some(e) = check_faces(path, &pending, &counts) {
-                        return e;
+                        return Some(e);
                     }
                     pending.clear();
                 }
@@ -255,10 +311,7 @@ fn locate_error(path: &Path, bytes: &[u8], fallback: &str) -> SceneError {
             _ => {}
         }
     }
-    if let Some(e) = check_faces(path, &pending, &counts) {
-        return e;
-    }
-    parse(None, fallback.to_string())
+    check_faces(path, &pending, &counts)
 }
 
 fn floats_ok<'a>(words: impl Iterator<Item = &'a str>, n: usize) -> bool {
@@ -402,6 +455,21 @@ mod tests {
     fn relative_texcoord_before_the_first_is_a_parse_error() {
         let e = load("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/-3 2/-3 3/-3\n").unwrap_err();
         assert!(matches!(e, SceneError::Parse { line: Some(5), .. }), "{e}");
+    }
+
+    #[test]
+    fn overflowing_texcoord_and_normal_indices_are_errors() {
+        // Each once overflowed inside tobj (found by fuzzing).
+        for text in [
+            "v 1 1 0\nvt 1 1\nf 1 1/-10 /",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//9223372036854775807 2//1 3//1\n",
+        ] {
+            let e = load(text).unwrap_err();
+            assert!(matches!(e, SceneError::Parse { line: Some(_), .. }), "{e}");
+        }
+        // Without any texture coordinates tobj ignores the slot: no error.
+        let t = load("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/-5 2/-5 3/-5\n").unwrap();
+        assert_eq!(t.len(), 1);
     }
 
     #[test]
