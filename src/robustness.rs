@@ -371,11 +371,97 @@ fn scale_from(tri: &Triangle, origin: Vec3) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// One ray's watertight hit against the reference, with the tests' excuses:
-/// where both hit the same triangle (or tie), t agrees within
-/// `T_TOL · max(1, t) + SCALE_TOL · scale`; a hit/miss or triangle
-/// disagreement is rounding only where the ray passes within [`EDGE_EPS`] of
-/// an edge of either triangle, or the contested hit lies at the origin.
+/// Relative rounding the f32 watertight test may accumulate in one edge
+/// function or in t: about 16 ulps (shear, products, sum).
+const F32_GAMMA: f64 = 1e-6;
+
+/// What f32 arithmetic can decide about one ray and one triangle, from the
+/// watertight test's own quantities computed in f64 (the reference's
+/// shear, so the same u, v, w, det and t).
+struct Conditioning {
+    /// An edge function or the determinant is within its f32 rounding bound
+    /// of zero (so f32 may take either side), or an intermediate leaves the
+    /// range of normal f32 numbers (overflow, or underflow into subnormals):
+    /// f32 cannot decide hit or miss.
+    undecidable: bool,
+    /// The f64 t, whether or not it lies in the ray's interval.
+    t: f64,
+    /// Forward error bound of the f32 t.
+    t_err: f64,
+}
+
+fn conditioning(tri: &Triangle, ray: &Ray) -> Conditioning {
+    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+    let ad = d.abs();
+    let kz = if ad.x > ad.y && ad.x > ad.z {
+        0
+    } else if ad.y > ad.z {
+        1
+    } else {
+        2
+    };
+    let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+    let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+    let rel = |v: Vec3| v.as_dvec3() - o;
+    let (a, b, c) = (rel(tri.v0), rel(tri.v1), rel(tri.v2));
+    let shear = |p: glam::DVec3| (p[kx] - sx * p[kz], p[ky] - sy * p[kz]);
+    let mag = |p: glam::DVec3| p[kx].abs() + p[ky].abs() + p[kz].abs();
+    let ((ax, ay), (bx, by), (cx, cy)) = (shear(a), shear(b), shear(c));
+    let (ma, mb, mc) = (mag(a), mag(b), mag(c));
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    // Magnitudes bounding each edge function's terms (shear included).
+    let (eu, ev, ew) = (mb * mc, ma * mc, ma * mb);
+    let det = u + v + w;
+    let unsure = |x: f64, m: f64| x.abs() <= F32_GAMMA * m;
+    let num_mag = (eu * a[kz].abs() + ev * b[kz].abs() + ew * c[kz].abs()) * sz.abs();
+    let t = (u * sz * a[kz] + v * sz * b[kz] + w * sz * c[kz]) / det;
+    let t_err = F32_GAMMA * (num_mag + t.abs() * (eu + ev + ew)) / det.abs();
+    // f32 keeps about 24 bits only between these.
+    let lo = f32::MIN_POSITIVE as f64 / F32_GAMMA;
+    let hi = f32::MAX as f64 * F32_GAMMA;
+    let out_of_range = |x: f64| x != 0.0 && !(lo..=hi).contains(&x);
+    let undecidable = unsure(u, eu)
+        || unsure(v, ev)
+        || unsure(w, ew)
+        || unsure(det, eu + ev + ew)
+        || [eu, ev, ew, num_mag, sz.abs(), ma, mb, mc]
+            .into_iter()
+            .any(out_of_range)
+        || !t_err.is_finite();
+    Conditioning {
+        undecidable,
+        t,
+        t_err: if t_err.is_finite() {
+            t_err
+        } else {
+            f64::INFINITY
+        },
+    }
+}
+
+/// Whether f32 may rightly disagree with f64 about triangle `prim` on this
+/// ray: it cannot decide the hit ([`Conditioning::undecidable`]), or the
+/// hit's t lies within rounding of an end of the ray's interval (`tmin`
+/// exclusive, `tmax` inclusive: f32 may round to either side).
+fn f32_may_differ(tris: &[Triangle], ray: &Ray, prim: u32) -> bool {
+    let c = conditioning(&tris[prim as usize], ray);
+    // The bound, plus the rounding of t itself.
+    let tol = c.t_err + 4.0 * f32::EPSILON as f64 * c.t.abs();
+    c.undecidable || (c.t - ray.tmin as f64).abs() <= tol || (c.t - ray.tmax as f64).abs() <= tol
+}
+
+/// One ray's watertight hit against the reference, with the tests'
+/// excuses, widened to arbitrary geometry by the f32 error bounds:
+/// - where both hit the same triangle (or tie), t agrees within
+///   `T_TOL · max(1, t) + SCALE_TOL · scale` (the tests) or within the f32
+///   forward error bound of t (grazing rays, tiny or far triangles);
+/// - a hit/miss or triangle disagreement is rounding only where the ray
+///   passes within [`EDGE_EPS`] of an edge of either triangle, the contested
+///   hit lies at the origin (the tests), f32 cannot decide the contested
+///   triangle, its t lies within rounding of `tmin` or `tmax`, or two
+///   different triangles are hit at distances within their t error bounds.
 pub fn agrees_with_reference(
     tris: &[Triangle],
     ray: &Ray,
@@ -388,12 +474,16 @@ pub fn agrees_with_reference(
     };
     let at_origin =
         |prim: u32, t: f64| t <= SCALE_TOL * scale_from(&tris[prim as usize], ray.origin).max(1.0);
+    let t_allowed = |prim: u32, t: f64| {
+        let tests = T_TOL * t.max(1.0) + SCALE_TOL * scale_from(&tris[prim as usize], ray.origin);
+        tests.max(conditioning(&tris[prim as usize], ray).t_err)
+    };
+    let may_differ = |prim: u32| f32_may_differ(tris, ray, prim);
     match (classify(hit, reference), hit, reference) {
         (Agreement::BothMiss, _, _) => Ok(()),
         (Agreement::Agree { .. }, Some(h), Some(r)) => {
             let err = (h.t as f64 - r.t).abs();
-            let allowed =
-                T_TOL * r.t.max(1.0) + SCALE_TOL * scale_from(&tris[r.prim as usize], ray.origin);
+            let allowed = t_allowed(r.prim, r.t);
             if err <= allowed {
                 Ok(())
             } else {
@@ -403,10 +493,15 @@ pub fn agrees_with_reference(
             }
         }
         (Agreement::WrongTriangle { .. }, Some(h), Some(r)) => {
+            let close =
+                (h.t as f64 - r.t).abs() <= t_allowed(h.prim, h.t as f64) + t_allowed(r.prim, r.t);
             if near_edge(h)
                 || r.edge_distance() < EDGE_EPS
                 || at_origin(h.prim, h.t as f64)
                 || at_origin(r.prim, r.t)
+                || close
+                || may_differ(h.prim)
+                || may_differ(r.prim)
             {
                 Ok(())
             } else {
@@ -414,14 +509,14 @@ pub fn agrees_with_reference(
             }
         }
         (Agreement::ExtraHit, Some(h), None) => {
-            if near_edge(h) || at_origin(h.prim, h.t as f64) {
+            if near_edge(h) || at_origin(h.prim, h.t as f64) || may_differ(h.prim) {
                 Ok(())
             } else {
                 Err(format!("extra hit {h:?}"))
             }
         }
         (Agreement::MissedHit, None, Some(r)) => {
-            if r.edge_distance() < EDGE_EPS || at_origin(r.prim, r.t) {
+            if r.edge_distance() < EDGE_EPS || at_origin(r.prim, r.t) || may_differ(r.prim) {
                 Ok(())
             } else {
                 Err(format!("missed reference hit {r:?}"))

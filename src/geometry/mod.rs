@@ -27,6 +27,14 @@ pub enum GeometryError {
         u32::MAX
     )]
     TooMany { count: usize },
+    /// The primitives' bounding box is wider than f32 can represent on some
+    /// axis (`max - min` overflows): box extents, cell sizes and vertices
+    /// relative to a ray origin would be infinite.
+    #[error(
+        "scene spans {min} to {max}: its extent overflows f32 (coordinates must span less than {})",
+        f32::MAX
+    )]
+    ExtentOverflow { min: glam::Vec3, max: glam::Vec3 },
 }
 
 /// Something an accelerator can be built over: builders only see its box
@@ -119,7 +127,10 @@ pub(crate) fn one_lane<P: Primitive, I: PacketIntersector<P>>(
     })
 }
 
-/// Validates every primitive and the 32-bit index limit.
+/// Validates every primitive, the 32-bit index limit and the scene's extent
+/// (see [`GeometryError::ExtentOverflow`]; found by fuzzing: a triangle
+/// soup spanning -3.4e38 to 3e38 made grids with infinite cells that missed
+/// hits).
 pub fn validate_all<P: Primitive>(prims: &[P]) -> Result<(), GeometryError> {
     if prims.len() > u32::MAX as usize {
         return Err(GeometryError::TooMany { count: prims.len() });
@@ -127,5 +138,13 @@ pub fn validate_all<P: Primitive>(prims: &[P]) -> Result<(), GeometryError> {
     prims
         .iter()
         .enumerate()
-        .try_for_each(|(i, p)| p.validate(i))
+        .try_for_each(|(i, p)| p.validate(i))?;
+    let b = prims.iter().fold(Aabb::EMPTY, |acc, p| acc.union(&p.bounds()));
+    if !prims.is_empty() && !(b.max - b.min).is_finite() {
+        return Err(GeometryError::ExtentOverflow {
+            min: b.min,
+            max: b.max,
+        });
+    }
+    Ok(())
 }

@@ -122,7 +122,9 @@ impl PacketIntersector<Triangle> for MollerTrumbore {
             return miss;
         }
         let t = e2.dot(q) * inv_det;
-        m = m & t.gt(tmin) & t.le(tmax);
+        // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
+        // fuzzing: coordinates near f32::MAX gave hits at t = inf).
+        m = m & t.gt(tmin) & t.le(tmax) & t.lt(L::splat(f32::INFINITY));
         LaneHit { mask: m, t, u, v }
     }
 }
@@ -298,7 +300,9 @@ impl PacketIntersector<Triangle> for Watertight {
         let t_scaled = u * az + v * bz + ww * cz;
         let inv_det = L::splat(1.0) / det;
         let t = t_scaled * inv_det;
-        m = m & t.gt(tmin) & t.le(tmax);
+        // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
+        // fuzzing: coordinates near f32::MAX gave hits at t = inf).
+        m = m & t.gt(tmin) & t.le(tmax) & t.lt(L::splat(f32::INFINITY));
         LaneHit {
             mask: m,
             t,
