@@ -139,7 +139,9 @@ pub fn validate_all<P: Primitive>(prims: &[P]) -> Result<(), GeometryError> {
         .iter()
         .enumerate()
         .try_for_each(|(i, p)| p.validate(i))?;
-    let b = prims.iter().fold(Aabb::EMPTY, |acc, p| acc.union(&p.bounds()));
+    let b = prims
+        .iter()
+        .fold(Aabb::EMPTY, |acc, p| acc.union(&p.bounds()));
     if !prims.is_empty() && !(b.max - b.min).is_finite() {
         return Err(GeometryError::ExtentOverflow {
             min: b.min,

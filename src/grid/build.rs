@@ -69,17 +69,25 @@ pub fn resolution(extent: Vec3, n: usize, lambda: f32, max_res: u32) -> [u32; 3]
     })
 }
 
-/// The root grid's box: the scene box, with every zero-extent axis padded by
-/// `2^-10` of the largest extent (or `16 ε` of the coordinate, or `1e-30` if
-/// the whole scene is one point) on both sides, so cells have positive size.
+/// Axes of the scene box thinner than this count as flat and are padded:
+/// cells of a thinner axis divided by the resolution (and again in nested
+/// grids) would have zero or subnormal size and an infinite inverse (found
+/// by fuzzing: a scene 1e-45 wide got cells of size 0).
+pub const MIN_EXTENT: f32 = 1e-20;
+
+/// The root grid's box: the scene box, with every axis thinner than
+/// [`MIN_EXTENT`] (zero-extent ones included) padded by `2^-10` of the
+/// largest extent (or `16 ε` of the coordinate, or [`MIN_EXTENT`] if the
+/// whole scene is that small) on both sides, so cells have positive, normal
+/// size.
 pub fn root_bounds(scene: &Aabb) -> Aabb {
     let e = scene.max - scene.min;
     let emax = e.max_element();
     let mut b = *scene;
     for a in 0..3 {
-        if !(e[a] > 0.0) {
+        if !(e[a] >= MIN_EXTENT) {
             let mag = scene.min[a].abs().max(scene.max[a].abs());
-            let p = (emax * PAD_CELL).max(mag * PAD_MAGNITUDE).max(1e-30);
+            let p = (emax * PAD_CELL).max(mag * PAD_MAGNITUDE).max(MIN_EXTENT);
             b.min[a] -= p;
             b.max[a] += p;
         }
