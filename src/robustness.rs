@@ -15,6 +15,13 @@
 //!   valid geometry is accepted by all; every accelerator traces every ray;
 //!   invalid rays never hit; the watertight accelerators agree with each
 //!   other exactly and with the f64 reference within the stated tolerances.
+//!
+//! Two excuses are stated where they are used: accelerators that cull
+//! different boxes may differ where an f32 hit lies outside its triangle's
+//! own box (see `agree_exactly`), and the reference comparison widens
+//! the tests' tolerances by forward error bounds of the f32 watertight test,
+//! so arbitrary geometry (tiny, far, grazing, near f32's range limits) is
+//! judged by what f32 can decide ([`agrees_with_reference`]).
 
 use crate::accel::{Accelerator, build_accelerator};
 use crate::bvh::{BuildParams, Builder, Bvh};
