@@ -227,6 +227,21 @@ fn hand_made_scenes() {
     bad.triangles[0].v2.x = f32::NEG_INFINITY;
     check_case(&bad).unwrap();
 
+    // Coordinates spanning more than f32::MAX: a clear error, no build.
+    let wide = vec![
+        Triangle::new(Vec3::splat(-3e38), Vec3::new(-3e38, 0.0, 0.0), Vec3::ZERO),
+        Triangle::new(Vec3::splat(3e38), Vec3::new(3e38, 0.0, 0.0), Vec3::ZERO),
+    ];
+    assert!(matches!(
+        volley::geometry::validate_all(&wide),
+        Err(volley::geometry::GeometryError::ExtentOverflow { .. })
+    ));
+    check_case(&Case {
+        triangles: wide,
+        rays: cube.rays.clone(),
+    })
+    .unwrap();
+
     // Empty scene; one degenerate triangle; coincident triangles (ties go to
     // the lower id); huge and tiny coordinates.
     let rays = cube.rays.clone();
