@@ -20,6 +20,9 @@
 //!   scenes; [`accel`]: accelerators by stable name.
 //! - [`stress`]: the numerical-stability stress cases (stiff and extreme
 //!   scenes and rays) and their leak and self-hit counts.
+//! - [`robustness`]: the promises on arbitrary input (no panic, clear
+//!   errors, agreement) as checks, for the fuzz targets and their
+//!   regression tests.
 //!
 //! ```
 //! use glam::Vec3;
@@ -60,6 +63,7 @@ pub mod ray;
 pub mod reference;
 #[cfg(feature = "cli")]
 pub mod report;
+pub mod robustness;
 pub mod scene;
 pub mod score;
 pub mod simd;
