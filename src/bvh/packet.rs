@@ -327,6 +327,12 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     }
 }
 
+thread_local! {
+    /// Per-thread scratch for one band of image hits (see `trace_packets_impl`).
+    static BAND_SCRATCH: std::cell::RefCell<Vec<Option<Hit>>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Chunks still to test, after the first one missed, for which the
 /// whole-packet interval bound is tried before testing them one by one.
 const IA_MIN_CHUNKS: u32 = 2;
@@ -410,23 +416,41 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         // buffer that stays in cache and then copied out row by row: tiles
         // scatter their hits over up to 16 image rows, which written straight
         // into a large output array cost as much as the traversal itself.
+        // The buffer is the thread's own and reused, so parallel work items
+        // (one band each) neither allocate nor clear it.
         let band = image_width.map_or(0, |w| w * crate::packet::IMAGE_BAND_ROWS);
-        if band > 0 && rays.image_width == image_width && rays.len() > band {
-            let mut scratch = vec![None; band];
-            for (i, out) in hits.chunks_mut(band).enumerate() {
-                let part = rays.slice(i * band, i * band + out.len());
-                let scratch = &mut scratch[..out.len()];
-                self.trace_packets_impl::<L, O, N, C>(
-                    &part,
-                    scratch,
-                    image_width,
-                    hybrid_threshold,
-                    counter,
-                );
-                out.copy_from_slice(scratch);
-            }
+        if band > 0 && rays.image_width == image_width && rays.len() >= band {
+            BAND_SCRATCH.with_borrow_mut(|scratch| {
+                if scratch.len() < band {
+                    scratch.resize(band, None);
+                }
+                for (i, out) in hits.chunks_mut(band).enumerate() {
+                    let part = rays.slice(i * band, i * band + out.len());
+                    let scratch = &mut scratch[..out.len()];
+                    self.trace_packets_direct::<L, O, N, C>(
+                        &part,
+                        scratch,
+                        image_width,
+                        hybrid_threshold,
+                        counter,
+                    );
+                    out.copy_from_slice(scratch);
+                }
+            });
             return;
         }
+        self.trace_packets_direct::<L, O, N, C>(rays, hits, image_width, hybrid_threshold, counter);
+    }
+
+    /// [`Bvh::trace_packets`] writing each packet's hits straight to `hits`.
+    fn trace_packets_direct<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
+        &self,
+        rays: &RayStream,
+        hits: &mut [Option<Hit>],
+        image_width: Option<usize>,
+        hybrid_threshold: u32,
+        counter: &mut C,
+    ) {
         // One packet's chunks, reloaded in place for every packet.
         let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
         let mut pre: [I::LanePrepared<L>; N] =
