@@ -327,6 +327,23 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     }
 }
 
+/// Loads the rays `ids` of a stream into a packet's chunks, in place (a
+/// packet's chunks are reused from packet to packet), and returns its
+/// whole-packet data.
+#[inline(always)]
+fn load_packet<L: Lanes, const N: usize>(
+    chunks: &mut [RayChunk<L>; N],
+    rays: &RayStream,
+    ids: &[u32],
+) -> PacketInfo {
+    for (c, chunk) in chunks.iter_mut().enumerate() {
+        let lo = (c * L::LANES).min(ids.len());
+        let hi = ((c + 1) * L::LANES).min(ids.len());
+        *chunk = RayChunk::load(rays, &ids[lo..hi]);
+    }
+    PacketInfo::of(chunks)
+}
+
 thread_local! {
     /// Per-thread scratch for one band of image hits (see `trace_packets_impl`).
     static BAND_SCRATCH: std::cell::RefCell<Vec<Option<Hit>>> =
@@ -383,12 +400,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         let mut pre: [I::LanePrepared<L>; N] =
             std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
         crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
-            for (c, chunk) in chunks.iter_mut().enumerate() {
-                let lo = (c * L::LANES).min(ids.len());
-                let hi = ((c + 1) * L::LANES).min(ids.len());
-                *chunk = RayChunk::load(rays, &ids[lo..hi]);
-            }
-            let info = PacketInfo::of(&chunks);
+            let info = load_packet(&mut chunks, rays, ids);
             self.trace_chunks::<L, O, N, true, _>(
                 &mut chunks,
                 &mut pre,
@@ -456,12 +468,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         let mut pre: [I::LanePrepared<L>; N] =
             std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
         crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
-            for (c, chunk) in chunks.iter_mut().enumerate() {
-                let lo = (c * L::LANES).min(ids.len());
-                let hi = ((c + 1) * L::LANES).min(ids.len());
-                *chunk = RayChunk::load(rays, &ids[lo..hi]);
-            }
-            let info = PacketInfo::of(&chunks);
+            let info = load_packet(&mut chunks, rays, ids);
             self.trace_chunks::<L, O, N, false, C>(
                 &mut chunks,
                 &mut pre,
