@@ -19,6 +19,7 @@ pub use obj::{load_obj, load_obj_bytes, write_obj};
 pub use procedural::{
     FLAKE_LEVEL, FLAKE_SUBDIV, Pcg32, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO, icosphere,
     sphere_flake, stadium, stadium_parts, tessellate_spheres, torus_knot, triangle_soup,
+    unit_icosphere,
 };
 pub use registry::{
     DEFAULT_SCENE, SceneInfo, auto_camera, data_dir, find_mesh, load_scene, mesh_search_dirs,

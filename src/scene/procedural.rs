@@ -66,8 +66,10 @@ impl Pcg32 {
 // ---------------------------------------------------------------------------
 // Icospheres
 
-/// A unit icosphere as shared vertices and counter-clockwise (outward) faces.
-fn unit_icosphere(subdiv: u32) -> (Vec<DVec3>, Vec<[usize; 3]>) {
+/// A unit icosphere as shared vertices and counter-clockwise (outward) faces:
+/// the icosahedron, each face split into four `subdiv` times, one shared
+/// vertex per edge midpoint.
+pub fn unit_icosphere(subdiv: u32) -> (Vec<DVec3>, Vec<[usize; 3]>) {
     let phi = (1.0 + 5f64.sqrt()) / 2.0;
     let mut verts: Vec<DVec3> = [
         (-1.0, phi, 0.0),

@@ -140,63 +140,8 @@ impl ClosedSolid {
 /// An icosphere of radius 1 around the origin: the icosahedron, each face
 /// split into four `subdiv` times, one shared vertex per edge midpoint.
 pub fn icosphere(subdiv: u32, placement: Placement) -> ClosedSolid {
-    let phi = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut verts: Vec<DVec3> = [
-        (-1.0, phi, 0.0),
-        (1.0, phi, 0.0),
-        (-1.0, -phi, 0.0),
-        (1.0, -phi, 0.0),
-        (0.0, -1.0, phi),
-        (0.0, 1.0, phi),
-        (0.0, -1.0, -phi),
-        (0.0, 1.0, -phi),
-        (phi, 0.0, -1.0),
-        (phi, 0.0, 1.0),
-        (-phi, 0.0, -1.0),
-        (-phi, 0.0, 1.0),
-    ]
-    .iter()
-    .map(|&(x, y, z)| DVec3::new(x, y, z).normalize())
-    .collect();
-    let mut faces: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..subdiv {
-        let mut mids: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut mid = |a: u32, b: u32, verts: &mut Vec<DVec3>| {
-            *mids.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                verts.push(((verts[a as usize] + verts[b as usize]) * 0.5).normalize());
-                verts.len() as u32 - 1
-            })
-        };
-        let mut next = Vec::with_capacity(faces.len() * 4);
-        for [a, b, c] in faces {
-            let ab = mid(a, b, &mut verts);
-            let bc = mid(b, c, &mut verts);
-            let ca = mid(c, a, &mut verts);
-            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        faces = next;
-    }
+    let (verts, faces) = crate::scene::unit_icosphere(subdiv);
+    let faces = faces.iter().map(|f| f.map(|i| i as u32)).collect();
     ClosedSolid {
         name: "icosphere",
         mesh: IndexedMesh {
