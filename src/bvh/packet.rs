@@ -3,14 +3,16 @@
 //! One kernel for every lane width and packet size:
 //! - **Large coherent packets** (several SIMD registers, e.g. 16 × f32x16 =
 //!   256 rays): the "first active ray" traversal of Wald, Boulos and Shirley
-//!   2007. At each node the chunks are tested in order from the first one
-//!   still active; the first chunk that hits the box makes the packet
-//!   descend, and the chunks before it are inactive for the whole subtree.
-//!   When the first active chunk misses, an interval-arithmetic bound of the
-//!   whole packet (the same paper; Reshetov, Soupikov and Hurley 2005 use a
-//!   frustum to the same end) may reject the node before the other chunks are
-//!   tested. Leaves test only the chunks from the first active one, and only
-//!   those whose box test passes.
+//!   2007, over chunks of `L::LANES` rays. The packet carries the set of
+//!   chunks that hit the node's ancestors. At an interior node the chunks of
+//!   the set are tested in order until one hits the box, which makes the
+//!   packet descend; the chunks that missed before it leave the set for the
+//!   whole subtree, the untested ones stay. When the first chunk tested
+//!   misses, an interval-arithmetic bound of the whole packet (the same
+//!   paper; Reshetov, Soupikov and Hurley 2005 use a frustum to the same
+//!   end) may reject the node before the other chunks are tested. Leaves
+//!   test every chunk of the set, and primitives only against the chunks
+//!   whose box test passed, each lane's hit masked by its own box test.
 //! - **Single-register packets** (4, 8 or 16 lanes) with the hybrid fallback
 //!   of Benthin, Wald, Woop, Ernst and Mark 2012 ("Combining single and packet
 //!   ray tracing for arbitrary ray distributions on the Intel MIC
@@ -180,8 +182,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         loop {
             let nd = &nodes[node];
             counter.node();
-            // Box test every chunk that hit the parent; chunks that miss leave
-            // the set for the whole subtree. When the first of several
+            // Box test the chunks of the set in order: at an interior node
+            // until one hits, at a leaf all of them. Chunks that miss leave
+            // the set for the node's subtree. When the first of several
             // misses, the interval bound may reject the whole packet first.
             let mut masks = [L::mask_splat(false); N];
             let mut hit = 0u32;
