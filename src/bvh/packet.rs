@@ -399,23 +399,52 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         image_width: Option<usize>,
     ) {
         assert_eq!(rays.len(), occluded.len(), "one answer per ray");
+        self.trace_each_packet::<L, O, N, true, _>(
+            rays,
+            image_width,
+            0,
+            &mut NoPacketCount,
+            |chunks, ids| {
+                for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
+                    for (i, &ray) in lane_ids.iter().enumerate() {
+                        occluded[ray as usize] = L::ids_lane(c.prim, i) != u32::MAX;
+                    }
+                }
+            },
+        );
+    }
+
+    /// Loads and traces every packet of `rays` (grouped as in
+    /// [`Bvh::trace_packets`]), then hands its chunks and ray ids to `done`.
+    /// One packet's chunks and per-ray constants are reused, in place, for
+    /// every packet.
+    fn trace_each_packet<
+        L: Lanes,
+        O: PacketOrder,
+        const N: usize,
+        const ANY: bool,
+        C: PacketCounter,
+    >(
+        &self,
+        rays: &RayStream,
+        image_width: Option<usize>,
+        hybrid_threshold: u32,
+        counter: &mut C,
+        mut done: impl FnMut(&[RayChunk<L>; N], &[u32]),
+    ) {
         let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
         let mut pre: [I::LanePrepared<L>; N] =
             std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
         crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
             let info = load_packet(&mut chunks, rays, ids);
-            self.trace_chunks::<L, O, N, true, _>(
+            self.trace_chunks::<L, O, N, ANY, C>(
                 &mut chunks,
                 &mut pre,
                 &info,
-                0,
-                &mut NoPacketCount,
+                hybrid_threshold,
+                counter,
             );
-            for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
-                for (i, &ray) in lane_ids.iter().enumerate() {
-                    occluded[ray as usize] = L::ids_lane(c.prim, i) != u32::MAX;
-                }
-            }
+            done(&chunks, ids);
         });
     }
 
@@ -466,21 +495,13 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         hybrid_threshold: u32,
         counter: &mut C,
     ) {
-        // One packet's chunks, reloaded in place for every packet.
-        let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
-        let mut pre: [I::LanePrepared<L>; N] =
-            std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
-        crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
-            let info = load_packet(&mut chunks, rays, ids);
-            self.trace_chunks::<L, O, N, false, C>(
-                &mut chunks,
-                &mut pre,
-                &info,
-                hybrid_threshold,
-                counter,
-            );
-            self.store_hits(&chunks, rays.rays, ids, hits);
-        });
+        self.trace_each_packet::<L, O, N, false, C>(
+            rays,
+            image_width,
+            hybrid_threshold,
+            counter,
+            |chunks, ids| self.store_hits(chunks, rays.rays, ids, hits),
+        );
     }
 
     /// Writes a traced packet's hits by ray index.
