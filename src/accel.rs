@@ -268,6 +268,10 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
                 format!("{:.1}%", 100.0 * c.box_utilization(L::LANES)),
             ),
             (
+                "box lanes that hit",
+                format!("{:.1}%", 100.0 * c.box_hit_share(L::LANES)),
+            ),
+            (
                 "prim SIMD utilization",
                 format!("{:.1}%", 100.0 * c.prim_utilization(L::LANES)),
             ),
@@ -448,10 +452,27 @@ pub struct AccelSpec {
 /// Why an accelerator could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum AccelError {
-    #[error("unknown accelerator '{name}'; valid names: {}", valid.join(", "))]
+    #[error(
+        "unknown accelerator '{name}'; closest valid names: {} (`volley report --list` prints all)",
+        closest_names(name, valid).join(", ")
+    )]
     Unknown { name: String, valid: Vec<String> },
     #[error(transparent)]
     Geometry(#[from] GeometryError),
+}
+
+/// The (at most three) valid names sharing the longest prefix with `name`.
+fn closest_names<'a>(name: &str, valid: &'a [String]) -> Vec<&'a str> {
+    let shared = |v: &str| {
+        name.bytes()
+            .zip(v.bytes())
+            .take_while(|(a, b)| a == b)
+            .count()
+    };
+    let mut ranked: Vec<&str> = valid.iter().map(String::as_str).collect();
+    ranked.sort_by_key(|v| std::cmp::Reverse(shared(v)));
+    ranked.truncate(3);
+    ranked
 }
 
 fn tests_for(kind: &str) -> &'static [&'static str] {

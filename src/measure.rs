@@ -7,7 +7,8 @@
 //! traces every ray once; the median of the runs is the score, min and max
 //! are reported beside it. With more than one thread the rays are split into
 //! fixed chunks over a rayon pool of exactly that many threads, so the hits
-//! do not depend on the thread count.
+//! do not depend on the thread count. Several accelerators (or thread counts)
+//! measured together take their runs in turn ([`measure_side_by_side`]).
 
 use crate::accel::Accelerator;
 use crate::packet::{RaySoA, RayStream};
@@ -53,6 +54,14 @@ pub struct Measurement {
     pub hits: Vec<Option<Hit>>,
 }
 
+/// One accelerator at one thread count, measured beside others by
+/// [`measure_side_by_side`].
+#[derive(Clone, Copy)]
+pub struct Contender<'a> {
+    pub accel: &'a dyn Accelerator,
+    pub threads: usize,
+}
+
 /// Traces `rays` `runs` times on `threads` threads (1: the calling thread
 /// alone, no pool), timing each run, and scores the last run's hits.
 /// `image_width`: the rays are a row-major image of that width (primary
@@ -65,34 +74,61 @@ pub fn measure(
     threads: usize,
     image_width: Option<usize>,
 ) -> Measurement {
-    let mut hits = vec![None; rays.len()];
-    let pool = (threads > 1).then(|| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("thread pool")
-    });
-    let mut mrays = Vec::with_capacity(runs.max(1));
+    let one = [Contender { accel, threads }];
+    measure_side_by_side(&one, rays, reference, runs, image_width)
+        .pop()
+        .expect("one measurement per contender")
+}
+
+/// [`measure`] for several contenders at once, round-robin: run `r` of every
+/// contender is timed before run `r + 1` of any, so a shared machine's slow
+/// spells fall on all of them alike and their ratios hold better than
+/// those of rows measured one after another. One measurement per contender,
+/// in order.
+pub fn measure_side_by_side(
+    contenders: &[Contender<'_>],
+    rays: &[Ray],
+    reference: &[Option<RefHit>],
+    runs: usize,
+    image_width: Option<usize>,
+) -> Vec<Measurement> {
+    // One pool per thread count above 1, shared by the contenders using it.
+    let mut pools = std::collections::BTreeMap::new();
+    for c in contenders.iter().filter(|c| c.threads > 1) {
+        pools.entry(c.threads).or_insert_with(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(c.threads)
+                .build()
+                .expect("thread pool")
+        });
+    }
     // The SoA form is made once, untimed, like loading the ray file.
     let soa = RaySoA::new(rays, image_width);
     let stream = RayStream::new(rays, &soa);
+    let mut hits = vec![vec![None; rays.len()]; contenders.len()];
+    let mut mrays = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
     for _ in 0..runs.max(1) {
-        let start = Instant::now();
-        match &pool {
-            None => accel.trace_stream(&stream, image_width, &mut hits),
-            Some(pool) => {
-                pool.install(|| accel.trace_parallel(&stream, &mut hits, CHUNK, image_width))
+        for (k, c) in contenders.iter().enumerate() {
+            let out = &mut hits[k];
+            let start = Instant::now();
+            match pools.get(&c.threads) {
+                None => c.accel.trace_stream(&stream, image_width, out),
+                Some(pool) => {
+                    pool.install(|| c.accel.trace_parallel(&stream, out, CHUNK, image_width))
+                }
             }
+            let secs = start.elapsed().as_secs_f64();
+            mrays[k].push(rays.len() as f64 / secs.max(1e-12) / 1e6);
         }
-        let secs = start.elapsed().as_secs_f64();
-        mrays.push(rays.len() as f64 / secs.max(1e-12) / 1e6);
     }
-    let errors = ErrorStats::compare(&hits, reference);
-    Measurement {
-        throughput: Throughput { runs: mrays },
-        errors,
-        hits,
-    }
+    hits.into_iter()
+        .zip(mrays)
+        .map(|(hits, runs)| Measurement {
+            throughput: Throughput { runs },
+            errors: ErrorStats::compare(&hits, reference),
+            hits,
+        })
+        .collect()
 }
 
 /// Reference hits for a ray set, in parallel over the current rayon pool.

@@ -329,3 +329,18 @@ fn invalid_rays_never_hit() {
         assert!(!bvh.any_hit::<SignOrdered>(r), "{r:?}");
     }
 }
+
+#[test]
+fn an_unknown_accelerator_name_suggests_the_closest_valid_ones() {
+    let scene = volley::scene::load_scene(volley::scene::DEFAULT_SCENE).unwrap();
+    let err = match volley::report::build_named("bvh2-sah-sign-packet265x16-wt", &scene) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a misspelt name must not build"),
+    };
+    assert_eq!(
+        err,
+        "unknown accelerator 'bvh2-sah-sign-packet265x16-wt'; closest valid names: \
+         bvh2-sah-sign-packet256x16-wt, bvh2-sah-sign-packet256x16-mt, bvh2-sah-sign-packet4-wt \
+         (`volley report --list` prints all)"
+    );
+}

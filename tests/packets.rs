@@ -202,3 +202,37 @@ fn results_do_not_depend_on_the_thread_count() {
     s.trace(&rays, &mut scalar);
     assert_same("scalar", &rays, &scalar, &one);
 }
+
+/// SIMD utilization counts the lanes still live at each test (valid and
+/// inside every earlier box of the chunk's path): a chunk of 16 copies of
+/// one ray is fully live at every test, one with 8 valid lanes half live,
+/// while the lanes that hit are a smaller share whenever a box is missed.
+#[test]
+fn utilization_counts_live_lanes() {
+    use volley::bvh::{Bvh, PacketCounters};
+    use wide::f32x16;
+    let tris = soup(400, 0.1, 7);
+    let bvh = Bvh::<Triangle, Watertight>::build(&tris, BuildParams::default()).unwrap();
+    let ray = Ray::new(
+        Vec3::new(-2.0, 0.5, 0.5),
+        Vec3::new(1.0, 0.01, 0.02),
+        0.0,
+        f32::INFINITY,
+    );
+    let invalid = Ray::new(ray.origin, ray.dir, 1.0, 0.0);
+    for (valid, want) in [(16, 1.0), (8, 0.5)] {
+        let rays: Vec<Ray> = (0..16)
+            .map(|i| if i < valid { ray } else { invalid })
+            .collect();
+        let soa = RaySoA::new(&rays, None);
+        let stream = RayStream::new(&rays, &soa);
+        let mut hits = vec![None; rays.len()];
+        let mut c = PacketCounters::default();
+        bvh.trace_packets_counted::<f32x16, SignOrdered, 1>(&stream, &mut hits, None, 0, &mut c);
+        assert!(hits[0].is_some(), "the ray crosses the soup");
+        assert!(c.box_tests > 0 && c.prim_tests > 0);
+        assert_eq!(c.box_utilization(16), want, "{valid} valid lanes");
+        assert!(c.box_hit_share(16) < want, "some boxes are missed");
+        assert_eq!(c.prim_utilization(16), want, "{valid} valid lanes");
+    }
+}

@@ -94,9 +94,10 @@ enum Command {
         /// fast, medium and slow presets; `all`: every accelerator (see --list).
         #[arg(long)]
         accel: Vec<String>,
-        /// Tracing threads (1: the calling thread alone).
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
+        /// Tracing threads (1: the calling thread alone). Several counts (`--threads 1,2`)
+        /// give one row per count, measured side by side.
+        #[arg(long, default_value = "1", value_delimiter = ',')]
+        threads: Vec<usize>,
         /// Timed runs per accelerator (the median is the score; at least 5).
         #[arg(long, default_value_t = 5)]
         runs: usize,
@@ -229,7 +230,7 @@ fn run(cli: Cli) -> Result<()> {
             case,
         } if stress => cmd_stress(
             &accel,
-            threads,
+            &threads,
             runs,
             json.as_deref(),
             &stress_size,
@@ -250,7 +251,7 @@ fn run(cli: Cli) -> Result<()> {
             &scene,
             &rays,
             &accel,
-            threads,
+            &threads,
             runs,
             json.as_deref(),
             plot.as_deref(),
@@ -603,7 +604,7 @@ fn cmd_report(
     scenes: &[String],
     rays: &[String],
     accels: &[String],
-    threads: usize,
+    threads: &[usize],
     runs: usize,
     json: Option<&Path>,
     plot: Option<&Path>,
@@ -623,9 +624,11 @@ fn cmd_report(
     if runs < 5 {
         return Err(format!("--runs {runs}: the protocol asks for at least 5 runs").into());
     }
-    if threads == 0 {
+    if threads.contains(&0) {
         return Err("--threads must be at least 1".into());
     }
+    let mut threads = threads.to_vec();
+    threads.dedup();
     let mut names: Vec<String> = Vec::new();
     for s in scenes {
         if s == "all" {
@@ -664,11 +667,14 @@ fn cmd_report(
         }
     }
     eprintln!(
-        "volley report: isa {}, {} thread{}, {} runs each",
+        "volley report: isa {}, threads {}, {runs} runs each, taken in turn by up to {} rows",
         volley::isa(),
-        threads,
-        if threads == 1 { "" } else { "s" },
-        runs
+        threads
+            .iter()
+            .map(|t| t.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+        SIDE_BY_SIDE.max(threads.len()),
     );
     let mut rows = Vec::new();
     for scene in &loaded {
@@ -688,27 +694,39 @@ fn cmd_report(
                 image_width: image_width_of(r),
             });
         }
-        let bar = progress((accel_names.len() * prepared.len()) as u64, &scene.name);
-        for name in &accel_names {
-            bar.set_message(format!("{} {name}", scene.name));
-            let accel = report::build_named(name, scene)?;
+        let bar = progress(
+            (accel_names.len() * threads.len() * prepared.len()) as u64,
+            &scene.name,
+        );
+        // Accelerators are built and measured in small batches, every row of
+        // a batch (accelerator × thread count) taking its runs in turn.
+        for batch in accel_names.chunks(SIDE_BY_SIDE.div_ceil(threads.len()).max(1)) {
+            bar.set_message(format!("{} {}", scene.name, batch.join(" ")));
+            let built: Vec<Box<dyn Accelerator>> = batch
+                .iter()
+                .map(|name| report::build_named(name, scene))
+                .collect::<std::result::Result<_, _>>()?;
+            let contenders: Vec<measure::Contender> = built
+                .iter()
+                .flat_map(|a| {
+                    threads.iter().map(move |&t| measure::Contender {
+                        accel: a.as_ref(),
+                        threads: t,
+                    })
+                })
+                .collect();
             for set in &prepared {
-                let m = measure::measure(
-                    accel.as_ref(),
+                let ms = measure::measure_side_by_side(
+                    &contenders,
                     &set.rays,
                     &set.reference,
                     runs,
-                    threads,
                     set.image_width,
                 );
-                rows.push(Row::new(
-                    &scene.name,
-                    &set.name,
-                    accel.as_ref(),
-                    threads,
-                    &m,
-                ));
-                bar.inc(1);
+                for (c, m) in contenders.iter().zip(&ms) {
+                    rows.push(Row::new(&scene.name, &set.name, c.accel, c.threads, m));
+                }
+                bar.inc(contenders.len() as u64);
             }
         }
         bar.finish_and_clear();
@@ -730,11 +748,16 @@ fn cmd_report(
     Ok(())
 }
 
+/// Rows (accelerator × thread count) that `volley report` measures side by
+/// side, taking their runs in turn; more at once would hold more structures
+/// and hits in memory.
+const SIDE_BY_SIDE: usize = 8;
+
 /// `volley report --stress`: the stress cases, their table and the totals
 /// per accelerator. `ignored` holds the options that apply to scenes only.
 fn cmd_stress(
     accels: &[String],
-    threads: usize,
+    threads: &[usize],
     runs: usize,
     json: Option<&Path>,
     size: &str,
@@ -750,9 +773,11 @@ fn cmd_stress(
     if runs < 5 {
         return Err(format!("--runs {runs}: the protocol asks for at least 5 runs").into());
     }
-    if threads == 0 {
-        return Err("--threads must be at least 1".into());
-    }
+    let threads = match threads {
+        [0] => return Err("--threads must be at least 1".into()),
+        [t] => *t,
+        _ => return Err("--stress takes one --threads count".into()),
+    };
     let names = match accels {
         [] => volley::stress::default_accelerators(),
         [a] if a == "all" => report::all_accelerators("tri"),

@@ -66,10 +66,19 @@ impl PacketOrder for ReversedSign {
 }
 
 /// Work counters of packet traversal (SIMD utilization).
+///
+/// A lane is *live* at a box test when it passed the chunk's previous box
+/// test on the path from the root (or is a valid ray, at the root): the
+/// lanes whose answer the test can change, as a packet tracer's active mask
+/// holds them (Benthin et al. 2012 count SIMD utilization this way). A lane
+/// that missed an ancestor's box still takes part in the arithmetic but
+/// cannot hit a box inside it, so it is idle.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PacketCounters {
-    /// Chunk-against-box tests and the lanes that hit in them.
+    /// Chunk-against-box tests, the live lanes in them, and the lanes that
+    /// hit.
     pub box_tests: u64,
+    pub box_live_lanes: u64,
     pub box_lanes: u64,
     /// Chunk-against-primitive tests and the lanes that took part.
     pub prim_tests: u64,
@@ -81,8 +90,13 @@ pub struct PacketCounters {
 }
 
 impl PacketCounters {
-    /// Share of active lanes per box test, for `lanes`-wide chunks.
+    /// Share of live lanes per box test, for `lanes`-wide chunks: the SIMD
+    /// utilization of the box tests.
     pub fn box_utilization(&self, lanes: usize) -> f64 {
+        self.box_live_lanes as f64 / (self.box_tests as f64 * lanes as f64).max(1.0)
+    }
+    /// Share of lanes that hit per box test (at most the utilization).
+    pub fn box_hit_share(&self, lanes: usize) -> f64 {
         self.box_lanes as f64 / (self.box_tests as f64 * lanes as f64).max(1.0)
     }
     /// Share of active lanes per primitive test.
@@ -92,8 +106,11 @@ impl PacketCounters {
 }
 
 pub(crate) trait PacketCounter {
+    /// Whether the counts are kept (the live-lane bookkeeping is skipped
+    /// otherwise).
+    const COUNTS: bool = false;
     #[inline(always)]
-    fn box_test(&mut self, _active: u32) {}
+    fn box_test(&mut self, _live: u32, _hit: u32) {}
     #[inline(always)]
     fn prim_test(&mut self, _active: u32) {}
     #[inline(always)]
@@ -106,10 +123,12 @@ pub(crate) struct NoPacketCount;
 impl PacketCounter for NoPacketCount {}
 
 impl PacketCounter for PacketCounters {
+    const COUNTS: bool = true;
     #[inline(always)]
-    fn box_test(&mut self, active: u32) {
+    fn box_test(&mut self, live: u32, hit: u32) {
         self.box_tests += 1;
-        self.box_lanes += active as u64;
+        self.box_live_lanes += live as u64;
+        self.box_lanes += hit as u64;
     }
     #[inline(always)]
     fn prim_test(&mut self, active: u32) {
@@ -175,6 +194,15 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         }
         // Chunks with a lane still looking for a hit (any-hit only).
         let mut alive = active;
+        // Counting only: each chunk's live lanes on the current path, and as
+        // they were when each stack entry was pushed.
+        let mut live = [0u32; N];
+        let mut live_stack = [[0u32; N]; MAX_DEPTH];
+        if C::COUNTS {
+            for (l, chunk) in live.iter_mut().zip(chunks.iter()) {
+                *l = chunk.valid.bits();
+            }
+        }
         // (node, chunks whose rays hit its parent) still to visit.
         let mut stack = [(0u32, 0u32); MAX_DEPTH];
         let mut sp = 0usize;
@@ -194,7 +222,10 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 let c = rest.trailing_zeros() as usize;
                 rest &= rest - 1;
                 let m = chunks[c].box_mask(nd.min, nd.max, info.uniform_neg, info.finite_inv);
-                counter.box_test(m.bits().count_ones());
+                counter.box_test(live[c].count_ones(), m.bits().count_ones());
+                if C::COUNTS {
+                    live[c] &= m.bits();
+                }
                 if m.any() {
                     hit |= 1 << c;
                     masks[c] = m;
@@ -310,6 +341,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                         (right, left)
                     };
                     stack[sp] = (far as u32, hit);
+                    if C::COUNTS {
+                        live_stack[sp] = live;
+                    }
                     sp += 1;
                     node = near;
                     active = hit;
@@ -322,6 +356,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 }
                 sp -= 1;
                 (node, active) = (stack[sp].0 as usize, stack[sp].1 & alive);
+                if C::COUNTS {
+                    live = live_stack[sp];
+                }
                 if active != 0 {
                     break;
                 }
