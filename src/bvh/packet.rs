@@ -73,7 +73,7 @@ impl PacketOrder for ReversedSign {
 /// holds them (Benthin et al. 2012 count SIMD utilization this way). A lane
 /// that missed an ancestor's box still takes part in the arithmetic but
 /// cannot hit a box inside it, so it is idle.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct PacketCounters {
     /// Chunk-against-box tests, the live lanes in them, and the lanes that
     /// hit.
@@ -87,6 +87,9 @@ pub struct PacketCounters {
     pub scalar_lanes: u64,
     /// Nodes entered by the packet.
     pub nodes: u64,
+    /// Each chunk's live lanes as they were when each stack entry of the
+    /// current packet was pushed (lane bits per chunk).
+    live_stack: Vec<[u32; 32]>,
 }
 
 impl PacketCounters {
@@ -117,6 +120,12 @@ pub(crate) trait PacketCounter {
     fn scalar(&mut self, _lanes: u32) {}
     #[inline(always)]
     fn node(&mut self) {}
+    /// Keeps the chunks' live lanes for the stack entry at `depth`.
+    #[inline(always)]
+    fn push_live(&mut self, _depth: usize, _live: &[u32]) {}
+    /// The chunks' live lanes kept for the stack entry at `depth`.
+    #[inline(always)]
+    fn pop_live(&mut self, _depth: usize, _live: &mut [u32]) {}
 }
 
 pub(crate) struct NoPacketCount;
@@ -142,6 +151,15 @@ impl PacketCounter for PacketCounters {
     #[inline(always)]
     fn node(&mut self) {
         self.nodes += 1;
+    }
+    fn push_live(&mut self, depth: usize, live: &[u32]) {
+        if self.live_stack.len() <= depth {
+            self.live_stack.resize(depth + 1, [0; 32]);
+        }
+        self.live_stack[depth][..live.len()].copy_from_slice(live);
+    }
+    fn pop_live(&mut self, depth: usize, live: &mut [u32]) {
+        live.copy_from_slice(&self.live_stack[depth][..live.len()]);
     }
 }
 
@@ -194,10 +212,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         }
         // Chunks with a lane still looking for a hit (any-hit only).
         let mut alive = active;
-        // Counting only: each chunk's live lanes on the current path, and as
-        // they were when each stack entry was pushed.
+        // Counting only: each chunk's live lanes on the current path (the
+        // counter keeps them per stack entry).
         let mut live = [0u32; N];
-        let mut live_stack = [[0u32; N]; MAX_DEPTH];
         if C::COUNTS {
             for (l, chunk) in live.iter_mut().zip(chunks.iter()) {
                 *l = chunk.valid.bits();
@@ -341,9 +358,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                         (right, left)
                     };
                     stack[sp] = (far as u32, hit);
-                    if C::COUNTS {
-                        live_stack[sp] = live;
-                    }
+                    counter.push_live(sp, &live);
                     sp += 1;
                     node = near;
                     active = hit;
@@ -356,9 +371,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 }
                 sp -= 1;
                 (node, active) = (stack[sp].0 as usize, stack[sp].1 & alive);
-                if C::COUNTS {
-                    live = live_stack[sp];
-                }
+                counter.pop_live(sp, &mut live);
                 if active != 0 {
                     break;
                 }
