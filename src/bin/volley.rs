@@ -628,7 +628,8 @@ fn cmd_report(
         return Err("--threads must be at least 1".into());
     }
     let mut threads = threads.to_vec();
-    threads.dedup();
+    let mut seen = std::collections::HashSet::new();
+    threads.retain(|t| seen.insert(*t));
     let mut names: Vec<String> = Vec::new();
     for s in scenes {
         if s == "all" {
@@ -700,7 +701,7 @@ fn cmd_report(
         );
         // Accelerators are built and measured in small batches, every row of
         // a batch (accelerator × thread count) taking its runs in turn.
-        for batch in accel_names.chunks(SIDE_BY_SIDE.div_ceil(threads.len()).max(1)) {
+        for batch in accel_names.chunks((SIDE_BY_SIDE / threads.len()).max(1)) {
             bar.set_message(format!("{} {}", scene.name, batch.join(" ")));
             let built: Vec<Box<dyn Accelerator>> = batch
                 .iter()
