@@ -112,7 +112,17 @@ fn key(h: &Option<Hit>) -> Option<(u32, u32)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    // The saved cases are read (and new failures written) by path, as
+    // proptest cannot find a source root for an integration test.
+    #![proptest_config(ProptestConfig {
+        cases: 96,
+        failure_persistence: Some(Box::new(
+            proptest::test_runner::FileFailurePersistence::Direct(
+                "tests/properties.proptest-regressions",
+            ),
+        )),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn scalar_packet_and_grid_agree_with_each_other_and_the_reference(
@@ -175,6 +185,91 @@ proptest! {
                 }
                 prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}", ACCELS[0], name, i, rays[i]);
             }
+        }
+    }
+}
+
+/// The case a fresh-clone run found: the origin on a vertex of triangle 3,
+/// d = (-1e30, 0, 1e-30) running along an edge of triangle 9 at z = 0.75.
+/// The f32 watertight test rounds the near miss of triangle 9 onto its edge
+/// (w = 0); the BVH's box test culls it and gives the reference's hit, the
+/// grid (no per-triangle box) may take the edge hit.
+#[test]
+fn huge_direction_along_an_edge() {
+    const TRIS: [[[f32; 3]; 3]; 11] = [
+        [
+            [0.7893665, -0.12074623, -1.0],
+            [-0.75, 0.8725828, 0.7750252],
+            [0.25, 0.0, 0.75],
+        ],
+        [
+            [0.75, -0.64741606, 0.0],
+            [0.0, 0.0, 1.0],
+            [-0.75, -0.058093227, 0.25],
+        ],
+        [
+            [-0.5, 0.5, 0.25],
+            [0.75, -1.0, -0.5],
+            [-0.34697303, 0.75, -0.33269152],
+        ],
+        [
+            [0.75, -0.25, 0.9681473],
+            [1.0, 0.25, 0.75],
+            [-0.5, -0.5, 1.0],
+        ],
+        [
+            [-0.5, 0.6383236, 0.5],
+            [0.0, -0.25, -0.25],
+            [-1.0, -0.67176634, -0.17838039],
+        ],
+        [
+            [-0.57925606, -0.7935585, 1.0],
+            [1.0, 0.75, 0.0],
+            [0.25, 1.0, -0.25],
+        ],
+        [
+            [1.0, -0.08574529, 0.75],
+            [-1.0, -0.75, 0.10072448],
+            [0.9124334, 0.42060736, -0.25],
+        ],
+        [
+            [0.5, 0.75, -0.25],
+            [0.11864378, -0.25, -0.25],
+            [0.75, -0.25, -0.75],
+        ],
+        [
+            [-0.16358376, -0.9686369, -0.5],
+            [-0.25, 0.75, -0.25],
+            [-0.75, 0.11119382, 0.25],
+        ],
+        [
+            [-0.25, 0.0, -0.5],
+            [0.5, 1.0, 0.75],
+            [0.5, -0.44698876, 0.75],
+        ],
+        [
+            [0.0, 0.75, 0.35694373],
+            [0.15669774, 0.94240695, -0.5],
+            [0.28213778, -0.5, -0.80664974],
+        ],
+    ];
+    let tris: Vec<Triangle> = TRIS
+        .iter()
+        .map(|t| Triangle::new(t[0].into(), t[1].into(), t[2].into()))
+        .collect();
+    let ray = Ray::infinite(Vec3::new(1.0, 0.25, 0.75), Vec3::new(-1e30, 0.0, 1e-30));
+    let want = Reference::new(&tris).closest_hit(&ray).map(|h| h.prim);
+    let scene = StressCase::new("edge", tris.clone()).scene();
+    for name in ACCELS {
+        let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+        let mut hits = vec![None; 1];
+        a.trace(&[ray], &mut hits);
+        let h = hits[0].expect("the ray crosses triangle 0");
+        let on_edge = h.u == 0.0 || h.v == 0.0 || 1.0 - h.u - h.v == 0.0;
+        if name.starts_with("bvh2-") {
+            assert_eq!(Some(h.prim), want, "{name}");
+        } else {
+            assert!(Some(h.prim) == want || on_edge, "{name}: {h:?}");
         }
     }
 }
