@@ -86,6 +86,56 @@ pub trait Lanes:
     fn ids_lt(a: Self::Ids, b: Self::Ids) -> Self::Mask;
 }
 
+/// Reduction of a vector by halves: the upper half is combined with the
+/// lower half, lane by lane, until four lanes are left, which are combined
+/// as `(a0 ∘ a2) ∘ (a1 ∘ a3)`. `log2 N` steps of vector operations instead of
+/// the `N - 1` dependent scalar operations of a left-to-right fold.
+trait Halves: Sized {
+    fn reduce(
+        self,
+        vector: impl Fn(f32x4, f32x4) -> f32x4 + Copy,
+        scalar: impl Fn(f32, f32) -> f32,
+    ) -> f32;
+}
+
+impl Halves for f32x4 {
+    #[inline(always)]
+    fn reduce(self, _: impl Fn(f32x4, f32x4) -> f32x4, f: impl Fn(f32, f32) -> f32) -> f32 {
+        let a = self.to_array();
+        f(f(a[0], a[2]), f(a[1], a[3]))
+    }
+}
+
+impl Halves for f32x8 {
+    #[inline(always)]
+    fn reduce(
+        self,
+        vector: impl Fn(f32x4, f32x4) -> f32x4 + Copy,
+        f: impl Fn(f32, f32) -> f32,
+    ) -> f32 {
+        let a = self.to_array();
+        let lo = f32x4::new([a[0], a[1], a[2], a[3]]);
+        let hi = f32x4::new([a[4], a[5], a[6], a[7]]);
+        vector(lo, hi).reduce(vector, f)
+    }
+}
+
+impl Halves for f32x16 {
+    #[inline(always)]
+    fn reduce(
+        self,
+        vector: impl Fn(f32x4, f32x4) -> f32x4 + Copy,
+        f: impl Fn(f32, f32) -> f32,
+    ) -> f32 {
+        let a = self.to_array();
+        let q = |i: usize| f32x4::new([a[i], a[i + 1], a[i + 2], a[i + 3]]);
+        // Quarters combined as (q0 ∘ q2) ∘ (q1 ∘ q3): the same pairing as
+        // halving 16 → 8 → 4.
+        let (q0, q1, q2, q3) = (q(0), q(4), q(8), q(12));
+        vector(vector(q0, q2), vector(q1, q3)).reduce(vector, f)
+    }
+}
+
 impl Mask for bool {
     #[inline(always)]
     fn bits(self) -> u32 {
@@ -319,21 +369,15 @@ macro_rules! wide_lanes {
             }
             #[inline(always)]
             fn reduce_min(self) -> f32 {
-                self.as_array()
-                    .iter()
-                    .copied()
-                    .fold(f32::INFINITY, f32::min)
+                Halves::reduce(self, |a, b| a.min(b), f32::min)
             }
             #[inline(always)]
             fn reduce_max(self) -> f32 {
-                self.as_array()
-                    .iter()
-                    .copied()
-                    .fold(f32::NEG_INFINITY, f32::max)
+                Halves::reduce(self, |a, b| a.max(b), f32::max)
             }
             #[inline(always)]
             fn reduce_add(self) -> f32 {
-                self.as_array().iter().sum()
+                Halves::reduce(self, |a, b| a + b, |a, b| a + b)
             }
             #[inline(always)]
             fn fast_max(self, o: Self) -> Self {
@@ -453,6 +497,24 @@ mod tests {
                 .count_ones() as usize,
             L::LANES
         );
+        // Reductions see every lane: the smallest and largest lane wherever
+        // it is, NaN lanes dropped like `f32::min`/`max`, and sums of small
+        // integers (exact in any order) equal to the left-to-right fold.
+        for at in 0..L::LANES {
+            let v = L::from_fn(|i| if i == at { -100.0 } else { (i * 7 % 5) as f32 });
+            assert_eq!(v.reduce_min(), -100.0, "min at lane {at}");
+            assert_eq!((-v).reduce_max(), 100.0, "max at lane {at}");
+            let with_nan = L::from_fn(|i| if i == at { f32::NAN } else { i as f32 });
+            let finite = (0..L::LANES).filter(|&i| i != at);
+            let (lo, hi) = (finite.clone().min(), finite.max());
+            // With no other lane (one-lane `f32`) the NaN itself is left.
+            let (min, max) = (with_nan.reduce_min(), with_nan.reduce_max());
+            assert_eq!(lo.map(|i| i as f32), (!min.is_nan()).then_some(min));
+            assert_eq!(hi.map(|i| i as f32), (!max.is_nan()).then_some(max));
+        }
+        let ints = L::from_fn(|i| (i * i) as f32 - 3.0);
+        let fold: f32 = (0..L::LANES).map(|i| ints.lane(i)).sum();
+        assert_eq!(ints.reduce_add(), fold);
     }
 
     #[test]
