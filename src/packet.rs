@@ -68,7 +68,12 @@ const _: () = assert!(
 /// the image layout of [`RaySoA`].
 #[inline(always)]
 fn band_position(i: usize, width: usize, height: usize) -> usize {
-    let (x, y) = (i % width, i / width);
+    band_position_xy(i % width, i / width, width, height)
+}
+
+/// [`band_position`] of pixel `(x, y)`.
+#[inline(always)]
+fn band_position_xy(x: usize, y: usize, width: usize, height: usize) -> usize {
     let (x0, y0) = (x / BAND_ROWS * BAND_ROWS, y / BAND_ROWS * BAND_ROWS);
     // The (clipped) square holding the pixel: `sw` × `sh`.
     let (sw, sh) = (BAND_ROWS.min(width - x0), BAND_ROWS.min(height - y0));
@@ -126,6 +131,10 @@ pub struct RayStream<'a> {
     cols: [&'a [f32]; 8],
     /// The SoA's image width (band layout), if any.
     pub image_width: Option<usize>,
+    /// For an image: its height and `1 / width`, so that positions need no
+    /// integer division (see [`RayStream::position`]).
+    height: usize,
+    inv_width: f64,
 }
 
 impl<'a> RayStream<'a> {
@@ -136,6 +145,8 @@ impl<'a> RayStream<'a> {
             rays,
             cols: std::array::from_fn(|i| &soa.cols[i][..]),
             image_width: soa.image_width,
+            height: soa.image_width.map_or(0, |w| rays.len() / w),
+            inv_width: soa.image_width.map_or(0.0, |w| 1.0 / w as f64),
         }
     }
 
@@ -143,7 +154,17 @@ impl<'a> RayStream<'a> {
     #[inline(always)]
     pub fn position(&self, i: usize) -> usize {
         match self.image_width {
-            Some(w) => band_position(i, w, self.rays.len() / w),
+            Some(w) => {
+                // `i / w` from the reciprocal, off by at most one (i < 2^52),
+                // then corrected: one multiply instead of a division.
+                let mut y = (i as f64 * self.inv_width) as usize;
+                if y * w > i {
+                    y -= 1;
+                } else if (y + 1) * w <= i {
+                    y += 1;
+                }
+                band_position_xy(i - y * w, y, w, self.height)
+            }
             None => i,
         }
     }
@@ -168,6 +189,8 @@ impl<'a> RayStream<'a> {
             rays: &self.rays[start..end],
             cols: self.cols.map(|c| &c[start..end]),
             image_width: self.image_width,
+            height: self.image_width.map_or(0, |w| (end - start) / w),
+            inv_width: self.inv_width,
         }
     }
 }
@@ -473,9 +496,25 @@ pub fn for_each_packet(
             let nests = |t: usize| BAND_ROWS % t == 0 && (BLOCK % t == 0 || t % BLOCK == 0);
             let nested = nests(tw) && nests(th);
             let mut ids = Vec::with_capacity(tw * th);
+            // The ray offsets of a whole tile from its corner pixel, in the
+            // order below: whole tiles are this pattern plus a base index.
+            let mut pattern = Vec::with_capacity(tw * th);
+            for by in (0..th).step_by(BLOCK) {
+                for bx in (0..tw).step_by(BLOCK) {
+                    for x in bx..(bx + BLOCK).min(tw) {
+                        pattern.extend((by..(by + BLOCK).min(th)).map(|y| (y * w + x) as u32));
+                    }
+                }
+            }
             let mut tile = |tx: usize, ty: usize| {
                 ids.clear();
                 let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
+                if nested && x1 - tx == tw && y1 - ty == th {
+                    let base = (ty * w + tx) as u32;
+                    ids.extend(pattern.iter().map(|&o| base + o));
+                    f(&ids);
+                    return;
+                }
                 // Blocks row by row, each column by column: the layout's order.
                 for by in (ty..y1).step_by(BLOCK) {
                     for bx in (tx..x1).step_by(BLOCK) {
@@ -568,8 +607,13 @@ mod tests {
             let rays = vec![Ray::new(Vec3::ZERO, Vec3::Z, 0.0, 1.0); n];
             for size in [4, 8, 16, 64, 256, 7, 32] {
                 let mut count = 0;
+                let mut traced = vec![false; n];
                 for_each_packet(&rays, size, Some(w), |ids| {
                     assert!(!ids.is_empty() && ids.len() <= size);
+                    for &i in ids {
+                        assert!(!traced[i as usize], "{w}x{h} size {size}: ray {i} twice");
+                        traced[i as usize] = true;
+                    }
                     let pos: Vec<usize> = ids
                         .iter()
                         .map(|&i| band_position(i as usize, w, h))
@@ -581,6 +625,11 @@ mod tests {
                     count += ids.len();
                 });
                 assert_eq!(count, n);
+            }
+            let soa = RaySoA::new(&rays, Some(w));
+            let stream = RayStream::new(&rays, &soa);
+            for i in 0..n {
+                assert_eq!(stream.position(i), band_position(i, w, h), "{w}x{h}: {i}");
             }
         }
     }
