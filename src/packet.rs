@@ -499,13 +499,7 @@ pub fn for_each_packet(
             // The ray offsets of a whole tile from its corner pixel, in the
             // order below: whole tiles are this pattern plus a base index.
             let mut pattern = Vec::with_capacity(tw * th);
-            for by in (0..th).step_by(BLOCK) {
-                for bx in (0..tw).step_by(BLOCK) {
-                    for x in bx..(bx + BLOCK).min(tw) {
-                        pattern.extend((by..(by + BLOCK).min(th)).map(|y| (y * w + x) as u32));
-                    }
-                }
-            }
+            push_tile_ids(&mut pattern, w, (0, 0), (tw, th));
             let mut tile = |tx: usize, ty: usize| {
                 ids.clear();
                 let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
@@ -515,14 +509,7 @@ pub fn for_each_packet(
                     f(&ids);
                     return;
                 }
-                // Blocks row by row, each column by column: the layout's order.
-                for by in (ty..y1).step_by(BLOCK) {
-                    for bx in (tx..x1).step_by(BLOCK) {
-                        for x in bx..(bx + BLOCK).min(x1) {
-                            ids.extend((by..(by + BLOCK).min(y1)).map(|y| (y * w + x) as u32));
-                        }
-                    }
-                }
+                push_tile_ids(&mut ids, w, (tx, ty), (x1, y1));
                 if !nested {
                     // Tiles that do not nest in the layout's squares (odd sizes).
                     ids.sort_unstable_by_key(|&i| band_position(i as usize, w, h));
@@ -568,6 +555,20 @@ pub fn for_each_packet(
                 for packet in order[starts[o]..starts[o + 1]].chunks(size) {
                     f(packet);
                 }
+            }
+        }
+    }
+}
+
+/// Appends the ray indices of the pixels `from..to` (corners, exclusive
+/// end) of an image `width` wide in the layout's order: blocks row by row,
+/// each column by column.
+fn push_tile_ids(ids: &mut Vec<u32>, width: usize, from: (usize, usize), to: (usize, usize)) {
+    let ((tx, ty), (x1, y1)) = (from, to);
+    for by in (ty..y1).step_by(BLOCK) {
+        for bx in (tx..x1).step_by(BLOCK) {
+            for x in bx..(bx + BLOCK).min(x1) {
+                ids.extend((by..(by + BLOCK).min(y1)).map(|y| (y * width + x) as u32));
             }
         }
     }

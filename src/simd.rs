@@ -86,54 +86,31 @@ pub trait Lanes:
     fn ids_lt(a: Self::Ids, b: Self::Ids) -> Self::Mask;
 }
 
-/// Reduction of a vector by halves: the upper half is combined with the
-/// lower half, lane by lane, until four lanes are left, which are combined
-/// as `(a0 ∘ a2) ∘ (a1 ∘ a3)`. `log2 N` steps of vector operations instead of
-/// the `N - 1` dependent scalar operations of a left-to-right fold.
-trait Halves: Sized {
-    fn reduce(
-        self,
-        vector: impl Fn(f32x4, f32x4) -> f32x4 + Copy,
-        scalar: impl Fn(f32, f32) -> f32,
-    ) -> f32;
-}
-
-impl Halves for f32x4 {
-    #[inline(always)]
-    fn reduce(self, _: impl Fn(f32x4, f32x4) -> f32x4, f: impl Fn(f32, f32) -> f32) -> f32 {
-        let a = self.to_array();
-        f(f(a[0], a[2]), f(a[1], a[3]))
+/// Reduction of `N` lanes (4, 8 or 16) by halves: the upper half is
+/// combined with the lower half, lane by lane, in `f32x4` quarters until
+/// four lanes are left, which are combined as `(a0 ∘ a2) ∘ (a1 ∘ a3)`.
+/// `log2 N` steps of vector operations instead of the `N - 1` dependent
+/// scalar operations of a left-to-right fold.
+#[inline(always)]
+fn halving_reduce<const N: usize>(
+    a: &[f32; N],
+    vector: impl Fn(f32x4, f32x4) -> f32x4,
+    f: impl Fn(f32, f32) -> f32,
+) -> f32 {
+    const { assert!(N == 4 || N == 8 || N == 16) };
+    let mut quarters = [f32x4::ZERO; 4];
+    let mut n = N / 4;
+    for (i, q) in quarters.iter_mut().enumerate().take(n) {
+        *q = f32x4::new([a[4 * i], a[4 * i + 1], a[4 * i + 2], a[4 * i + 3]]);
     }
-}
-
-impl Halves for f32x8 {
-    #[inline(always)]
-    fn reduce(
-        self,
-        vector: impl Fn(f32x4, f32x4) -> f32x4 + Copy,
-        f: impl Fn(f32, f32) -> f32,
-    ) -> f32 {
-        let a = self.to_array();
-        let lo = f32x4::new([a[0], a[1], a[2], a[3]]);
-        let hi = f32x4::new([a[4], a[5], a[6], a[7]]);
-        vector(lo, hi).reduce(vector, f)
+    while n > 1 {
+        n /= 2;
+        for i in 0..n {
+            quarters[i] = vector(quarters[i], quarters[i + n]);
+        }
     }
-}
-
-impl Halves for f32x16 {
-    #[inline(always)]
-    fn reduce(
-        self,
-        vector: impl Fn(f32x4, f32x4) -> f32x4 + Copy,
-        f: impl Fn(f32, f32) -> f32,
-    ) -> f32 {
-        let a = self.to_array();
-        let q = |i: usize| f32x4::new([a[i], a[i + 1], a[i + 2], a[i + 3]]);
-        // Quarters combined as (q0 ∘ q2) ∘ (q1 ∘ q3): the same pairing as
-        // halving 16 → 8 → 4.
-        let (q0, q1, q2, q3) = (q(0), q(4), q(8), q(12));
-        vector(vector(q0, q2), vector(q1, q3)).reduce(vector, f)
-    }
+    let q = quarters[0].to_array();
+    f(f(q[0], q[2]), f(q[1], q[3]))
 }
 
 impl Mask for bool {
@@ -369,15 +346,15 @@ macro_rules! wide_lanes {
             }
             #[inline(always)]
             fn reduce_min(self) -> f32 {
-                Halves::reduce(self, |a, b| a.min(b), f32::min)
+                halving_reduce(self.as_array(), |a, b| a.min(b), f32::min)
             }
             #[inline(always)]
             fn reduce_max(self) -> f32 {
-                Halves::reduce(self, |a, b| a.max(b), f32::max)
+                halving_reduce(self.as_array(), |a, b| a.max(b), f32::max)
             }
             #[inline(always)]
             fn reduce_add(self) -> f32 {
-                Halves::reduce(self, |a, b| a + b, |a, b| a + b)
+                halving_reduce(self.as_array(), |a, b| a + b, |a, b| a + b)
             }
             #[inline(always)]
             fn fast_max(self, o: Self) -> Self {
