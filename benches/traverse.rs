@@ -10,6 +10,7 @@ mod common;
 use common::*;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
+use volley::hits::HitSoA;
 use volley::packet::{RaySoA, RayStream};
 use volley::ray::Ray;
 use volley::scene::Scene;
@@ -55,7 +56,8 @@ fn traverse(c: &mut Criterion) {
             ("primary", &primary, Some(WIDTH as usize)),
             ("bounce", &bounce, None),
         ] {
-            // The SoA form is made once, outside the timing, as in the report.
+            // The SoA form is made once, outside the timing, and the hits are
+            // traced into SoA columns, as in the report.
             let soa = RaySoA::new(rays, width);
             let stream = RayStream::new(rays, &soa);
             let mut group = c.benchmark_group(format!("{set}/{}", scene.name));
@@ -63,9 +65,11 @@ fn traverse(c: &mut Criterion) {
             group.sample_size(10);
             for name in ACCELERATORS {
                 let accel = volley::report::build_named(name, &scene).unwrap();
-                let mut hits = vec![None; rays.len()];
+                let mut hits = HitSoA::new(rays.len());
                 group.bench_function(BenchmarkId::from_parameter(name), |b| {
-                    b.iter(|| accel.trace_stream(black_box(&stream), width, &mut hits))
+                    b.iter(|| {
+                        accel.trace_stream_soa(black_box(&stream), width, &mut hits.columns())
+                    })
                 });
             }
             group.finish();

@@ -23,6 +23,7 @@ use crate::geometry::{
     GeometryError, Intersector, MollerTrumbore, PacketIntersector, Primitive, Sphere,
     SphereIntersector, Watertight,
 };
+use crate::hits::HitColumns;
 use crate::packet::{RaySoA, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::scene::{Geometry, Scene};
@@ -77,6 +78,28 @@ pub trait Accelerator: Send + Sync {
         }
     }
 
+    /// Closest hits for a stream into SoA hit columns, each at its ray's SoA
+    /// position ([`crate::hits`]): the output a packet API gives, and what
+    /// the report times. Packet accelerators store each chunk's hits with
+    /// vector stores; the others trace blocks of rays with
+    /// [`Accelerator::trace`] and store each hit at its position.
+    fn trace_stream_soa(
+        &self,
+        stream: &RayStream,
+        _image_width: Option<usize>,
+        hits: &mut HitColumns<'_>,
+    ) {
+        const BLOCK: usize = 64;
+        let mut buf = [None; BLOCK];
+        for (b, rays) in stream.rays.chunks(BLOCK).enumerate() {
+            let out = &mut buf[..rays.len()];
+            self.trace(rays, out);
+            for (k, h) in out.iter().enumerate() {
+                hits.set(stream.position(b * BLOCK + k), *h);
+            }
+        }
+    }
+
     /// Occlusion for a stream: `occluded[i]` is whether ray `i` hits
     /// anything in its interval ([`Accelerator::any_hit`] per ray; packet
     /// accelerators trace any-hit packets).
@@ -101,14 +124,46 @@ pub trait Accelerator: Send + Sync {
         chunk: usize,
         image_width: Option<usize>,
     ) {
-        let (step, width) = match image_width {
-            Some(w) if w > 0 && stream.len() % w == 0 => (w * IMAGE_BAND_ROWS, Some(w)),
-            _ => (chunk.max(1), None),
-        };
+        let (step, width) = parallel_step(stream, chunk, image_width);
         hits.par_chunks_mut(step).enumerate().for_each(|(i, h)| {
             let start = i * step;
             self.trace_stream(&stream.slice(start, start + h.len()), width, h)
         });
+    }
+
+    /// [`Accelerator::trace_stream_soa`] split over the current rayon pool,
+    /// in the work items of [`Accelerator::trace_parallel`] (a stream sliced
+    /// at a work item's start has its SoA positions shifted by the same
+    /// amount, so each item writes its own range of the columns).
+    fn trace_parallel_soa(
+        &self,
+        stream: &RayStream,
+        hits: HitColumns<'_>,
+        chunk: usize,
+        image_width: Option<usize>,
+    ) {
+        let (step, width) = parallel_step(stream, chunk, image_width);
+        let (hits, _) = hits.split_at(stream.len());
+        hits.chunks(step)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(i, mut h)| {
+                let start = i * step;
+                self.trace_stream_soa(&stream.slice(start, start + h.len()), width, &mut h)
+            });
+    }
+}
+
+/// Rays per parallel work item and the image width the items keep: bands
+/// of [`IMAGE_BAND_ROWS`] rows for an image, else chunks of `chunk` rays.
+fn parallel_step(
+    stream: &RayStream,
+    chunk: usize,
+    image_width: Option<usize>,
+) -> (usize, Option<usize>) {
+    match image_width {
+        Some(w) if w > 0 && stream.len() % w == 0 => (w * IMAGE_BAND_ROWS, Some(w)),
+        _ => (chunk.max(1), None),
     }
 }
 
@@ -213,6 +268,16 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
     ) {
         self.bvh
             .trace_packets::<L, O, N>(stream, hits, image_width, self.hybrid_threshold);
+    }
+
+    fn trace_stream_soa(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut HitColumns<'_>,
+    ) {
+        self.bvh
+            .trace_packets_soa::<L, O, N>(stream, hits, image_width, self.hybrid_threshold);
     }
 
     fn occluded_stream(

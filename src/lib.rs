@@ -53,6 +53,7 @@ pub mod accel;
 pub mod bvh;
 pub mod geometry;
 pub mod grid;
+pub mod hits;
 mod isa;
 pub mod measure;
 #[cfg(feature = "compare")]

@@ -3,7 +3,10 @@
 //!
 //! Only tracing is timed: no build, no file I/O, no reference, and not the
 //! one-time transpose of the rays into the SoA form packet kernels read
-//! (made once per ray set, as a packet API receives SoA input). Each run
+//! (made once per ray set, as a packet API receives SoA input), nor the
+//! transpose of the SoA hit columns every accelerator writes into
+//! ([`crate::hits`]; a packet API's output form) back to one hit per ray for
+//! scoring. Each run
 //! traces every ray once; the median of the runs is the score, min and max
 //! are reported beside it. With more than one thread the rays are split into
 //! fixed chunks over a rayon pool of exactly that many threads, so the hits
@@ -11,6 +14,7 @@
 //! measured together take their runs in turn ([`measure_side_by_side`]).
 
 use crate::accel::Accelerator;
+use crate::hits::HitSoA;
 use crate::packet::{RaySoA, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::reference::{RefHit, RefPrimitive, Reference};
@@ -105,16 +109,19 @@ pub fn measure_side_by_side(
     // The SoA form is made once, untimed, like loading the ray file.
     let soa = RaySoA::new(rays, image_width);
     let stream = RayStream::new(rays, &soa);
-    let mut hits = vec![vec![None; rays.len()]; contenders.len()];
+    // Hits are traced into SoA columns, the output form of a packet API
+    // (`crate::hits`), and turned into one `Option<Hit>` per ray for scoring
+    // after the timed runs, as the rays were turned into SoA form before.
+    let mut hits: Vec<HitSoA> = contenders.iter().map(|_| HitSoA::new(rays.len())).collect();
     let mut mrays = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
     for _ in 0..runs.max(1) {
         for (k, c) in contenders.iter().enumerate() {
-            let out = &mut hits[k];
+            let mut out = hits[k].columns();
             let start = Instant::now();
             match pools.get(&c.threads) {
-                None => c.accel.trace_stream(&stream, image_width, out),
+                None => c.accel.trace_stream_soa(&stream, image_width, &mut out),
                 Some(pool) => {
-                    pool.install(|| c.accel.trace_parallel(&stream, out, CHUNK, image_width))
+                    pool.install(|| c.accel.trace_parallel_soa(&stream, out, CHUNK, image_width))
                 }
             }
             let secs = start.elapsed().as_secs_f64();
@@ -123,10 +130,13 @@ pub fn measure_side_by_side(
     }
     hits.into_iter()
         .zip(mrays)
-        .map(|(hits, runs)| Measurement {
-            throughput: Throughput { runs },
-            errors: ErrorStats::compare(&hits, reference),
-            hits,
+        .map(|(soa, runs)| {
+            let hits = soa.to_hits(&stream);
+            Measurement {
+                throughput: Throughput { runs },
+                errors: ErrorStats::compare(&hits, reference),
+                hits,
+            }
         })
         .collect()
 }

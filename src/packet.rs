@@ -169,6 +169,14 @@ impl<'a> RayStream<'a> {
         }
     }
 
+    /// Position of pixel `(x, y)` of an image stream (ray `y · width + x`):
+    /// [`RayStream::position`] without the division.
+    #[inline(always)]
+    pub(crate) fn image_position(&self, x: usize, y: usize, width: usize) -> usize {
+        debug_assert_eq!(self.image_width, Some(width));
+        band_position_xy(x, y, width, self.height)
+    }
+
     pub fn len(&self) -> usize {
         self.rays.len()
     }

@@ -14,6 +14,7 @@ use volley::accel::{
 };
 use volley::bvh::{BuildParams, Builder, SignOrdered};
 use volley::geometry::{Triangle, Watertight};
+use volley::hits::HitSoA;
 use volley::packet::{RaySoA, RayStream};
 use volley::ray::{Hit, Ray};
 use volley::reference::Reference;
@@ -73,6 +74,16 @@ fn check_scene(scene: &Scene, sets: &[(Vec<Ray>, Option<usize>)]) {
             scalar.trace(rays, &mut s_hits);
             packet.trace_stream(&stream, *image_width, &mut p_hits);
             assert_same(&format!("{} {name}", scene.name), rays, &s_hits, &p_hits);
+            // The SoA output (vector stores by position) holds the same hits.
+            let mut columns = HitSoA::new(rays.len());
+            packet.trace_stream_soa(&stream, *image_width, &mut columns.columns());
+            let soa_hits = columns.to_hits(&stream);
+            assert_same(
+                &format!("{} {name} SoA", scene.name),
+                rays,
+                &s_hits,
+                &soa_hits,
+            );
             // Any-hit packets answer exactly the scalar any-hit query.
             let mut occluded = vec![false; rays.len()];
             packet.occluded_stream(&stream, *image_width, &mut occluded);
@@ -192,6 +203,10 @@ fn results_do_not_depend_on_the_thread_count() {
         let mut many = vec![None; rays.len()];
         pool.install(|| a.trace_parallel(&stream, &mut many, 1000, Some(w as usize)));
         assert_same(&format!("{threads} threads"), &rays, &one, &many);
+        let mut columns = HitSoA::new(rays.len());
+        pool.install(|| a.trace_parallel_soa(&stream, columns.columns(), 1000, Some(w as usize)));
+        let soa_hits = columns.to_hits(&stream);
+        assert_same(&format!("{threads} threads, SoA"), &rays, &one, &soa_hits);
     }
     // And the scalar BVH on the same rays.
     let tris = scene.triangles().unwrap();

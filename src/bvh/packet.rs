@@ -30,6 +30,7 @@ use super::Bvh;
 use super::build::MAX_DEPTH;
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
 use crate::geometry::{PacketIntersector, Primitive};
+use crate::hits::{HitColumns, HitSoA, NO_HIT};
 use crate::packet::{PacketInfo, RayChunk, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask};
@@ -397,12 +398,6 @@ fn load_packet<L: Lanes, const N: usize>(
     PacketInfo::of(chunks)
 }
 
-thread_local! {
-    /// Per-thread scratch for one band of image hits (see `trace_packets_impl`).
-    static BAND_SCRATCH: std::cell::RefCell<Vec<Option<Hit>>> =
-        const { std::cell::RefCell::new(Vec::new()) };
-}
-
 /// Chunks still to test, after the first one missed, for which the
 /// whole-packet interval bound is tried before testing them one by one.
 const IA_MIN_CHUNKS: u32 = 2;
@@ -411,6 +406,28 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// Closest hits of `rays` traced in packets of `N · L::LANES` rays:
     /// image tiles when `image_width` is given (the rays are a row-major
     /// image), else octant groups. `hybrid_threshold` as in `trace_chunks`.
+    /// Each hit is written at its ray's SoA position in `hits` (see
+    /// [`crate::hits`]), a whole chunk with vector stores.
+    pub fn trace_packets_soa<L: Lanes, O: PacketOrder, const N: usize>(
+        &self,
+        rays: &RayStream,
+        hits: &mut HitColumns<'_>,
+        image_width: Option<usize>,
+        hybrid_threshold: u32,
+    ) {
+        self.trace_packets_impl::<L, O, N, _>(
+            rays,
+            hits,
+            image_width,
+            hybrid_threshold,
+            &mut NoPacketCount,
+        )
+    }
+
+    /// [`Bvh::trace_packets_soa`] with one `Option<Hit>` per ray, in ray
+    /// order. The hits are traced into SoA columns (the thread's own scratch,
+    /// one image band at a time so that it stays in cache) and then
+    /// transposed.
     pub fn trace_packets<L: Lanes, O: PacketOrder, const N: usize>(
         &self,
         rays: &RayStream,
@@ -418,7 +435,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         image_width: Option<usize>,
         hybrid_threshold: u32,
     ) {
-        self.trace_packets_impl::<L, O, N, _>(
+        self.trace_packets_aos::<L, O, N, _>(
             rays,
             hits,
             image_width,
@@ -436,7 +453,38 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         hybrid_threshold: u32,
         counters: &mut PacketCounters,
     ) {
-        self.trace_packets_impl::<L, O, N, _>(rays, hits, image_width, hybrid_threshold, counters)
+        self.trace_packets_aos::<L, O, N, _>(rays, hits, image_width, hybrid_threshold, counters)
+    }
+
+    fn trace_packets_aos<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
+        &self,
+        rays: &RayStream,
+        hits: &mut [Option<Hit>],
+        image_width: Option<usize>,
+        hybrid_threshold: u32,
+        counter: &mut C,
+    ) {
+        assert_eq!(rays.len(), hits.len(), "one hit per ray");
+        let band = match image_width {
+            Some(w) if rays.image_width == image_width => w * crate::packet::IMAGE_BAND_ROWS,
+            _ => rays.len(),
+        }
+        .max(1);
+        SOA_SCRATCH.with_borrow_mut(|scratch| {
+            scratch.resize(band.min(rays.len()));
+            for (i, out) in hits.chunks_mut(band).enumerate() {
+                let part = rays.slice(i * band, i * band + out.len());
+                let mut cols = scratch.columns().split_at(out.len()).0;
+                self.trace_packets_impl::<L, O, N, C>(
+                    &part,
+                    &mut cols,
+                    image_width,
+                    hybrid_threshold,
+                    counter,
+                );
+                scratch.write_hits(&part, out);
+            }
+        });
     }
 
     /// Occlusion for `rays` in packets of `N · L::LANES` rays: `occluded[i]`
@@ -501,100 +549,64 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     fn trace_packets_impl<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
         &self,
         rays: &RayStream,
-        hits: &mut [Option<Hit>],
+        hits: &mut HitColumns<'_>,
         image_width: Option<usize>,
         hybrid_threshold: u32,
         counter: &mut C,
     ) {
-        // An image is traced in bands whose hits are gathered in a scratch
-        // buffer that stays in cache and then copied out row by row: tiles
-        // scatter their hits over up to 16 image rows, which written straight
-        // into a large output array cost as much as the traversal itself.
-        // The buffer is the thread's own and reused, so parallel work items
-        // (one band each) neither allocate nor clear it.
-        let band = image_width.map_or(0, |w| w * crate::packet::IMAGE_BAND_ROWS);
-        if band > 0 && rays.image_width == image_width && rays.len() >= band {
-            BAND_SCRATCH.with_borrow_mut(|scratch| {
-                if scratch.len() < band {
-                    scratch.resize(band, None);
-                }
-                for (i, out) in hits.chunks_mut(band).enumerate() {
-                    let part = rays.slice(i * band, i * band + out.len());
-                    let scratch = &mut scratch[..out.len()];
-                    self.trace_packets_direct::<L, O, N, C>(
-                        &part,
-                        scratch,
-                        image_width,
-                        hybrid_threshold,
-                        counter,
-                    );
-                    out.copy_from_slice(scratch);
-                }
-            });
-            return;
-        }
-        self.trace_packets_direct::<L, O, N, C>(rays, hits, image_width, hybrid_threshold, counter);
-    }
-
-    /// [`Bvh::trace_packets`] writing each packet's hits straight to `hits`.
-    fn trace_packets_direct<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
-        &self,
-        rays: &RayStream,
-        hits: &mut [Option<Hit>],
-        image_width: Option<usize>,
-        hybrid_threshold: u32,
-        counter: &mut C,
-    ) {
+        assert!(hits.len() >= rays.len(), "a hit position per ray");
         self.trace_each_packet::<L, O, N, false, C>(
             rays,
             image_width,
             hybrid_threshold,
             counter,
-            |chunks, ids| self.store_hits(chunks, rays.rays, ids, hits),
+            |chunks, ids| self.store_hits(chunks, rays, ids, hits),
         );
     }
 
-    /// Writes a traced packet's hits by ray index.
+    /// Writes a traced packet's hits at their rays' SoA positions.
+    #[inline(always)]
     fn store_hits<L: Lanes, const N: usize>(
         &self,
         chunks: &[RayChunk<L>; N],
-        rays: &[Ray],
+        rays: &RayStream,
         ids: &[u32],
-        hits: &mut [Option<Hit>],
+        hits: &mut HitColumns<'_>,
     ) {
-        use crate::packet::MAX_LANES;
         for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
-            let (mut prim, mut slot) = ([0u32; MAX_LANES], [0u32; MAX_LANES]);
-            let (mut t, mut u, mut v) = (
-                [0.0f32; MAX_LANES],
-                [0.0f32; MAX_LANES],
-                [0.0f32; MAX_LANES],
-            );
-            L::ids_store(c.prim, &mut prim);
-            L::ids_store(c.slot, &mut slot);
-            c.tmax.store(&mut t);
-            c.u.store(&mut u);
-            c.v.store(&mut v);
+            if !I::FINALIZES {
+                hits.store_lanes::<L>(rays, lane_ids, c.prim, c.tmax, c.u, c.v);
+                continue;
+            }
             for (i, &ray_index) in lane_ids.iter().enumerate() {
-                hits[ray_index as usize] = (prim[i] != u32::MAX).then(|| {
+                let prim = L::ids_lane(c.prim, i);
+                let hit = (prim != NO_HIT).then(|| {
                     let h = crate::geometry::PrimHit {
-                        t: t[i],
-                        u: u[i],
-                        v: v[i],
+                        t: c.tmax.lane(i),
+                        u: c.u.lane(i),
+                        v: c.v.lane(i),
                     };
                     // `slot == u32::MAX`: found by the scalar kernel, already final.
-                    let h = match self.prims.get(slot[i] as usize) {
-                        Some(p) if I::FINALIZES => I::finalize(p, &rays[ray_index as usize], h),
-                        _ => h,
+                    let slot = L::ids_lane(c.slot, i) as usize;
+                    let h = match self.prims.get(slot) {
+                        Some(p) => I::finalize(p, &rays.rays[ray_index as usize], h),
+                        None => h,
                     };
                     Hit {
-                        prim: prim[i],
+                        prim,
                         t: h.t,
                         u: h.u,
                         v: h.v,
                     }
                 });
+                hits.set(rays.position(ray_index as usize), hit);
             }
         }
     }
+}
+
+thread_local! {
+    /// Per-thread hit columns for [`Bvh::trace_packets`]' transpose (one
+    /// image band, or the whole stream), reused from call to call.
+    static SOA_SCRATCH: std::cell::RefCell<HitSoA> = std::cell::RefCell::new(HitSoA::default());
 }

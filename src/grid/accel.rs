@@ -23,6 +23,7 @@ use crate::geometry::{
     GeometryError, Intersector, MollerTrumbore, PacketIntersector, Primitive, Sphere,
     SphereIntersector, Triangle, Watertight,
 };
+use crate::hits::HitColumns;
 use crate::packet::{RaySoA, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::scene::{Geometry, Scene};
@@ -457,6 +458,19 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
     ) {
         self.grid
             .trace_packets::<W, N>(stream, hits, image_width, self.walk);
+    }
+
+    /// The grid packet kernels give hits by ray; they are stored at their
+    /// SoA positions afterwards (timed, unlike the BVH packets' vector stores).
+    fn trace_stream_soa(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut HitColumns<'_>,
+    ) {
+        crate::hits::trace_via_aos(stream, hits, |out| {
+            self.trace_stream(stream, image_width, out)
+        });
     }
 
     fn build_ms(&self) -> f64 {

@@ -1,0 +1,71 @@
+//! SoA hit output (`volley::hits`), the form the report times: for every kind
+//! of accelerator (scalar BVH, BVH packets of every shape, grids and grid
+//! packets), tracing into hit columns and turning them back into one hit per
+//! ray gives exactly the hits of `trace_stream`, on an image (whole and
+//! clipped tiles, band layout) and on a plain ray list, on one thread and
+//! split over a pool.
+
+mod common;
+
+use common::*;
+use volley::accel::{Accelerator, accelerator_names, build_accelerator};
+use volley::bvh::BuildParams;
+use volley::hits::HitSoA;
+use volley::packet::{RaySoA, RayStream};
+use volley::ray::Ray;
+use volley::scene;
+
+/// The accelerators to sweep: the sign order of every BVH traversal shape
+/// and test, and every grid.
+fn names(kind: &str) -> Vec<String> {
+    accelerator_names(kind)
+        .into_iter()
+        .filter(|n| !n.starts_with("bvh2-") || n.starts_with("bvh2-sah-sign-"))
+        .collect()
+}
+
+fn check(a: &dyn Accelerator, rays: &[Ray], image_width: Option<usize>, pool: &rayon::ThreadPool) {
+    let soa = RaySoA::new(rays, image_width);
+    let stream = RayStream::new(rays, &soa);
+    let mut by_ray = vec![None; rays.len()];
+    a.trace_stream(&stream, image_width, &mut by_ray);
+    let mut columns = HitSoA::new(rays.len());
+    a.trace_stream_soa(&stream, image_width, &mut columns.columns());
+    let what = format!("{} ({image_width:?})", a.name());
+    assert_eq!(columns.to_hits(&stream), by_ray, "{what}: SoA output");
+    for (i, h) in by_ray.iter().enumerate() {
+        assert_eq!(columns.of_ray(&stream, i), *h, "{what}: ray {i}");
+    }
+    // Split over two threads in small work items: the same columns.
+    let mut parallel = HitSoA::new(rays.len());
+    pool.install(|| a.trace_parallel_soa(&stream, parallel.columns(), 97, image_width));
+    assert_eq!(
+        parallel.to_hits(&stream),
+        by_ray,
+        "{what}: parallel SoA output"
+    );
+}
+
+#[test]
+fn every_accelerator_writes_the_same_hits_as_columns() {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    for scene_name in ["flake", "flake-spheres"] {
+        let scene = scene::load_scene(scene_name).unwrap();
+        // 40 × 36: two bands, clipped tiles on the right and at the bottom.
+        let (w, h) = (40u32, 36u32);
+        let image = scene.camera.basis(w, h).rays();
+        let list: Vec<Ray> = random_rays(700, 5)
+            .into_iter()
+            .chain(axis_rays(100, 6))
+            .collect();
+        for name in names(scene.kind()) {
+            let a = build_accelerator(&name, &scene, BuildParams::default()).unwrap();
+            check(a.as_ref(), &image, Some(w as usize), &pool);
+            check(a.as_ref(), &image, None, &pool);
+            check(a.as_ref(), &list, None, &pool);
+        }
+    }
+}
