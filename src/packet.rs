@@ -278,43 +278,39 @@ impl<L: Lanes> RayChunk<L> {
         }
     }
 
-    /// The lanes whose `[tmin, tmax]` overlaps the box: the Williams et al.
-    /// slab test per lane, planes chosen by each lane's sign bits (or once
-    /// for the chunk when `uniform_neg` gives the shared signs), far distance
-    /// padded by `1 + 2γ(3)` (Ize 2013) exactly as the scalar test.
+    /// The lanes whose `[tmin, tmax]` overlaps the box of `planes`: the
+    /// Williams et al. slab test per lane, planes chosen by each lane's sign
+    /// bits (or once per box, in [`BoxPlanes::new`], when the packet's lanes
+    /// share their signs), far distance padded by `1 + 2γ(3)` (Ize 2013)
+    /// exactly as the scalar test.
     ///
     /// `finite_inv` (no lane has a zero direction component, so no plane
     /// distance can be `0 · ∞ = NaN`) selects the one-instruction min/max;
     /// with no NaN about, both give the same values.
     #[inline(always)]
-    pub fn box_mask(
-        &self,
-        min: [f32; 3],
-        max: [f32; 3],
-        uniform_neg: Option<[bool; 3]>,
-        finite_inv: bool,
-    ) -> L::Mask {
-        let plane = |a: usize, near: bool| -> L {
-            match uniform_neg {
-                Some(neg) => L::splat(if neg[a] == near { max[a] } else { min[a] }),
-                None => {
-                    let (lo, hi) = (L::splat(min[a]), L::splat(max[a]));
-                    if near {
-                        L::select(self.neg[a], hi, lo)
-                    } else {
-                        L::select(self.neg[a], lo, hi)
-                    }
-                }
+    pub fn box_mask(&self, planes: &BoxPlanes<L>, finite_inv: bool) -> L::Mask {
+        let slab = |a: usize| -> (L, L) {
+            let (lo, hi) = (planes.near[a], planes.far[a]);
+            if planes.ordered {
+                (lo, hi)
+            } else {
+                (
+                    L::select(self.neg[a], hi, lo),
+                    L::select(self.neg[a], lo, hi),
+                )
             }
         };
         let o = &self.origin;
         let inv = &self.inv_dir;
-        let tx0 = (plane(0, true) - o.x) * inv.x;
-        let tx1 = (plane(0, false) - o.x) * inv.x;
-        let ty0 = (plane(1, true) - o.y) * inv.y;
-        let ty1 = (plane(1, false) - o.y) * inv.y;
-        let tz0 = (plane(2, true) - o.z) * inv.z;
-        let tz1 = (plane(2, false) - o.z) * inv.z;
+        let (x0, x1) = slab(0);
+        let (y0, y1) = slab(1);
+        let (z0, z1) = slab(2);
+        let tx0 = (x0 - o.x) * inv.x;
+        let tx1 = (x1 - o.x) * inv.x;
+        let ty0 = (y0 - o.y) * inv.y;
+        let ty1 = (y1 - o.y) * inv.y;
+        let tz0 = (z0 - o.z) * inv.z;
+        let tz1 = (z1 - o.z) * inv.z;
         let scale = L::splat(crate::aabb::FAR_SCALE);
         if finite_inv {
             let near = tx0.fast_max(ty0).fast_max(tz0).fast_max(self.tmin);
@@ -327,6 +323,43 @@ impl<L: Lanes> RayChunk<L> {
         let t0 = near.max(self.tmin);
         let t1 = far.min(self.tmax) * scale;
         t0.le(t1)
+    }
+}
+
+/// A box's slab planes broadcast to lanes, made once per node and shared by
+/// every chunk tested against it. When the packet's lanes share their
+/// direction signs the near and far plane of each axis are chosen here, as
+/// the Williams et al. test does with the ray's sign bits; otherwise each
+/// chunk picks them per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct BoxPlanes<L> {
+    /// Per axis: the near and far plane (`ordered`), else `min` and `max`.
+    near: [L; 3],
+    far: [L; 3],
+    ordered: bool,
+}
+
+impl<L: Lanes> BoxPlanes<L> {
+    /// The planes of the box `min`–`max`; `uniform_neg`: the packet's shared
+    /// direction signs ([`PacketInfo::uniform_neg`]).
+    #[inline(always)]
+    pub fn new(min: [f32; 3], max: [f32; 3], uniform_neg: Option<[bool; 3]>) -> Self {
+        match uniform_neg {
+            Some(neg) => {
+                let pick =
+                    |a: usize, near: bool| L::splat(if neg[a] == near { max[a] } else { min[a] });
+                BoxPlanes {
+                    near: std::array::from_fn(|a| pick(a, true)),
+                    far: std::array::from_fn(|a| pick(a, false)),
+                    ordered: true,
+                }
+            }
+            None => BoxPlanes {
+                near: min.map(L::splat),
+                far: max.map(L::splat),
+                ordered: false,
+            },
+        }
     }
 }
 

@@ -31,7 +31,7 @@ use super::build::MAX_DEPTH;
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSoA, NO_HIT};
-use crate::packet::{PacketInfo, RayChunk, RayStream};
+use crate::packet::{BoxPlanes, PacketInfo, RayChunk, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask};
 use glam::Vec3;
@@ -232,6 +232,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             // until one hits, at a leaf all of them. Chunks that miss leave
             // the set for the node's subtree. When the first of several
             // misses, the interval bound may reject the whole packet first.
+            let planes = BoxPlanes::<L>::new(nd.min, nd.max, info.uniform_neg);
             let mut masks = [L::mask_splat(false); N];
             let mut hit = 0u32;
             let mut rest = active;
@@ -239,7 +240,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             while rest != 0 {
                 let c = rest.trailing_zeros() as usize;
                 rest &= rest - 1;
-                let m = chunks[c].box_mask(nd.min, nd.max, info.uniform_neg, info.finite_inv);
+                let m = chunks[c].box_mask(&planes, info.finite_inv);
                 counter.box_test(live[c].count_ones(), m.bits().count_ones());
                 if C::COUNTS {
                     live[c] &= m.bits();
