@@ -86,6 +86,23 @@ pub trait Lanes:
     fn ids_lt(a: Self::Ids, b: Self::Ids) -> Self::Mask;
 }
 
+/// Asks the CPU to bring the cache line holding `*value` into its caches
+/// ahead of use (PREFETCHT0 on x86-64; nothing elsewhere). A hint only: it
+/// changes no result, just when a later load finds the line.
+#[inline(always)]
+pub fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is not an architectural memory access: it cannot
+    // fault, reads nothing into the program and writes nothing, whatever the
+    // address (and this one comes from a live reference).
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}
+
 /// Reduction of `N` lanes (4, 8 or 16) by halves: the upper half is
 /// combined with the lower half, lane by lane, in `f32x4` quarters until
 /// four lanes are left, which are combined as `(a0 ∘ a2) ∘ (a1 ∘ a3)`.

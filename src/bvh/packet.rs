@@ -228,6 +228,18 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         loop {
             let nd = &nodes[node];
             counter.node();
+            // Start fetching what comes after the box tests: a leaf's
+            // primitives, or an interior node's children (the left one is
+            // the next node, the right one anywhere).
+            if nd.is_leaf() {
+                let start = nd.index as usize;
+                for p in &self.prims[start..start + nd.count() as usize] {
+                    crate::simd::prefetch(p);
+                }
+            } else {
+                crate::simd::prefetch(&nodes[nd.index as usize]);
+                crate::simd::prefetch(&nodes[node + 1]);
+            }
             // Box test the chunks of the set in order: at an interior node
             // until one hits, at a leaf all of them. Chunks that miss leave
             // the set for the node's subtree. When the first of several
