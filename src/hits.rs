@@ -212,6 +212,20 @@ impl<'a> HitColumns<'a> {
         hit_at(self.prim, self.t, self.u, self.v, pos)
     }
 
+    /// Prefetches the columns at positions `start..start + n` (clipped), one
+    /// cache line at a time, ahead of storing hits there.
+    #[inline(always)]
+    pub fn prefetch_run(&self, start: usize, n: usize) {
+        const PER_LINE: usize = 64 / size_of::<f32>();
+        let end = (start + n).min(self.len());
+        for p in (start..end).step_by(PER_LINE) {
+            crate::simd::prefetch(&self.prim[p]);
+            crate::simd::prefetch(&self.t[p]);
+            crate::simd::prefetch(&self.u[p]);
+            crate::simd::prefetch(&self.v[p]);
+        }
+    }
+
     /// Sets the hit at position `pos`.
     #[inline(always)]
     pub fn set(&mut self, pos: usize, hit: Option<Hit>) {

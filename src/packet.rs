@@ -177,6 +177,19 @@ impl<'a> RayStream<'a> {
         band_position_xy(x, y, width, self.height)
     }
 
+    /// Prefetches every column's values at positions `start..start + n`
+    /// (clipped to the stream), one cache line at a time.
+    #[inline(always)]
+    pub(crate) fn prefetch_run(&self, start: usize, n: usize) {
+        const PER_LINE: usize = 64 / size_of::<f32>();
+        for col in &self.cols {
+            let end = (start + n).min(col.len());
+            for p in (start..end).step_by(PER_LINE) {
+                crate::simd::prefetch(&col[p]);
+            }
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.rays.len()
     }

@@ -408,6 +408,13 @@ fn load_packet<L: Lanes, const N: usize>(
         let hi = ((c + 1) * L::LANES).min(ids.len());
         *chunk = RayChunk::load(rays, &ids[lo..hi]);
     }
+    // Image tiles follow each other in the SoA columns: start fetching the
+    // next packet's rays while this one is traced.
+    if let Some(&last) = ids.last()
+        && rays.image_width.is_some()
+    {
+        rays.prefetch_run(rays.position(last as usize) + 1, ids.len());
+    }
     PacketInfo::of(chunks)
 }
 
@@ -573,7 +580,15 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             image_width,
             hybrid_threshold,
             counter,
-            |chunks, ids| self.store_hits(chunks, rays, ids, hits),
+            |chunks, ids| {
+                self.store_hits(chunks, rays, ids, hits);
+                // The next tile's hits go right after this one's.
+                if let Some(&last) = ids.last()
+                    && rays.image_width.is_some()
+                {
+                    hits.prefetch_run(rays.position(last as usize) + 1, ids.len());
+                }
+            },
         );
     }
 
