@@ -196,16 +196,6 @@ impl<'a> HitColumns<'a> {
         parts
     }
 
-    /// A shorter borrow of the same columns.
-    pub fn reborrow(&mut self) -> HitColumns<'_> {
-        HitColumns {
-            prim: self.prim,
-            t: self.t,
-            u: self.u,
-            v: self.v,
-        }
-    }
-
     /// The hit at position `pos`.
     #[inline]
     pub fn at(&self, pos: usize) -> Option<Hit> {
