@@ -12,7 +12,9 @@
 //! fixed work items (image bands or ray chunks) over a rayon pool of exactly
 //! that many threads, so the hits do not depend on the thread count, and the
 //! clock starts as [`PoolStart`] says: by default once every worker is
-//! running, so that waking sleeping workers is not timed as tracing. Several
+//! running, so that waking sleeping workers is not timed as tracing. Each
+//! timed thread first runs for a short ramp-up ([`RAMP_UP`]), so it is at
+//! speed when the clock starts, as a renderer's threads are. Several
 //! accelerators (or thread counts) measured together take their runs in turn
 //! ([`measure_side_by_side`]).
 
@@ -30,6 +32,19 @@ use std::time::{Duration, Instant};
 /// Rays per parallel work item: large enough to amortize scheduling, small
 /// enough to balance two threads.
 pub const CHUNK: usize = 4096;
+
+/// How long every thread that traces a timed run spins before the clock
+/// starts (see [`Contender::ramp_up`]), unless a pool starts cold.
+///
+/// On a virtual machine a vCPU that has been idle runs slower for a while
+/// after it wakes, and a two-thread run lasts only ten or so milliseconds: its
+/// second thread, idle while the one-thread runs took their turn, then costs a
+/// large share of the run, whereas the one thread of a one-thread run was
+/// busy just before. Spinning every timed thread first measures both at the
+/// speed of a renderer's threads, which trace frame after frame. Half a
+/// millisecond was not enough on the machine this was measured on; five were
+/// (papers.md, "Two threads").
+pub const RAMP_UP: Duration = Duration::from_millis(5);
 
 /// Throughput of repeated runs, in Mrays/s.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,6 +68,21 @@ impl Throughput {
     pub fn max(&self) -> f64 {
         self.runs.iter().copied().fold(f64::NEG_INFINITY, f64::max)
     }
+
+    /// The median over runs of this run's throughput over `base`'s run of
+    /// the same index: for contenders measured side by side
+    /// ([`measure_side_by_side`]), runs of one index were taken in the same
+    /// round, so a slow spell of the machine that spans a round divides
+    /// out. NaN without paired runs.
+    pub fn median_ratio_to(&self, base: &Throughput) -> f64 {
+        let ratios = self
+            .runs
+            .iter()
+            .zip(&base.runs)
+            .map(|(a, b)| a / b)
+            .collect();
+        Throughput { runs: ratios }.median()
+    }
 }
 
 /// A measured accelerator on one ray set.
@@ -67,7 +97,8 @@ pub struct Measurement {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum PoolStart {
     /// Once every worker of the pool is running: the workers meet at a
-    /// spinning barrier, the last to arrive starts the clock, and they then
+    /// spinning barrier, the last to arrive starts the clock (after the
+    /// contender's ramp-up, [`RAMP_UP`] by default), and they then
     /// take work items from a shared counter until none are left; the clock
     /// stops when the last worker finishes. This is a renderer's steady state,
     /// whose workers are busy from one frame to the next. Between runs rayon's
@@ -101,6 +132,11 @@ pub struct Contender<'a> {
     pub threads: usize,
     /// How runs on more than one thread start their clock (unused for one).
     pub pool_start: PoolStart,
+    /// How long each tracing thread spins before the clock starts: the
+    /// calling thread of a one-thread run, every worker of a hot pool
+    /// ([`RAMP_UP`] by default). Ignored by [`PoolStart::Cold`], which times
+    /// the pool as a caller meets it.
+    pub ramp_up: Duration,
 }
 
 /// Traces `rays` `runs` times on `threads` threads (1: the calling thread
@@ -119,6 +155,7 @@ pub fn measure(
         accel,
         threads,
         pool_start: PoolStart::Hot,
+        ramp_up: RAMP_UP,
     }];
     measure_side_by_side(&one, rays, reference, runs, image_width)
         .pop()
@@ -159,7 +196,10 @@ pub fn measure_side_by_side(
         for (k, c) in contenders.iter().enumerate() {
             let mut out = hits[k].columns();
             let secs = match (pools.get(&c.threads), c.pool_start) {
-                (None, _) => {
+                (None, pool_start) => {
+                    if pool_start == PoolStart::Hot {
+                        spin_until(Instant::now() + c.ramp_up);
+                    }
                     let start = Instant::now();
                     c.accel.trace_stream_soa(&stream, image_width, &mut out);
                     start.elapsed()
@@ -170,7 +210,7 @@ pub fn measure_side_by_side(
                     start.elapsed()
                 }
                 (Some(pool), PoolStart::Hot) => {
-                    trace_on_running_pool(pool, c.accel, &stream, out, image_width)
+                    trace_on_running_pool(pool, c.accel, &stream, out, image_width, c.ramp_up)
                 }
             }
             .as_secs_f64();
@@ -190,17 +230,49 @@ pub fn measure_side_by_side(
         .collect()
 }
 
+/// For each contender on several threads, its throughput over that of the
+/// same accelerator (by name) on one thread among `contenders`, the median of
+/// the per-round ratios ([`Throughput::median_ratio_to`]); `None` for one
+/// thread or without such a contender. `measured` is
+/// [`measure_side_by_side`]'s answer for `contenders`.
+pub fn scaling_over_one_thread(
+    contenders: &[Contender<'_>],
+    measured: &[Measurement],
+) -> Vec<Option<f64>> {
+    let one_thread = |name: &str| {
+        contenders
+            .iter()
+            .position(|c| c.threads == 1 && c.accel.name() == name)
+    };
+    contenders
+        .iter()
+        .zip(measured)
+        .map(|(c, m)| {
+            let base = one_thread(c.accel.name()).filter(|_| c.threads > 1)?;
+            Some(m.throughput.median_ratio_to(&measured[base].throughput))
+        })
+        .collect()
+}
+
+/// Spins until `deadline`.
+fn spin_until(deadline: Instant) {
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}
+
 /// [`Accelerator::trace_parallel_soa`]'s work on `pool`, timed from the
-/// moment every worker is running to the moment the last one finishes
-/// ([`PoolStart::Hot`]). The work items are the same, so the hits are too;
-/// they are taken in order from a shared counter, the dynamic schedule that
-/// balances threads whatever each item costs.
+/// moment every worker is running, and has run for `ramp_up`, to the moment
+/// the last one finishes ([`PoolStart::Hot`]). The work items are the same,
+/// so the hits are too; they are taken in order from a shared counter, the
+/// dynamic schedule that balances threads whatever each item costs.
 fn trace_on_running_pool(
     pool: &rayon::ThreadPool,
     accel: &dyn Accelerator,
     stream: &RayStream,
     hits: HitColumns<'_>,
     image_width: Option<usize>,
+    ramp_up: Duration,
 ) -> Duration {
     let (step, width) = parallel_step(stream, CHUNK, image_width);
     let (hits, _) = hits.split_at(stream.len());
@@ -215,8 +287,9 @@ fn trace_on_running_pool(
     let arrived = AtomicUsize::new(0);
     let start = OnceLock::new();
     let finished: Vec<Instant> = pool.broadcast(|ctx| {
+        // The last to arrive sets the clock's start, `ramp_up` ahead.
         if arrived.fetch_add(1, Ordering::AcqRel) + 1 == ctx.num_threads() {
-            let _ = start.set(Instant::now());
+            let _ = start.set(Instant::now() + ramp_up);
         }
         let mut spins = 0u32;
         while start.get().is_none() {
@@ -229,6 +302,7 @@ fn trace_on_running_pool(
                 std::thread::yield_now();
             }
         }
+        spin_until(*start.get().expect("set before the loop above ends"));
         loop {
             let i = next.fetch_add(1, Ordering::Relaxed);
             let Some(item) = items.get(i) else { break };
@@ -244,7 +318,7 @@ fn trace_on_running_pool(
     });
     let start = *start
         .get()
-        .expect("the last worker to arrive started the clock");
+        .expect("the last worker to arrive set the clock's start");
     finished
         .into_iter()
         .map(|end| end.saturating_duration_since(start))
@@ -274,5 +348,19 @@ mod tests {
             runs: vec![1.0, 2.0],
         };
         assert_eq!(t.median(), 1.5);
+    }
+
+    #[test]
+    fn ratios_are_paired_by_round() {
+        // Round 2 is slow for both; pairing divides it out, where the ratio
+        // of the medians (10 / 3 against 20 / 6) would not see the pairs.
+        let base = Throughput {
+            runs: vec![10.0, 11.0, 2.0, 9.0],
+        };
+        let two = Throughput {
+            runs: vec![19.0, 22.0, 4.0, 18.0],
+        };
+        assert_eq!(two.median_ratio_to(&base), 2.0);
+        assert!(two.median_ratio_to(&Throughput { runs: vec![] }).is_nan());
     }
 }

@@ -1,6 +1,6 @@
 //! The command-line tool: `--help` on every command, a one-line reason and a
 //! non-zero exit on error, and the report's rows as JSON (several names after
-//! one flag, and the pool start of two-thread rows).
+//! one flag, and the pool start, ramp-up and scaling of two-thread rows).
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -49,6 +49,15 @@ fn errors_exit_non_zero_with_one_line() {
             "no-such-accelerator",
         ],
         vec!["report", "--scene", "flake", "--runs", "2"],
+        vec![
+            "report",
+            "--scene",
+            "flake",
+            "--pool-start",
+            "cold",
+            "--ramp-up-ms",
+            "3",
+        ],
     ] {
         let out = volley(&args);
         assert!(!out.status.success(), "{args:?} should fail");
@@ -69,7 +78,7 @@ fn report_rows_as_json_with_pool_start() {
     .unwrap();
     let json = scratch("tetrahedron.json");
     let accels = ["bvh2-sah-sign-scalar-wt", "bvh2-sah-sign-packet16-wt"];
-    for pool_start in ["hot", "cold"] {
+    for (pool_start, ramp_up) in [("hot", "2"), ("cold", "0")] {
         let out = volley(&[
             "report",
             "--scene",
@@ -85,6 +94,8 @@ fn report_rows_as_json_with_pool_start() {
             "5",
             "--pool-start",
             pool_start,
+            "--ramp-up-ms",
+            ramp_up,
             "--json",
             json.to_str().unwrap(),
         ]);
@@ -107,6 +118,9 @@ fn report_rows_as_json_with_pool_start() {
             assert_eq!(row["scene"], "tetrahedron");
             let expected = if threads == 1 { None } else { Some(pool_start) };
             assert_eq!(row["pool_start"].as_str(), expected, "{row}");
+            assert_eq!(row["ramp_up_ms"].as_f64(), ramp_up.parse().ok(), "{row}");
+            // Two-thread rows give their speedup over the one-thread row.
+            assert_eq!(row["scaling"].is_f64(), threads == 2, "{row}");
             // Every lane and thread count gives the reference's hits here.
             assert_eq!(row["hitmiss_disagree"], 0.0, "{row}");
             assert_eq!(row["wrong_triangle"], 0.0, "{row}");

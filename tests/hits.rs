@@ -76,6 +76,7 @@ fn every_accelerator_writes_the_same_hits_as_columns() {
 /// and every run is timed.
 #[test]
 fn measured_hits_do_not_depend_on_threads_or_pool_start() {
+    use std::time::Duration;
     use volley::measure::{self, Contender, PoolStart};
     use volley::reference::Reference;
     let scene = scene::load_scene("flake").unwrap();
@@ -96,24 +97,26 @@ fn measured_hits_do_not_depend_on_threads_or_pool_start() {
             a.trace_stream(&stream, image_width, &mut expected);
             let refs = measure::reference_hits(&reference, rays);
             let contenders: Vec<Contender> = [
-                (1, PoolStart::Hot),
-                (2, PoolStart::Hot),
-                (2, PoolStart::Cold),
-                (3, PoolStart::Hot),
+                (1, PoolStart::Hot, measure::RAMP_UP),
+                (2, PoolStart::Hot, measure::RAMP_UP),
+                (2, PoolStart::Hot, Duration::ZERO),
+                (2, PoolStart::Cold, measure::RAMP_UP),
+                (3, PoolStart::Hot, Duration::from_micros(100)),
             ]
             .into_iter()
-            .map(|(threads, pool_start)| Contender {
+            .map(|(threads, pool_start, ramp_up)| Contender {
                 accel: a.as_ref(),
                 threads,
                 pool_start,
+                ramp_up,
             })
             .collect();
             let runs = 3;
             let ms = measure::measure_side_by_side(&contenders, rays, &refs, runs, image_width);
             for (c, m) in contenders.iter().zip(&ms) {
                 let what = format!(
-                    "{name} ({image_width:?}), {} threads, {:?}",
-                    c.threads, c.pool_start
+                    "{name} ({image_width:?}), {} threads, {:?} after {:?}",
+                    c.threads, c.pool_start, c.ramp_up
                 );
                 assert_eq!(m.hits, expected, "{what}");
                 assert_eq!(m.throughput.runs.len(), runs, "{what}");

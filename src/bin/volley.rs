@@ -105,6 +105,11 @@ enum Command {
         /// handed to the sleeping pool, so waking it is timed too (rows marked `2c`).
         #[arg(long, default_value = "hot", value_parser = ["hot", "cold"])]
         pool_start: String,
+        /// Milliseconds every tracing thread spins before each timed run starts its
+        /// clock, so it runs at speed as a renderer's threads do (an idle vCPU runs
+        /// slower for a while after it wakes); 0 for none. Not with --pool-start cold.
+        #[arg(long)]
+        ramp_up_ms: Option<u64>,
         /// Timed runs per accelerator (the median is the score; at least 5).
         #[arg(long, default_value_t = 5)]
         runs: usize,
@@ -255,12 +260,13 @@ fn run(cli: Cli) -> Result<()> {
             plot,
             list,
             pool_start,
+            ramp_up_ms,
             ..
         } => cmd_report(
             &scene,
             &rays,
             &accel,
-            (&threads, pool_start == "cold"),
+            (&threads, pool_start == "cold", ramp_up_ms),
             runs,
             json.as_deref(),
             plot.as_deref(),
@@ -613,16 +619,24 @@ fn cmd_report(
     scenes: &[String],
     rays: &[String],
     accels: &[String],
-    (threads, cold_pool): (&[usize], bool),
+    (threads, cold_pool, ramp_up_ms): (&[usize], bool, Option<u64>),
     runs: usize,
     json: Option<&Path>,
     plot: Option<&Path>,
     list: bool,
 ) -> Result<()> {
-    let pool_start = if cold_pool {
-        measure::PoolStart::Cold
-    } else {
-        measure::PoolStart::Hot
+    let (pool_start, ramp_up) = match (cold_pool, ramp_up_ms) {
+        (true, Some(ms)) if ms > 0 => {
+            return Err(format!(
+                "--ramp-up-ms {ms}: a cold pool start times the pool as it wakes, with no ramp-up"
+            )
+            .into());
+        }
+        (true, _) => (measure::PoolStart::Cold, std::time::Duration::ZERO),
+        (false, ms) => (
+            measure::PoolStart::Hot,
+            ms.map_or(measure::RAMP_UP, std::time::Duration::from_millis),
+        ),
     };
     if list {
         println!("triangle scenes:");
@@ -733,6 +747,7 @@ fn cmd_report(
                         accel: a.as_ref(),
                         threads: t,
                         pool_start,
+                        ramp_up,
                     })
                 })
                 .collect();
@@ -744,10 +759,12 @@ fn cmd_report(
                     runs,
                     set.image_width,
                 );
-                for (c, m) in contenders.iter().zip(&ms) {
+                let scaling = measure::scaling_over_one_thread(&contenders, &ms);
+                for ((c, m), scaling) in contenders.iter().zip(&ms).zip(scaling) {
                     rows.push(
                         Row::new(&scene.name, &set.name, c.accel, c.threads, m)
-                            .with_pool_start(c.pool_start),
+                            .with_start(c.pool_start, c.ramp_up)
+                            .with_scaling(scaling),
                     );
                 }
                 bar.inc(contenders.len() as u64);
@@ -761,15 +778,29 @@ fn cmd_report(
         "\nisa {}; Mrays/s is the median of {runs} runs; errors are against the f64 watertight reference.",
         volley::isa()
     );
-    if threads.iter().any(|&t| t > 1) {
-        println!(
-            "{}",
-            match pool_start {
-                measure::PoolStart::Hot =>
-                    "Rows on several threads are timed from the moment every worker runs (--pool-start hot).",
-                measure::PoolStart::Cold =>
-                    "Rows marked 2c, 4c, ... are timed from before the sleeping pool is woken (--pool-start cold).",
+    let several = threads.iter().any(|&t| t > 1);
+    match pool_start {
+        measure::PoolStart::Hot => {
+            if !ramp_up.is_zero() {
+                println!(
+                    "Each tracing thread spins {} ms before a timed run starts its clock (--ramp-up-ms).",
+                    ramp_up.as_millis()
+                );
             }
+            if several {
+                println!(
+                    "Rows on several threads are timed from the moment every worker runs (--pool-start hot)."
+                );
+            }
+        }
+        measure::PoolStart::Cold if several => println!(
+            "Rows marked 2c, 4c, ... are timed from before the sleeping pool is woken (--pool-start cold)."
+        ),
+        measure::PoolStart::Cold => {}
+    }
+    if several && threads.contains(&1) {
+        println!(
+            "vs 1t: throughput over the same accelerator's one-thread row, the median of the ratios of runs taken in the same round."
         );
     }
     if let Some(path) = json {

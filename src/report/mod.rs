@@ -13,6 +13,7 @@ use crate::ray::Ray;
 use crate::reference::{RefHit, Reference};
 use crate::scene::{Geometry, Scene};
 use serde_json::{Value, json};
+use std::time::Duration;
 
 /// One report row: one accelerator on one scene and ray set.
 #[derive(Clone, Debug, PartialEq)]
@@ -26,12 +27,20 @@ pub struct Row {
     /// How a row on more than one thread started its clock (`None` for one
     /// thread).
     pub pool_start: Option<PoolStart>,
+    /// Milliseconds each tracing thread spun before the clock started
+    /// ([`measure::RAMP_UP`]; 0 for none).
+    pub ramp_up_ms: f64,
     pub count: usize,
     pub build_ms: f64,
     pub bytes: usize,
     pub mrays_median: f64,
     pub mrays_min: f64,
     pub mrays_max: f64,
+    /// Throughput over that of the same accelerator on one thread, measured
+    /// side by side: the median of the per-round ratios
+    /// ([`measure::Throughput::median_ratio_to`]). `None` for one thread or
+    /// without a one-thread row.
+    pub scaling: Option<f64>,
     pub hitmiss_disagree: f64,
     pub wrong_triangle: f64,
     pub t_err_max: f64,
@@ -53,12 +62,14 @@ impl Row {
             isa: crate::isa().to_string(),
             threads,
             pool_start: (threads > 1).then_some(PoolStart::Hot),
+            ramp_up_ms: measure::RAMP_UP.as_secs_f64() * 1e3,
             count: m.hits.len(),
             build_ms: accel.build_ms(),
             bytes: accel.bytes(),
             mrays_median: m.throughput.median(),
             mrays_min: m.throughput.min(),
             mrays_max: m.throughput.max(),
+            scaling: None,
             hitmiss_disagree: m.errors.hitmiss_share(),
             wrong_triangle: m.errors.wrong_triangle_share(),
             t_err_max: m.errors.t_err_max,
@@ -66,26 +77,39 @@ impl Row {
         }
     }
 
-    /// The row with `pool_start` as its clock started (rows on one thread
-    /// have none).
-    pub fn with_pool_start(mut self, pool_start: PoolStart) -> Self {
+    /// The row as its clock started: `pool_start` (kept only for rows on
+    /// several threads) after `ramp_up` (none when the pool starts cold; see
+    /// [`measure::Contender`]).
+    pub fn with_start(mut self, pool_start: PoolStart, ramp_up: Duration) -> Self {
         if self.threads > 1 {
             self.pool_start = Some(pool_start);
         }
+        self.ramp_up_ms = match pool_start {
+            PoolStart::Hot => ramp_up.as_secs_f64() * 1e3,
+            PoolStart::Cold => 0.0,
+        };
+        self
+    }
+
+    /// The row with its `scaling` over one thread.
+    pub fn with_scaling(mut self, scaling: Option<f64>) -> Self {
+        self.scaling = scaling;
         self
     }
 
     /// The row as PROTOCOL.md's JSON object (non-finite numbers as null),
-    /// with `pool_start` added (`"hot"`, `"cold"`, or null for one thread).
+    /// with `pool_start` (`"hot"`, `"cold"`, or null for one thread),
+    /// `ramp_up_ms` and `scaling` (null for none) added.
     pub fn to_json(&self) -> Value {
         let num = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
         json!({
             "scene": self.scene, "rays": self.rays, "accelerator": self.accelerator,
             "isa": self.isa, "threads": self.threads,
-            "pool_start": self.pool_start.map(PoolStart::name), "count": self.count,
+            "pool_start": self.pool_start.map(PoolStart::name),
+            "ramp_up_ms": num(self.ramp_up_ms), "count": self.count,
             "build_ms": num(self.build_ms), "bytes": self.bytes,
             "mrays_median": num(self.mrays_median), "mrays_min": num(self.mrays_min),
-            "mrays_max": num(self.mrays_max),
+            "mrays_max": num(self.mrays_max), "scaling": self.scaling.map(num),
             "hitmiss_disagree": num(self.hitmiss_disagree),
             "wrong_triangle": num(self.wrong_triangle),
             "t_err_max": num(self.t_err_max), "t_err_mean": num(self.t_err_mean),
@@ -108,12 +132,14 @@ impl Row {
                 Some(_) => Some(PoolStart::Hot),
                 None => None,
             },
+            ramp_up_ms: v.get("ramp_up_ms").and_then(Value::as_f64).unwrap_or(0.0),
             count: u("count"),
             build_ms: f("build_ms"),
             bytes: u("bytes"),
             mrays_median: f("mrays_median"),
             mrays_min: f("mrays_min"),
             mrays_max: f("mrays_max"),
+            scaling: v.get("scaling").and_then(Value::as_f64),
             hitmiss_disagree: f("hitmiss_disagree"),
             wrong_triangle: f("wrong_triangle"),
             t_err_max: f("t_err_max"),
@@ -364,7 +390,7 @@ pub fn table(rows: &[Row]) -> String {
             .unwrap_or(10)
             .max(11);
         out.push_str(&format!(
-            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>9} {:>9} {:>8} {:>8}\n",
+            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
             "accelerator",
             "isa",
             "thr",
@@ -372,6 +398,7 @@ pub fn table(rows: &[Row]) -> String {
             "bytes",
             "Mrays/s",
             "(min-max)",
+            "vs 1t",
             "hit/miss",
             "wrong tri",
             "t err max",
@@ -379,7 +406,7 @@ pub fn table(rows: &[Row]) -> String {
         ));
         for r in group {
             out.push_str(&format!(
-                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>9} {:>9} {:>8} {:>8}\n",
+                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
                 r.accelerator,
                 r.isa,
                 match r.pool_start {
@@ -390,6 +417,7 @@ pub fn table(rows: &[Row]) -> String {
                 human_bytes(r.bytes),
                 r.mrays_median,
                 format!("({:.2}-{:.2})", r.mrays_min, r.mrays_max),
+                r.scaling.map_or(String::new(), |x| format!("{x:.2}x")),
                 pct(r.hitmiss_disagree),
                 pct(r.wrong_triangle),
                 sci(r.t_err_max),
@@ -445,12 +473,14 @@ mod tests {
             isa: "avx512".into(),
             threads,
             pool_start,
+            ramp_up_ms: 5.0,
             count: 921_600,
             build_ms: 95.5,
             bytes: 5_000_000,
             mrays_median: 40.5,
             mrays_min: 30.25,
             mrays_max: 45.75,
+            scaling: (threads > 1).then_some(1.75),
             hitmiss_disagree: 0.0,
             wrong_triangle: 1e-6,
             t_err_max: 2.5e-6,
@@ -460,10 +490,12 @@ mod tests {
 
     #[test]
     fn json_rows_read_back_with_their_pool_start() {
+        let ms = Duration::from_millis;
         for r in [
             row(1, None),
-            row(2, Some(PoolStart::Hot)),
-            row(2, Some(PoolStart::Cold)),
+            row(1, None).with_start(PoolStart::Hot, ms(0)),
+            row(2, Some(PoolStart::Hot)).with_start(PoolStart::Hot, ms(2)),
+            row(2, Some(PoolStart::Cold)).with_start(PoolStart::Cold, ms(5)),
         ] {
             let v = r.to_json();
             assert_eq!(
@@ -471,22 +503,32 @@ mod tests {
                 r.pool_start.map(PoolStart::name),
                 "{v}"
             );
+            assert_eq!(v["ramp_up_ms"].as_f64(), Some(r.ramp_up_ms), "{v}");
             assert_eq!(Row::from_json(&v), Some(r));
         }
     }
 
     #[test]
     fn pool_start_is_kept_only_for_several_threads() {
+        let ramp = Duration::from_millis(3);
+        let one = row(1, None).with_start(PoolStart::Cold, ramp);
+        assert_eq!((one.pool_start, one.ramp_up_ms), (None, 0.0));
+        let one = row(1, None).with_start(PoolStart::Hot, ramp);
+        assert_eq!((one.pool_start, one.ramp_up_ms), (None, 3.0));
+        let two = row(2, Some(PoolStart::Hot)).with_start(PoolStart::Cold, ramp);
         assert_eq!(
-            row(1, None).with_pool_start(PoolStart::Cold).pool_start,
-            None
+            (two.pool_start, two.ramp_up_ms),
+            (Some(PoolStart::Cold), 0.0)
         );
-        assert_eq!(
-            row(2, Some(PoolStart::Hot))
-                .with_pool_start(PoolStart::Cold)
-                .pool_start,
-            Some(PoolStart::Cold)
-        );
+    }
+
+    #[test]
+    fn scaling_is_shown_for_rows_on_several_threads() {
+        let t = table(&[row(1, None), row(2, Some(PoolStart::Hot))]);
+        let lines: Vec<&str> = t.lines().filter(|l| l.contains(" avx512 ")).collect();
+        assert_eq!(lines.len(), 2, "{t}");
+        assert!(!lines[0].contains("1.75x"), "{t}");
+        assert!(lines[1].contains(" 1.75x "), "{t}");
     }
 
     #[test]
