@@ -288,7 +288,7 @@ impl Lanes for f32 {
 }
 
 macro_rules! wide_lanes {
-    ($f:ident, $u:ident, $n:literal) => {
+    ($f:ident, $u:ident, $n:literal $(, compress: $compress:ident)?) => {
         impl Mask for $f {
             #[inline(always)]
             fn bits(self) -> u32 {
@@ -416,14 +416,16 @@ macro_rules! wide_lanes {
             fn ids_lane(ids: $u, i: usize) -> u32 {
                 ids.as_array()[i]
             }
-            #[inline(always)]
-            fn compress(self, bits: u32, out: &mut [f32]) {
-                compress::$f(self, bits, out)
-            }
-            #[inline(always)]
-            fn ids_compress(ids: $u, bits: u32, out: &mut [u32]) {
-                compress::$u(ids, bits, out)
-            }
+            $(
+                #[inline(always)]
+                fn compress(self, bits: u32, out: &mut [f32]) {
+                    compress::$compress::$f(self, bits, out)
+                }
+                #[inline(always)]
+                fn ids_compress(ids: $u, bits: u32, out: &mut [u32]) {
+                    compress::$compress::$u(ids, bits, out)
+                }
+            )?
             #[inline(always)]
             fn ids_load(v: &[u32]) -> $u {
                 let lanes: [u32; $n] = v[..$n].try_into().expect("at least LANES ids");
@@ -445,12 +447,10 @@ macro_rules! wide_lanes {
     };
 }
 
-/// [`Lanes::compress`] per type: AVX-512's `VCOMPRESSPS` / `VPCOMPRESSD`
-/// for 16 lanes when the build targets AVX-512, else lane by lane (the
-/// results are the same).
+/// [`Lanes::compress`]: lane by lane (the trait's default), and AVX-512's
+/// `VCOMPRESSPS` / `VPCOMPRESSD` for 16 lanes when the build targets AVX-512
+/// (the results are the same).
 mod compress {
-    use super::*;
-
     #[inline(always)]
     pub fn by_lane<T>(bits: u32, out: &mut [T], lane: impl Fn(usize) -> T) {
         let mut rest = bits;
@@ -462,43 +462,35 @@ mod compress {
         }
     }
 
-    macro_rules! by_lane {
-        ($($name:ident: $t:ty => $e:ty),*) => {$(
-            #[inline(always)]
-            pub fn $name(v: $t, bits: u32, out: &mut [$e]) {
-                by_lane(bits, out, |i| v.as_array()[i])
-            }
-        )*};
-    }
-    by_lane!(f32x4: f32x4 => f32, f32x8: f32x8 => f32, u32x4: u32x4 => u32, u32x8: u32x8 => u32);
-
     #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
-    #[inline(always)]
-    pub fn f32x16(v: f32x16, bits: u32, out: &mut [f32]) {
-        use std::arch::x86_64::{__mmask16, _mm512_maskz_compress_ps};
-        // SAFETY: this function is compiled only when the whole build
-        // targets AVX-512F (`cfg(target_feature = "avx512f")`), so every CPU
-        // that runs it has the instruction; the intrinsic reads and writes
-        // registers only.
-        let packed = unsafe { _mm512_maskz_compress_ps(bits as __mmask16, v.into()) };
-        out[..16].copy_from_slice(f32x16::from(packed).as_array());
-    }
+    pub mod avx512 {
+        use std::arch::x86_64::{__mmask16, _mm512_maskz_compress_epi32, _mm512_maskz_compress_ps};
+        use wide::{f32x16, u32x16};
 
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
-    #[inline(always)]
-    pub fn u32x16(v: u32x16, bits: u32, out: &mut [u32]) {
-        use std::arch::x86_64::{__mmask16, _mm512_maskz_compress_epi32};
-        // SAFETY: as for `f32x16` above.
-        let packed = unsafe { _mm512_maskz_compress_epi32(bits as __mmask16, v.into()) };
-        out[..16].copy_from_slice(u32x16::from(packed).as_array());
-    }
+        #[inline(always)]
+        pub fn f32x16(v: f32x16, bits: u32, out: &mut [f32]) {
+            // SAFETY: this module is compiled only when the whole build
+            // targets AVX-512F (`cfg(target_feature = "avx512f")`), so every
+            // CPU that runs it has the instruction; the intrinsic reads and
+            // writes registers only.
+            let packed = unsafe { _mm512_maskz_compress_ps(bits as __mmask16, v.into()) };
+            out[..16].copy_from_slice(f32x16::from(packed).as_array());
+        }
 
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
-    by_lane!(f32x16: f32x16 => f32, u32x16: u32x16 => u32);
+        #[inline(always)]
+        pub fn u32x16(v: u32x16, bits: u32, out: &mut [u32]) {
+            // SAFETY: as for `f32x16` above.
+            let packed = unsafe { _mm512_maskz_compress_epi32(bits as __mmask16, v.into()) };
+            out[..16].copy_from_slice(u32x16::from(packed).as_array());
+        }
+    }
 }
 
 wide_lanes!(f32x4, u32x4, 4);
 wide_lanes!(f32x8, u32x8, 8);
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+wide_lanes!(f32x16, u32x16, 16, compress: avx512);
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
 wide_lanes!(f32x16, u32x16, 16);
 
 /// Three lane vectors: a 3-vector per lane.
@@ -601,6 +593,19 @@ mod tests {
         let ints = L::from_fn(|i| (i * i) as f32 - 3.0);
         let fold: f32 = (0..L::LANES).map(|i| ints.lane(i)).sum();
         assert_eq!(ints.reduce_add(), fold);
+        // Compaction keeps the chosen lanes in lane order (for 16 lanes on
+        // AVX-512, the compress instructions), for every mask of a sweep.
+        let ids = L::ids_load(&std::array::from_fn::<u32, 16, _>(|i| 100 + i as u32));
+        for bits in (0u32..1 << L::LANES).step_by(L::LANES.max(3) - 2) {
+            let chosen: Vec<usize> = (0..L::LANES).filter(|i| bits >> i & 1 != 0).collect();
+            let (mut vals, mut got_ids) = ([f32::NAN; 16], [0u32; 16]);
+            ints.compress(bits, &mut vals);
+            L::ids_compress(ids, bits, &mut got_ids);
+            for (k, &i) in chosen.iter().enumerate() {
+                assert_eq!(vals[k], ints.lane(i), "mask {bits:#b}, value {k}");
+                assert_eq!(got_ids[k], 100 + i as u32, "mask {bits:#b}, id {k}");
+            }
+        }
     }
 
     #[test]
