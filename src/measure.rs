@@ -14,7 +14,9 @@
 //! clock starts as [`PoolStart`] says: by default once every worker is
 //! running, so that waking sleeping workers is not timed as tracing. Each
 //! timed thread first runs for a short ramp-up ([`RAMP_UP`]), so it is at
-//! speed when the clock starts, as a renderer's threads are. Several
+//! speed when the clock starts, as a renderer's threads are ([`PoolStart::Cold`]
+//! times every run, one thread or several, as a caller meets it: no
+//! ramp-up). Several
 //! accelerators (or thread counts) measured together take their runs in turn
 //! ([`measure_side_by_side`]).
 
@@ -36,14 +38,16 @@ pub const CHUNK: usize = 4096;
 /// How long every thread that traces a timed run spins before the clock
 /// starts (see [`Contender::ramp_up`]), unless a pool starts cold.
 ///
-/// On a virtual machine a vCPU that has been idle runs slower for a while
-/// after it wakes, and a two-thread run lasts only ten or so milliseconds: its
-/// second thread, idle while the one-thread runs took their turn, then costs a
-/// large share of the run, whereas the one thread of a one-thread run was
-/// busy just before. Spinning every timed thread first measures both at the
-/// speed of a renderer's threads, which trace frame after frame. Half a
-/// millisecond was not enough on the machine this was measured on; five were
-/// (papers.md, "Two threads").
+/// On a shared virtual machine a vCPU that sat idle, while other contenders
+/// took their turn, can run slower for a while after it wakes, and a
+/// two-thread packet run lasts only ten or so milliseconds. Out of tree, a
+/// packet kernel's two-thread runs taken in turn with another
+/// accelerator's gained clearly less over one thread than the same runs
+/// alone; a few milliseconds of work on both cores before the clock brought
+/// the gain back in A/B pairs, half a millisecond did not (papers.md, "Two
+/// threads: ramp-up and paired ratios"). Spinning every timed thread first
+/// measures one and several threads alike at the speed of a renderer's
+/// threads, which trace frame after frame.
 pub const RAMP_UP: Duration = Duration::from_millis(5);
 
 /// Throughput of repeated runs, in Mrays/s.
@@ -75,6 +79,10 @@ impl Throughput {
     /// round, so a slow spell of the machine that spans a round divides
     /// out. NaN without paired runs.
     pub fn median_ratio_to(&self, base: &Throughput) -> f64 {
+        debug_assert!(
+            base.runs.is_empty() || self.runs.len() == base.runs.len(),
+            "runs of contenders measured side by side"
+        );
         let ratios = self
             .runs
             .iter()
@@ -110,7 +118,7 @@ pub enum PoolStart {
     /// Before the work is handed to the sleeping pool
     /// ([`rayon::ThreadPool::install`] of
     /// [`Accelerator::trace_parallel_soa`]): the time to wake the workers is
-    /// timed too.
+    /// timed too. No run, on one thread or several, takes a ramp-up.
     Cold,
 }
 
@@ -130,7 +138,8 @@ impl PoolStart {
 pub struct Contender<'a> {
     pub accel: &'a dyn Accelerator,
     pub threads: usize,
-    /// How runs on more than one thread start their clock (unused for one).
+    /// How runs on more than one thread start their clock; for one thread,
+    /// only whether the ramp-up applies (not when cold).
     pub pool_start: PoolStart,
     /// How long each tracing thread spins before the clock starts: the
     /// calling thread of a one-thread run, every worker of a hot pool
@@ -231,7 +240,7 @@ pub fn measure_side_by_side(
 }
 
 /// For each contender on several threads, its throughput over that of the
-/// same accelerator (by name) on one thread among `contenders`, the median of
+/// same accelerator (the same object) on one thread among `contenders`, the median of
 /// the per-round ratios ([`Throughput::median_ratio_to`]); `None` for one
 /// thread or without such a contender. `measured` is
 /// [`measure_side_by_side`]'s answer for `contenders`.
@@ -239,16 +248,16 @@ pub fn scaling_over_one_thread(
     contenders: &[Contender<'_>],
     measured: &[Measurement],
 ) -> Vec<Option<f64>> {
-    let one_thread = |name: &str| {
+    let one_thread = |accel: &dyn Accelerator| {
         contenders
             .iter()
-            .position(|c| c.threads == 1 && c.accel.name() == name)
+            .position(|c| c.threads == 1 && std::ptr::addr_eq(c.accel, accel))
     };
     contenders
         .iter()
         .zip(measured)
         .map(|(c, m)| {
-            let base = one_thread(c.accel.name()).filter(|_| c.threads > 1)?;
+            let base = one_thread(c.accel).filter(|_| c.threads > 1)?;
             Some(m.throughput.median_ratio_to(&measured[base].throughput))
         })
         .collect()
@@ -352,13 +361,14 @@ mod tests {
 
     #[test]
     fn ratios_are_paired_by_round() {
-        // Round 2 is slow for both; pairing divides it out, where the ratio
-        // of the medians (10 / 3 against 20 / 6) would not see the pairs.
+        // Round by round the ratios are 50, 2 and 2: median 2. Pairing runs
+        // by rank (20/1, 50/10, 200/100) or dividing the medians (50 / 10)
+        // would give 5.
         let base = Throughput {
-            runs: vec![10.0, 11.0, 2.0, 9.0],
+            runs: vec![1.0, 10.0, 100.0],
         };
         let two = Throughput {
-            runs: vec![19.0, 22.0, 4.0, 18.0],
+            runs: vec![50.0, 20.0, 200.0],
         };
         assert_eq!(two.median_ratio_to(&base), 2.0);
         assert!(two.median_ratio_to(&Throughput { runs: vec![] }).is_nan());

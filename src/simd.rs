@@ -596,7 +596,11 @@ mod tests {
         // Compaction keeps the chosen lanes in lane order (for 16 lanes on
         // AVX-512, the compress instructions), for every mask of a sweep.
         let ids = L::ids_load(&std::array::from_fn::<u32, 16, _>(|i| 100 + i as u32));
-        for bits in (0u32..1 << L::LANES).step_by(L::LANES.max(3) - 2) {
+        // Every mask up to 8 lanes; for 16, an odd stride (both ends of
+        // each lane's bit are hit) and the full mask.
+        let stride = if L::LANES > 8 { 97 } else { 1 };
+        let masks = (0u32..1 << L::LANES).step_by(stride);
+        for bits in masks.chain([((1u64 << L::LANES) - 1) as u32]) {
             let chosen: Vec<usize> = (0..L::LANES).filter(|i| bits >> i & 1 != 0).collect();
             let (mut vals, mut got_ids) = ([f32::NAN; 16], [0u32; 16]);
             ints.compress(bits, &mut vals);

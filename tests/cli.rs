@@ -65,6 +65,10 @@ fn errors_exit_non_zero_with_one_line() {
         let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
         assert_eq!(lines.len(), 1, "{args:?}: {err}");
         assert!(lines[0].starts_with("volley: error: "), "{args:?}: {err}");
+        // The reason names the option at fault.
+        if let Some(flag) = args.iter().find(|a| a.starts_with("--ramp")) {
+            assert!(lines[0].contains(flag), "{args:?}: {err}");
+        }
     }
 }
 

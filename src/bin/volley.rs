@@ -102,7 +102,8 @@ enum Command {
         threads: Vec<usize>,
         /// When a run on more than one thread starts its clock: `hot`, once every
         /// worker is running (a renderer's steady state); `cold`, before the work is
-        /// handed to the sleeping pool, so waking it is timed too (rows marked `2c`).
+        /// handed to the sleeping pool, so waking it is timed too (rows marked `2c`),
+        /// and no run, on one thread or several, takes a ramp-up.
         #[arg(long, default_value = "hot", value_parser = ["hot", "cold"])]
         pool_start: String,
         /// Milliseconds every tracing thread spins before each timed run starts its
@@ -628,7 +629,7 @@ fn cmd_report(
     let (pool_start, ramp_up) = match (cold_pool, ramp_up_ms) {
         (true, Some(ms)) if ms > 0 => {
             return Err(format!(
-                "--ramp-up-ms {ms}: a cold pool start times the pool as it wakes, with no ramp-up"
+                "--ramp-up-ms {ms}: --pool-start cold times every run as a caller meets it, with no ramp-up"
             )
             .into());
         }

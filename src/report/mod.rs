@@ -417,7 +417,11 @@ pub fn table(rows: &[Row]) -> String {
                 human_bytes(r.bytes),
                 r.mrays_median,
                 format!("({:.2}-{:.2})", r.mrays_min, r.mrays_max),
-                r.scaling.map_or(String::new(), |x| format!("{x:.2}x")),
+                match r.scaling {
+                    Some(x) if x.is_finite() => format!("{x:.2}x"),
+                    Some(_) => "-".into(),
+                    None => String::new(),
+                },
                 pct(r.hitmiss_disagree),
                 pct(r.wrong_triangle),
                 sci(r.t_err_max),
@@ -506,6 +510,16 @@ mod tests {
             assert_eq!(v["ramp_up_ms"].as_f64(), Some(r.ramp_up_ms), "{v}");
             assert_eq!(Row::from_json(&v), Some(r));
         }
+    }
+
+    #[test]
+    fn rows_written_before_ramp_up_and_scaling_read_back_without_them() {
+        let mut v = row(2, Some(PoolStart::Hot)).to_json();
+        let obj = v.as_object_mut().unwrap();
+        obj.remove("ramp_up_ms");
+        obj.remove("scaling");
+        let r = Row::from_json(&v).expect("an older row reads back");
+        assert_eq!((r.ramp_up_ms, r.scaling), (0.0, None));
     }
 
     #[test]
