@@ -33,7 +33,7 @@ use super::build::MAX_DEPTH;
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
 use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSoA, NO_HIT};
-use crate::packet::{BoxPlanes, PacketInfo, RayChunk, RayStream};
+use crate::packet::{BoxPlanes, MAX_LANES, PacketInfo, RayChunk, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask, V3};
 use glam::Vec3;
@@ -318,10 +318,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                             c.tmax.set_lane(i, h.t);
                             c.u.set_lane(i, h.u);
                             c.v.set_lane(i, h.v);
-                            let m = L::mask_from_bits(1 << i);
-                            c.prim = L::ids_select(m, L::ids_splat(h.prim), c.prim);
+                            L::ids_set_lane(&mut c.prim, i, h.prim);
                             // The scalar kernel's hit is already final.
-                            c.slot = L::ids_select(m, L::ids_splat(u32::MAX), c.slot);
+                            L::ids_set_lane(&mut c.slot, i, u32::MAX);
                         }
                     }
                 } else if nd.is_leaf()
@@ -475,9 +474,6 @@ fn lowest_bits(bits: u32, k: usize) -> u32 {
 /// on AVX-512.
 const PACK_LANES_PER_TEST: usize = 8;
 
-/// The most lanes of a packed register (the widest `Lanes`).
-const MAX_LANES: usize = 16;
-
 /// Column buffers of [`Bvh::leaf_packed`], made once per call of
 /// `trace_each_packet` and reused by every packet: each has
 /// room for a whole register written at any lane of a pack.
@@ -486,7 +482,6 @@ pub(crate) struct PackScratch {
     rays: [[f32; 2 * MAX_LANES]; 8],
     prepared: [[f32; 2 * MAX_LANES]; MAX_PREPARED_COLUMNS],
     prim: [u32; 2 * MAX_LANES],
-    slot: [u32; 2 * MAX_LANES],
     /// Each packed lane's (chunk, lane).
     source: [(u8, u8); MAX_LANES],
 }
@@ -497,7 +492,6 @@ impl PackScratch {
             rays: [[0.0; 2 * MAX_LANES]; 8],
             prepared: [[0.0; 2 * MAX_LANES]; MAX_PREPARED_COLUMNS],
             prim: [0; 2 * MAX_LANES],
-            slot: [0; 2 * MAX_LANES],
             source: [(0, 0); MAX_LANES],
         }
     }
@@ -565,7 +559,6 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                         .compress(take, &mut scratch.prepared[k][n..]);
                 }
                 L::ids_compress(ch.prim, take, &mut scratch.prim[n..]);
-                L::ids_compress(ch.slot, take, &mut scratch.slot[n..]);
                 let mut t = take;
                 while t != 0 {
                     scratch.source[n] = (chunk as u8, t.trailing_zeros() as u8);
@@ -580,21 +573,14 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             // from hitting.
             let valid = L::mask_from_bits((1u32 << n) - 1);
             let load = |k: usize| L::load(&scratch.rays[k][..L::LANES]);
-            let o = V3 {
-                x: load(0),
-                y: load(1),
-                z: load(2),
-            };
-            let d = V3 {
-                x: load(3),
-                y: load(4),
-                z: load(5),
-            };
+            let o = V3::new(load(0), load(1), load(2));
+            let d = V3::new(load(3), load(4), load(5));
             let tmin = load(6);
             let mut tmax = L::select(valid, load(7), L::splat(f32::NEG_INFINITY));
             let (mut u, mut v) = (L::splat(0.0), L::splat(0.0));
             let mut best = L::ids_load(&scratch.prim);
-            let mut best_slot = L::ids_load(&scratch.slot);
+            // Read back only where `found`, so no lane needs its old slot.
+            let mut best_slot = L::ids_splat(u32::MAX);
             let mut found = L::mask_splat(false);
             let columns = std::array::from_fn(|k| L::load(&scratch.prepared[k][..L::LANES]));
             let packed = I::prepare_packed(&o, &d, &columns);

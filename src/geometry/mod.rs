@@ -78,14 +78,14 @@ pub struct LaneHit<L: Lanes> {
     pub v: L,
 }
 
-/// An [`Intersector`] that also tests `L::LANES` rays at once, for any lane
-/// type. Implementations run one kernel source for every width, and their
-/// scalar [`Intersector::intersect`] is its one-lane case, so a SIMD lane
-/// computes bit for bit the scalar result.
 /// The most per-ray constant columns ray compaction carries
 /// ([`PacketIntersector::PREPARED_COLUMNS`]).
 pub const MAX_PREPARED_COLUMNS: usize = 3;
 
+/// An [`Intersector`] that also tests `L::LANES` rays at once, for any lane
+/// type. Implementations run one kernel source for every width, and their
+/// scalar [`Intersector::intersect`] is its one-lane case, so a SIMD lane
+/// computes bit for bit the scalar result.
 pub trait PacketIntersector<P: Primitive>: Intersector<P> {
     /// Per-ray constants, per lane.
     type LanePrepared<L: Lanes>: Copy;
