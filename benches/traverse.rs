@@ -30,7 +30,7 @@ fn bounce_rays(scene: &Scene, primary: &[Ray]) -> Vec<Ray> {
 
 /// volley's accelerators, then obvhs's (through the same adapter the report
 /// uses: obvhs's own traversal and triangle test).
-const ACCELERATORS: [&str; 16] = [
+const ACCELERATORS: [&str; 17] = [
     "bvh2-sah-sign-scalar-wt",
     "bvh2-sah-left-scalar-wt",
     "bvh2-sah-rsign-scalar-wt",
@@ -40,6 +40,7 @@ const ACCELERATORS: [&str; 16] = [
     "bvh2-sah-sign-packet8-wt",
     "bvh2-sah-sign-packet16-wt",
     "bvh2-sah-sign-packet64x8-wt",
+    "bvh2-sah-sign-packet256x8-wt",
     "bvh2-sah-sign-packet256x16-wt",
     "bvh2-sah-sign-packet256x16p-wt",
     "grid-exact-brick-nested-scalar-wt",

@@ -485,7 +485,7 @@ pub enum Traversal {
 }
 
 /// The packet shapes volley builds: `(name, traversal)`.
-pub const PACKET_SHAPES: [(&str, Traversal); 10] = [
+pub const PACKET_SHAPES: [(&str, Traversal); 12] = [
     (
         "packet4",
         Traversal::Packet {
@@ -545,6 +545,22 @@ pub const PACKET_SHAPES: [(&str, Traversal); 10] = [
         },
     ),
     (
+        "packet256x8",
+        Traversal::LargePacket {
+            rays: 256,
+            lanes: 8,
+            packed: false,
+        },
+    ),
+    (
+        "packet256x8p",
+        Traversal::LargePacket {
+            rays: 256,
+            lanes: 8,
+            packed: true,
+        },
+    ),
+    (
         "packet256x16",
         Traversal::LargePacket {
             rays: 256,
@@ -593,9 +609,27 @@ fn closest_names<'a>(name: &str, valid: &'a [String]) -> Vec<&'a str> {
             .count()
     };
     let mut ranked: Vec<&str> = valid.iter().map(String::as_str).collect();
-    ranked.sort_by_key(|v| std::cmp::Reverse(shared(v)));
+    // The longest shared prefix first, then the fewest edits.
+    ranked.sort_by_cached_key(|v| (std::cmp::Reverse(shared(v)), edit_distance(name, v)));
     ranked.truncate(3);
     ranked
+}
+
+/// Levenshtein distance between `a` and `b` (insertions, deletions and
+/// substitutions of bytes).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b = b.as_bytes();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.bytes().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let substitute = diagonal + usize::from(ca != cb);
+            diagonal = row[j + 1];
+            row[j + 1] = substitute.min(row[j] + 1).min(diagonal + 1);
+        }
+    }
+    row[b.len()]
 }
 
 fn tests_for(kind: &str) -> &'static [&'static str] {
@@ -751,6 +785,11 @@ fn packet_shape<P: Primitive, I: PacketIntersector<P>, O: PacketOrder>(
             lanes: 4, packed, ..
         } => large::<P, I, O, f32x4, 16>(prims, params, packed),
         Traversal::LargePacket {
+            rays: 256,
+            lanes: 8,
+            packed,
+        } => large::<P, I, O, f32x8, 32>(prims, params, packed),
+        Traversal::LargePacket {
             lanes: 8, packed, ..
         } => large::<P, I, O, f32x8, 8>(prims, params, packed),
         Traversal::LargePacket { packed, .. } => {
@@ -794,4 +833,19 @@ pub fn build_accelerator(
         (Geometry::Spheres(s), _) => build_spec::<_, SphereIntersector>(s, params, &spec)?,
         _ => unreachable!("test names are validated against the scene kind"),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edit_distance_counts_single_byte_edits() {
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("abc", ""), 3);
+        assert_eq!(edit_distance("packet256x16", "packet256x16"), 0);
+        assert_eq!(edit_distance("packet265x16", "packet256x16"), 2);
+        assert_eq!(edit_distance("packet265x16", "packet256x8"), 4);
+    }
 }

@@ -230,28 +230,21 @@ impl<'a> HitColumns<'a> {
         }
     }
 
-    /// Sets the hits of the rays `ids` of `stream` from a chunk's lanes
-    /// (lane `k` holds ray `ids[k]`; `prim` is [`NO_HIT`] for a miss). A full
-    /// chunk of consecutive positions (a whole tile's block) is four vector
-    /// stores; any other is stored lane by lane.
+    /// Sets the hits at SoA `positions` from a chunk's lanes (lane `k` holds
+    /// the ray at `positions[k]`; `prim` is [`NO_HIT`] for a miss). The
+    /// positions strictly increase, as [`crate::packet::for_each_packet`]
+    /// makes them. A full chunk of consecutive positions (a whole tile's
+    /// block) is four vector stores; any other is stored lane by lane.
     #[inline(always)]
-    pub fn store_lanes<L: Lanes>(
-        &mut self,
-        stream: &RayStream,
-        ids: &[u32],
-        prim: L::Ids,
-        t: L,
-        u: L,
-        v: L,
-    ) {
-        let n = ids.len();
+    pub fn store_lanes<L: Lanes>(&mut self, positions: &[u32], prim: L::Ids, t: L, u: L, v: L) {
+        let n = positions.len();
         if n == 0 {
             return;
         }
-        let first = stream.position(ids[0] as usize);
-        if n == L::LANES && stream.position(ids[n - 1] as usize) == first + n - 1 {
-            // Positions strictly increase within a packet (as
-            // `RayChunk::load` requires), so equal ends mean a run.
+        debug_assert!(positions.is_sorted());
+        let first = positions[0] as usize;
+        if n == L::LANES && positions[n - 1] as usize == first + n - 1 {
+            // Strictly increasing positions with equal ends are a run.
             let run = first..first + n;
             L::ids_store(prim, &mut self.prim[run.clone()]);
             t.store(&mut self.t[run.clone()]);
@@ -266,12 +259,8 @@ impl<'a> HitColumns<'a> {
         t.store(&mut tt);
         u.store(&mut uu);
         v.store(&mut vv);
-        for (k, &i) in ids.iter().enumerate() {
-            let pos = if k == 0 {
-                first
-            } else {
-                stream.position(i as usize)
-            };
+        for (k, &pos) in positions.iter().enumerate() {
+            let pos = pos as usize;
             self.prim[pos] = p[k];
             self.t[pos] = tt[k];
             self.u[pos] = uu[k];
@@ -337,7 +326,12 @@ mod tests {
             ids[16..32].to_vec()
         };
         let scattered: Vec<u32> = vec![0, 21, 45, 300];
-        for ids in [block, scattered] {
+        for mut ids in [block, scattered] {
+            ids.sort_by_key(|&i| stream.position(i as usize));
+            let positions: Vec<u32> = ids
+                .iter()
+                .map(|&i| stream.position(i as usize) as u32)
+                .collect();
             let prim = u32x16::new(std::array::from_fn(|k| {
                 if k % 4 == 1 { NO_HIT } else { 100 + k as u32 }
             }));
@@ -347,7 +341,7 @@ mod tests {
             let mut vector = HitSoA::new(rays.len());
             vector
                 .columns()
-                .store_lanes::<f32x16>(&stream, &ids, prim, t, u, v);
+                .store_lanes::<f32x16>(&positions, prim, t, u, v);
             let mut lanes = HitSoA::new(rays.len());
             let mut cols = lanes.columns();
             for (k, &i) in ids.iter().enumerate() {

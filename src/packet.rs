@@ -239,18 +239,19 @@ pub struct RayChunk<L: Lanes> {
 }
 
 impl<L: Lanes> RayChunk<L> {
-    /// A chunk of the rays `ids` of a stream (at most `L::LANES`; missing
-    /// lanes are padding). `ids` must have strictly increasing positions in
-    /// the stream's SoA, as [`group_rays`] makes them. A contiguous run loads
+    /// A chunk of the rays at `positions` in a stream's SoA columns (at most
+    /// `L::LANES`; missing lanes are padding). The positions must strictly
+    /// increase, as [`for_each_packet`] makes them. A contiguous run loads
     /// with one vector load per column; others are gathered lane by lane.
     #[inline(always)]
-    pub fn load(stream: &RayStream, ids: &[u32]) -> Self {
-        debug_assert!(ids.len() <= L::LANES && L::LANES <= MAX_LANES);
-        let n = ids.len();
-        let first = ids.first().map_or(0, |&i| stream.position(i as usize));
-        // `ids` come from `group_rays`, whose packets have strictly increasing
-        // SoA positions, so equal end points mean one contiguous run.
-        let contiguous = n == L::LANES && stream.position(ids[n - 1] as usize) == first + n - 1;
+    pub fn load(stream: &RayStream, positions: &[u32]) -> Self {
+        debug_assert!(positions.len() <= L::LANES && L::LANES <= MAX_LANES);
+        debug_assert!(positions.is_sorted());
+        let n = positions.len();
+        let first = positions.first().map_or(0, |&p| p as usize);
+        // Strictly increasing positions with equal end points are one
+        // contiguous run.
+        let contiguous = n == L::LANES && positions[n - 1] as usize == first + n - 1;
         let col: [L; 8] = if contiguous {
             std::array::from_fn(|c| L::load(&stream.cols[c][first..first + n]))
         } else {
@@ -258,10 +259,9 @@ impl<L: Lanes> RayChunk<L> {
             for (c, row) in buf.iter_mut().enumerate() {
                 row.fill(PAD[c]);
             }
-            for (k, &i) in ids.iter().enumerate() {
-                let p = stream.position(i as usize);
+            for (k, &p) in positions.iter().enumerate() {
                 for (c, row) in buf.iter_mut().enumerate() {
-                    row[k] = stream.cols[c][p];
+                    row[k] = stream.cols[c][p as usize];
                 }
             }
             std::array::from_fn(|c| L::load(&buf[c]))
@@ -523,25 +523,31 @@ pub const fn tile_shape(rays: usize) -> (usize, usize) {
     }
 }
 
-/// Calls `f` with the ray indices of each packet of at most `size` rays.
+/// Calls `f` with the ray indices of each packet of at most `size` rays of
+/// `stream`, and beside them the rays' positions in the stream's SoA columns
+/// (the same order), so that loads and stores need not map indices to
+/// positions ray by ray.
 ///
 /// - `image_width: Some(w)` (rays are an image in row-major order): tiles of
 ///   [`tile_shape`], lanes in [`RaySoA`] position order within the tile
 ///   (block by block, column by column), so that every chunk of a whole
 ///   tile is a contiguous run of the image layout and covers a square or a
-///   column of pixels;
+///   column of pixels; a whole tile's positions are one run per row of
+///   blocks, so they cost no per-ray arithmetic;
 /// - `None`: any ray list, grouped by direction octant (a stable counting
 ///   sort) so that lanes agree on signs, then cut into consecutive packets.
 ///
-/// Within a packet the SoA positions strictly increase, as
-/// [`RayChunk::load`] requires.
+/// Within a packet the positions strictly increase, as [`RayChunk::load`]
+/// requires.
 pub fn for_each_packet(
-    rays: &[Ray],
+    stream: &RayStream,
     size: usize,
     image_width: Option<usize>,
-    mut f: impl FnMut(&[u32]),
+    mut f: impl FnMut(&[u32], &[u32]),
 ) {
+    let rays = stream.rays;
     let size = size.max(1);
+    let mut positions = Vec::with_capacity(size);
     match image_width {
         Some(w) if w > 0 && rays.len().is_multiple_of(w) => {
             let h = rays.len() / w;
@@ -552,6 +558,8 @@ pub fn for_each_packet(
                 BAND_ROWS.is_multiple_of(t) && (BLOCK.is_multiple_of(t) || t.is_multiple_of(BLOCK))
             };
             let nested = nests(tw) && nests(th);
+            // The stream is laid out as this very image.
+            let laid_out = stream.image_width == Some(w);
             let mut ids = Vec::with_capacity(tw * th);
             // The ray offsets of a whole tile from its corner pixel, in the
             // order below: whole tiles are this pattern plus a base index.
@@ -560,18 +568,27 @@ pub fn for_each_packet(
             let mut tile = |tx: usize, ty: usize| {
                 ids.clear();
                 let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
-                if nested && x1 - tx == tw && y1 - ty == th {
+                if nested && laid_out && x1 - tx == tw && y1 - ty == th {
                     let base = (ty * w + tx) as u32;
                     ids.extend(pattern.iter().map(|&o| base + o));
-                    f(&ids);
+                    // Each row of blocks of a whole nested tile is one run of
+                    // the layout, starting at the tile's left column.
+                    positions.clear();
+                    for by in (ty..y1).step_by(BLOCK) {
+                        let start = band_position_xy(tx, by, w, h) as u32;
+                        positions.extend(start..start + (tw * BLOCK.min(th)) as u32);
+                    }
+                    debug_assert!(
+                        ids.iter()
+                            .zip(&positions)
+                            .all(|(&i, &p)| stream.position(i as usize) == p as usize)
+                    );
+                    f(&ids, &positions);
                     return;
                 }
                 push_tile_ids(&mut ids, w, (tx, ty), (x1, y1));
-                if !nested {
-                    // Tiles that do not nest in the layout's squares (odd sizes).
-                    ids.sort_unstable_by_key(|&i| band_position(i as usize, w, h));
-                }
-                f(&ids);
+                in_position_order(stream, &mut ids, &mut positions);
+                f(&ids, &positions);
             };
             if nested {
                 // Square by square, so that packets read the layout in order.
@@ -608,11 +625,38 @@ pub fn for_each_packet(
                 order[next[o]] = i as u32;
                 next[o] += 1;
             }
+            let mut ids = Vec::with_capacity(size);
             for o in 0..8 {
                 for packet in order[starts[o]..starts[o + 1]].chunks(size) {
-                    f(packet);
+                    if stream.image_width.is_none() {
+                        // Positions are indices, increasing within an octant.
+                        f(packet, packet);
+                    } else {
+                        ids.clear();
+                        ids.extend_from_slice(packet);
+                        in_position_order(stream, &mut ids, &mut positions);
+                        f(&ids, &positions);
+                    }
                 }
             }
+        }
+    }
+}
+
+/// Sorts a packet's ray indices by their positions in `stream`, and writes
+/// those positions to `positions` in the same order.
+fn in_position_order(stream: &RayStream, ids: &mut [u32], positions: &mut Vec<u32>) {
+    positions.clear();
+    positions.extend(ids.iter().map(|&i| stream.position(i as usize) as u32));
+    if !positions.is_sorted() {
+        let mut pairs: Vec<(u32, u32)> =
+            positions.iter().copied().zip(ids.iter().copied()).collect();
+        pairs.sort_unstable();
+        for ((p, i), (pos, id)) in pairs
+            .into_iter()
+            .zip(positions.iter_mut().zip(ids.iter_mut()))
+        {
+            (*pos, *id) = (p, i);
         }
     }
 }
@@ -631,20 +675,31 @@ fn push_tile_ids(ids: &mut Vec<u32>, width: usize, from: (usize, usize), to: (us
     }
 }
 
-/// [`for_each_packet`]'s packets collected: the indices in packet order and
-/// each packet's `(start, len)` in that order.
-pub fn group_rays(
-    rays: &[Ray],
-    size: usize,
-    image_width: Option<usize>,
-) -> (Vec<u32>, Vec<(u32, u32)>) {
-    let mut order = Vec::with_capacity(rays.len());
-    let mut groups = Vec::with_capacity(rays.len().div_ceil(size.max(1)));
-    for_each_packet(rays, size, image_width, |ids| {
-        groups.push((order.len() as u32, ids.len() as u32));
-        order.extend_from_slice(ids);
+/// A stream's packets as [`for_each_packet`] makes them, collected.
+#[derive(Clone, Debug, Default)]
+pub struct PacketGroups {
+    /// Ray indices in packet order.
+    pub order: Vec<u32>,
+    /// The rays' SoA positions, in the same order.
+    pub positions: Vec<u32>,
+    /// Each packet's `(start, len)` in that order.
+    pub groups: Vec<(u32, u32)>,
+}
+
+/// [`for_each_packet`]'s packets collected.
+pub fn group_rays(stream: &RayStream, size: usize, image_width: Option<usize>) -> PacketGroups {
+    let n = stream.rays.len();
+    let mut out = PacketGroups {
+        order: Vec::with_capacity(n),
+        positions: Vec::with_capacity(n),
+        groups: Vec::with_capacity(n.div_ceil(size.max(1))),
+    };
+    for_each_packet(stream, size, image_width, |ids, positions| {
+        out.groups.push((out.order.len() as u32, ids.len() as u32));
+        out.order.extend_from_slice(ids);
+        out.positions.extend_from_slice(positions);
     });
-    (order, groups)
+    out
 }
 
 #[cfg(test)]
@@ -663,19 +718,29 @@ mod tests {
                 seen[p] = true;
             }
             let rays = vec![Ray::new(Vec3::ZERO, Vec3::Z, 0.0, 1.0); n];
-            for size in [4, 8, 16, 64, 256, 7, 32] {
+            let laid_out = RaySoA::new(&rays, Some(w));
+            let plain = RaySoA::new(&rays, None);
+            // Tiles over the image layout, tiles over a plain stream, and
+            // octant groups over the image layout.
+            let cases = [(&laid_out, Some(w)), (&plain, Some(w)), (&laid_out, None)];
+            for ((soa, tiles), size) in cases
+                .into_iter()
+                .flat_map(|c| [4, 8, 16, 64, 256, 7, 32].map(|s| (c, s)))
+            {
+                let stream = RayStream::new(&rays, soa);
                 let mut count = 0;
                 let mut traced = vec![false; n];
-                for_each_packet(&rays, size, Some(w), |ids| {
+                for_each_packet(&stream, size, tiles, |ids, positions| {
                     assert!(!ids.is_empty() && ids.len() <= size);
                     for &i in ids {
                         assert!(!traced[i as usize], "{w}x{h} size {size}: ray {i} twice");
                         traced[i as usize] = true;
                     }
-                    let pos: Vec<usize> = ids
+                    let pos: Vec<u32> = ids
                         .iter()
-                        .map(|&i| band_position(i as usize, w, h))
+                        .map(|&i| stream.position(i as usize) as u32)
                         .collect();
+                    assert_eq!(positions, pos, "{w}x{h} size {size} tiles {tiles:?}");
                     assert!(
                         pos.windows(2).all(|p| p[0] < p[1]),
                         "{w}x{h} size {size}: {pos:?}"

@@ -18,8 +18,8 @@
 //! - **Single-register packets** (4, 8 or 16 lanes) with the hybrid fallback
 //!   of Benthin, Wald, Woop, Ernst and Mark 2012 ("Combining single and packet
 //!   ray tracing for arbitrary ray distributions on the Intel MIC
-//!   architecture"): when fewer than `threshold` lanes hit a node, each of
-//!   them finishes that subtree on the scalar kernel.
+//!   architecture"): when fewer than `threshold` lanes hit an interior
+//!   node, each of them finishes that subtree on the scalar kernel.
 //!
 //! Children are entered in the packet's order along the node's split axis
 //! ([`PacketOrder`]); there is no per-ray distance culling on the stack, as
@@ -42,7 +42,8 @@ use glam::Vec3;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PacketOptions {
     /// Single-register packets only: hand subtrees to the scalar kernel when
-    /// fewer lanes than this hit a node (Benthin et al. 2012; 0: never).
+    /// fewer lanes than this hit an interior node (Benthin et al. 2012; 0:
+    /// never).
     pub hybrid_threshold: u32,
     /// Packets of several chunks only: at a leaf, pack the chunks' active
     /// lanes into full registers before the primitive tests when that saves
@@ -178,12 +179,25 @@ impl PacketCounter for PacketCounters {
     }
 }
 
-/// Lane `i` of a chunk as a scalar ray with the lane's current `tmax`.
+/// Lane `i` of a chunk as a scalar ray with the lane's current `tmax`: the
+/// chunk's reciprocals are the same IEEE divisions as [`Ray::new`]'s, so
+/// they are taken as they are, bit for bit.
 #[inline]
 fn lane_ray<L: Lanes>(c: &RayChunk<L>, i: usize) -> Ray {
-    let o = Vec3::new(c.origin.x.lane(i), c.origin.y.lane(i), c.origin.z.lane(i));
-    let d = Vec3::new(c.dir.x.lane(i), c.dir.y.lane(i), c.dir.z.lane(i));
-    Ray::new(o, d, c.tmin.lane(i), c.tmax.lane(i))
+    let lane = |v: &V3<L>| Vec3::new(v.x.lane(i), v.y.lane(i), v.z.lane(i));
+    let inv_dir = lane(&c.inv_dir);
+    Ray {
+        origin: lane(&c.origin),
+        dir: lane(&c.dir),
+        inv_dir,
+        tmin: c.tmin.lane(i),
+        tmax: c.tmax.lane(i),
+        sign: [
+            inv_dir.x.is_sign_negative() as u8,
+            inv_dir.y.is_sign_negative() as u8,
+            inv_dir.z.is_sign_negative() as u8,
+        ],
+    }
 }
 
 impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
@@ -292,8 +306,10 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             }
             if hit != 0 {
                 let mask = masks[0];
-                if N == 1 && mask.bits().count_ones() < opts.hybrid_threshold {
+                if N == 1 && !nd.is_leaf() && mask.bits().count_ones() < opts.hybrid_threshold {
                     // Hybrid: the few active lanes finish this subtree alone.
+                    // Not at a leaf, whose few primitive tests cost the packet
+                    // less than handing its lanes over.
                     counter.scalar(mask.bits().count_ones());
                     let c = &mut chunks[0];
                     let bits = mask.bits();
@@ -619,26 +635,26 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     }
 }
 
-/// Loads the rays `ids` of a stream into a packet's chunks, in place (a
-/// packet's chunks are reused from packet to packet), and returns its
-/// whole-packet data.
+/// Loads the rays at SoA `positions` of a stream into a packet's chunks, in
+/// place (a packet's chunks are reused from packet to packet), and returns
+/// its whole-packet data.
 #[inline(always)]
 fn load_packet<L: Lanes, const N: usize>(
     chunks: &mut [RayChunk<L>; N],
     rays: &RayStream,
-    ids: &[u32],
+    positions: &[u32],
 ) -> PacketInfo {
     for (c, chunk) in chunks.iter_mut().enumerate() {
-        let lo = (c * L::LANES).min(ids.len());
-        let hi = ((c + 1) * L::LANES).min(ids.len());
-        *chunk = RayChunk::load(rays, &ids[lo..hi]);
+        let lo = (c * L::LANES).min(positions.len());
+        let hi = ((c + 1) * L::LANES).min(positions.len());
+        *chunk = RayChunk::load(rays, &positions[lo..hi]);
     }
     // Image tiles follow each other in the SoA columns: start fetching the
     // next packet's rays while this one is traced.
-    if let Some(&last) = ids.last()
+    if let Some(&last) = positions.last()
         && rays.image_width.is_some()
     {
-        rays.prefetch_run(rays.position(last as usize) + 1, ids.len());
+        rays.prefetch_run(last as usize + 1, positions.len());
     }
     PacketInfo::of(chunks)
 }
@@ -729,7 +745,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             image_width,
             PacketOptions::default(),
             &mut NoPacketCount,
-            |chunks, ids| {
+            |chunks, ids, _| {
                 for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
                     for (i, &ray) in lane_ids.iter().enumerate() {
                         occluded[ray as usize] = L::ids_lane(c.prim, i) != u32::MAX;
@@ -740,7 +756,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     }
 
     /// Loads and traces every packet of `rays` (grouped as in
-    /// [`Bvh::trace_packets`]), then hands its chunks and ray ids to `done`.
+    /// [`Bvh::trace_packets`]), then hands its chunks, ray ids and SoA
+    /// positions to `done`.
     /// One packet's chunks and per-ray constants are reused, in place, for
     /// every packet.
     fn trace_each_packet<
@@ -755,14 +772,14 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         image_width: Option<usize>,
         opts: PacketOptions,
         counter: &mut C,
-        mut done: impl FnMut(&[RayChunk<L>; N], &[u32]),
+        mut done: impl FnMut(&[RayChunk<L>; N], &[u32], &[u32]),
     ) {
         let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
         let mut pre: [I::LanePrepared<L>; N] =
             std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
         let mut scratch = PackScratch::new();
-        crate::packet::for_each_packet(rays.rays, N * L::LANES, image_width, |ids| {
-            let info = load_packet(&mut chunks, rays, ids);
+        crate::packet::for_each_packet(rays, N * L::LANES, image_width, |ids, positions| {
+            let info = load_packet(&mut chunks, rays, positions);
             self.trace_chunks::<L, O, N, ANY, C>(
                 &mut chunks,
                 &mut pre,
@@ -771,7 +788,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 opts,
                 counter,
             );
-            done(&chunks, ids);
+            done(&chunks, ids, positions);
         });
     }
 
@@ -789,33 +806,36 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             image_width,
             opts,
             counter,
-            |chunks, ids| {
-                self.store_hits(chunks, rays, ids, hits);
+            |chunks, ids, positions| {
+                self.store_hits(chunks, rays, ids, positions, hits);
                 // The next tile's hits go right after this one's.
-                if let Some(&last) = ids.last()
+                if let Some(&last) = positions.last()
                     && rays.image_width.is_some()
                 {
-                    hits.prefetch_run(rays.position(last as usize) + 1, ids.len());
+                    hits.prefetch_run(last as usize + 1, positions.len());
                 }
             },
         );
     }
 
-    /// Writes a traced packet's hits at their rays' SoA positions.
+    /// Writes a traced packet's hits at their rays' SoA `positions` (the
+    /// rays `ids`).
     #[inline(always)]
     fn store_hits<L: Lanes, const N: usize>(
         &self,
         chunks: &[RayChunk<L>; N],
         rays: &RayStream,
         ids: &[u32],
+        positions: &[u32],
         hits: &mut HitColumns<'_>,
     ) {
-        for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
+        let lanes = ids.chunks(L::LANES).zip(positions.chunks(L::LANES));
+        for (c, (lane_ids, lane_positions)) in chunks.iter().zip(lanes) {
             if !I::FINALIZES {
-                hits.store_lanes::<L>(rays, lane_ids, c.prim, c.tmax, c.u, c.v);
+                hits.store_lanes::<L>(lane_positions, c.prim, c.tmax, c.u, c.v);
                 continue;
             }
-            for (i, &ray_index) in lane_ids.iter().enumerate() {
+            for (i, (&ray_index, &position)) in lane_ids.iter().zip(lane_positions).enumerate() {
                 let prim = L::ids_lane(c.prim, i);
                 let hit = (prim != NO_HIT).then(|| {
                     let h = crate::geometry::PrimHit {
@@ -836,7 +856,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                         v: h.v,
                     }
                 });
-                hits.set(rays.position(ray_index as usize), hit);
+                hits.set(position as usize, hit);
             }
         }
     }

@@ -199,12 +199,16 @@ pub fn default_accelerators(kind: &str) -> Vec<String> {
     for shape in [
         "packet4",
         "packet8",
+        "packet8h2",
+        "packet8h4",
         "packet16",
         "packet16h2",
         "packet16h6",
         "packet16h14",
         "packet64x4",
         "packet64x8",
+        "packet256x8",
+        "packet256x8p",
         "packet256x16",
         "packet256x16p",
     ] {

@@ -269,16 +269,15 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         walk: PacketWalk,
         counter: &mut C,
     ) {
-        let (order, groups) = group_rays(rays.rays, N * W::LANES, image_width);
-        for (start, len) in groups {
-            let ids = &order[start as usize..(start + len) as usize];
-            let lane_ids = |r: usize| {
-                let lo = (r * W::LANES).min(ids.len());
-                let hi = ((r + 1) * W::LANES).min(ids.len());
-                &ids[lo..hi]
-            };
+        let packets = group_rays(rays, N * W::LANES, image_width);
+        for &(start, len) in &packets.groups {
+            let range = start as usize..(start + len) as usize;
+            let (ids, positions) = (&packets.order[range.clone()], &packets.positions[range]);
+            let lanes =
+                |r: usize| (r * W::LANES).min(ids.len())..((r + 1) * W::LANES).min(ids.len());
+            let lane_ids = |r: usize| &ids[lanes(r)];
             let mut chunks: [RayChunk<W>; N] =
-                std::array::from_fn(|r| RayChunk::load(rays, lane_ids(r)));
+                std::array::from_fn(|r| RayChunk::load(rays, &positions[lanes(r)]));
             let mut found = [0u32; N];
             {
                 let mut cands = chunks.each_mut().map(|chunk| Candidates {
