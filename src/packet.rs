@@ -413,9 +413,12 @@ impl PacketInfo {
         let mut hi = [ninf; 3];
         let mut ilo = [inf; 3];
         let mut ihi = [ninf; 3];
-        let mut sum = [zero; 3];
-        let mut negs = [0u32; 3];
-        let mut finite = [true; 3];
+        // Per axis, lane by lane over the chunks: some valid lane negative,
+        // every valid lane negative, every valid reciprocal finite. Kept as
+        // masks and read once at the end.
+        let mut some_neg = [L::mask_splat(false); 3];
+        let mut all_neg = [L::mask_splat(true); 3];
+        let mut finite = [L::mask_splat(true); 3];
         let mut tmin_lo = inf;
         let mut tmax_hi = ninf;
         let mut valid = 0u32;
@@ -423,29 +426,37 @@ impl PacketInfo {
             let m = c.valid;
             valid += m.bits().count_ones();
             let o = [c.origin.x, c.origin.y, c.origin.z];
-            let d = [c.dir.x, c.dir.y, c.dir.z];
             let inv = [c.inv_dir.x, c.inv_dir.y, c.inv_dir.z];
             for a in 0..3 {
                 lo[a] = lo[a].min(L::select(m, o[a], inf));
                 hi[a] = hi[a].max(L::select(m, o[a], ninf));
                 ilo[a] = ilo[a].min(L::select(m, inv[a], inf));
                 ihi[a] = ihi[a].max(L::select(m, inv[a], ninf));
-                sum[a] = sum[a] + L::select(m, d[a], zero);
-                negs[a] += (c.neg[a] & m).bits().count_ones();
-                finite[a] &= (inv[a].abs().lt(inf) | !m).bits().count_ones() as usize == L::LANES;
+                some_neg[a] = some_neg[a] | (c.neg[a] & m);
+                all_neg[a] = all_neg[a] & (c.neg[a] | !m);
+                finite[a] = finite[a] & (inv[a].abs().lt(inf) | !m);
             }
             tmin_lo = tmin_lo.min(L::select(m, c.tmin, inf));
             tmax_hi = tmax_hi.max(L::select(m, c.tmax, ninf));
         }
         let valid = valid as usize;
-        let agree = |a: usize| negs[a] == 0 || negs[a] as usize == valid;
+        let every = |m: L::Mask| (!m).none();
+        let agree = |a: usize| some_neg[a].none() || every(all_neg[a]);
+        let finite = finite.map(every);
         let uniform_neg =
-            (valid > 0 && (0..3).all(agree)).then(|| [negs[0] > 0, negs[1] > 0, negs[2] > 0]);
+            (valid > 0 && (0..3).all(agree)).then(|| std::array::from_fn(|a| some_neg[a].any()));
+        // Only where the lanes disagree: the sign of the summed directions.
+        let summed_negative = |a: usize| {
+            let sum = chunks.iter().fold(zero, |sum, c| {
+                sum + L::select(c.valid, [c.dir.x, c.dir.y, c.dir.z][a], zero)
+            });
+            sum.reduce_add() < 0.0
+        };
         let order_neg = std::array::from_fn(|a| {
             if agree(a) {
-                negs[a] > 0
+                some_neg[a].any()
             } else {
-                sum[a].reduce_add() < 0.0
+                summed_negative(a)
             }
         });
         PacketInfo {

@@ -250,6 +250,10 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 *l = chunk.valid.bits();
             }
         }
+        // Each chunk's box-test lanes at the current node, written for the
+        // chunks that hit it and read for no other (so it is not cleared from
+        // node to node: that was a 1 KB memset per node for 32 × 8 lanes).
+        let mut masks = [L::mask_splat(false); N];
         // (node, chunks whose rays hit its parent) still to visit.
         let mut stack = [(0u32, 0u32); MAX_DEPTH];
         let mut sp = 0usize;
@@ -274,7 +278,6 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             // the set for the node's subtree. When the first of several
             // misses, the interval bound may reject the whole packet first.
             let planes = BoxPlanes::<L>::new(nd.min, nd.max, info.uniform_neg);
-            let mut masks = [L::mask_splat(false); N];
             let mut hit = 0u32;
             let mut rest = active;
             let mut first = true;
