@@ -600,7 +600,8 @@ pub enum AccelError {
     Geometry(#[from] GeometryError),
 }
 
-/// The (at most three) valid names sharing the longest prefix with `name`.
+/// The (at most three) valid names sharing the longest prefix with `name`,
+/// ties broken by the fewest edits.
 fn closest_names<'a>(name: &str, valid: &'a [String]) -> Vec<&'a str> {
     let shared = |v: &str| {
         name.bytes()

@@ -241,7 +241,7 @@ impl<'a> HitColumns<'a> {
         if n == 0 {
             return;
         }
-        debug_assert!(positions.is_sorted());
+        debug_assert!(positions.is_sorted_by(|a, b| a < b));
         let first = positions[0] as usize;
         if n == L::LANES && positions[n - 1] as usize == first + n - 1 {
             // Strictly increasing positions with equal ends are a run.

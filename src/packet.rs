@@ -246,7 +246,7 @@ impl<L: Lanes> RayChunk<L> {
     #[inline(always)]
     pub fn load(stream: &RayStream, positions: &[u32]) -> Self {
         debug_assert!(positions.len() <= L::LANES && L::LANES <= MAX_LANES);
-        debug_assert!(positions.is_sorted());
+        debug_assert!(positions.is_sorted_by(|a, b| a < b));
         let n = positions.len();
         let first = positions.first().map_or(0, |&p| p as usize);
         // Strictly increasing positions with equal end points are one
@@ -386,8 +386,9 @@ pub struct PacketInfo {
     /// lanes agree; otherwise the sign of the sum of the lanes' direction
     /// components on that axis (the majority by magnitude).
     pub order_neg: [bool; 3],
-    /// Interval bounds for the whole-packet rejection, per axis; `None` on an
-    /// axis where the reciprocal directions are not all finite and of one sign.
+    /// Interval bounds for the whole-packet rejection, per axis; used only on
+    /// the axes of `ia_axis`, where the reciprocal directions are all finite
+    /// and of one sign.
     pub origin_lo: [f32; 3],
     pub origin_hi: [f32; 3],
     pub inv_lo: [f32; 3],
@@ -427,6 +428,22 @@ impl PacketInfo {
             valid += m.bits().count_ones();
             let o = [c.origin.x, c.origin.y, c.origin.z];
             let inv = [c.inv_dir.x, c.inv_dir.y, c.inv_dir.z];
+            if (!m).none() {
+                // Every lane valid (a whole tile's chunk): the same values
+                // without the selects.
+                for a in 0..3 {
+                    lo[a] = lo[a].min(o[a]);
+                    hi[a] = hi[a].max(o[a]);
+                    ilo[a] = ilo[a].min(inv[a]);
+                    ihi[a] = ihi[a].max(inv[a]);
+                    some_neg[a] = some_neg[a] | c.neg[a];
+                    all_neg[a] = all_neg[a] & c.neg[a];
+                    finite[a] = finite[a] & inv[a].abs().lt(inf);
+                }
+                tmin_lo = tmin_lo.min(c.tmin);
+                tmax_hi = tmax_hi.max(c.tmax);
+                continue;
+            }
             for a in 0..3 {
                 lo[a] = lo[a].min(L::select(m, o[a], inf));
                 hi[a] = hi[a].max(L::select(m, o[a], ninf));
@@ -541,12 +558,15 @@ pub const fn tile_shape(rays: usize) -> (usize, usize) {
 ///
 /// - `image_width: Some(w)` (rays are an image in row-major order): tiles of
 ///   [`tile_shape`], lanes in [`RaySoA`] position order within the tile
-///   (block by block, column by column), so that every chunk of a whole
-///   tile is a contiguous run of the image layout and covers a square or a
-///   column of pixels; a whole tile's positions are one run per row of
-///   blocks, so they cost no per-ray arithmetic;
+///   (block by block, column by column). On a stream laid out as this
+///   image, every chunk of a whole tile is then a contiguous run of the
+///   layout and covers a square or a column of pixels, and a whole tile's
+///   positions are one run per row of blocks, so they cost no per-ray
+///   arithmetic; on any other stream a tile's rays are sorted by position;
 /// - `None`: any ray list, grouped by direction octant (a stable counting
-///   sort) so that lanes agree on signs, then cut into consecutive packets.
+///   sort) so that lanes agree on signs, then cut into consecutive packets
+///   (sorted by position within a packet when the stream has an image
+///   layout).
 ///
 /// Within a packet the positions strictly increase, as [`RayChunk::load`]
 /// requires.
@@ -559,6 +579,7 @@ pub fn for_each_packet(
     let rays = stream.rays;
     let size = size.max(1);
     let mut positions = Vec::with_capacity(size);
+    let mut pairs = Vec::new();
     match image_width {
         Some(w) if w > 0 && rays.len().is_multiple_of(w) => {
             let h = rays.len() / w;
@@ -598,7 +619,7 @@ pub fn for_each_packet(
                     return;
                 }
                 push_tile_ids(&mut ids, w, (tx, ty), (x1, y1));
-                in_position_order(stream, &mut ids, &mut positions);
+                in_position_order(stream, &mut ids, &mut positions, &mut pairs);
                 f(&ids, &positions);
             };
             if nested {
@@ -645,7 +666,7 @@ pub fn for_each_packet(
                     } else {
                         ids.clear();
                         ids.extend_from_slice(packet);
-                        in_position_order(stream, &mut ids, &mut positions);
+                        in_position_order(stream, &mut ids, &mut positions, &mut pairs);
                         f(&ids, &positions);
                     }
                 }
@@ -655,18 +676,20 @@ pub fn for_each_packet(
 }
 
 /// Sorts a packet's ray indices by their positions in `stream`, and writes
-/// those positions to `positions` in the same order.
-fn in_position_order(stream: &RayStream, ids: &mut [u32], positions: &mut Vec<u32>) {
+/// those positions to `positions` in the same order (`pairs` is scratch).
+fn in_position_order(
+    stream: &RayStream,
+    ids: &mut [u32],
+    positions: &mut Vec<u32>,
+    pairs: &mut Vec<(u32, u32)>,
+) {
     positions.clear();
     positions.extend(ids.iter().map(|&i| stream.position(i as usize) as u32));
     if !positions.is_sorted() {
-        let mut pairs: Vec<(u32, u32)> =
-            positions.iter().copied().zip(ids.iter().copied()).collect();
+        pairs.clear();
+        pairs.extend(positions.iter().copied().zip(ids.iter().copied()));
         pairs.sort_unstable();
-        for ((p, i), (pos, id)) in pairs
-            .into_iter()
-            .zip(positions.iter_mut().zip(ids.iter_mut()))
-        {
+        for (&(p, i), (pos, id)) in pairs.iter().zip(positions.iter_mut().zip(ids.iter_mut())) {
             (*pos, *id) = (p, i);
         }
     }
@@ -728,7 +751,18 @@ mod tests {
                 assert!(p < n && !seen[p], "{w}x{h}: pixel {i} at {p}");
                 seen[p] = true;
             }
-            let rays = vec![Ray::new(Vec3::ZERO, Vec3::Z, 0.0, 1.0); n];
+            // Directions in every octant, so octant packets span the layout.
+            let sign = |k: usize| if k.is_multiple_of(2) { 1.0 } else { -1.0 };
+            let rays: Vec<Ray> = (0..n)
+                .map(|i| {
+                    Ray::new(
+                        Vec3::ZERO,
+                        Vec3::new(sign(i), sign(i / 3), sign(i / 7)),
+                        0.0,
+                        1.0,
+                    )
+                })
+                .collect();
             let laid_out = RaySoA::new(&rays, Some(w));
             let plain = RaySoA::new(&rays, None);
             // Tiles over the image layout, tiles over a plain stream, and
@@ -736,7 +770,7 @@ mod tests {
             let cases = [(&laid_out, Some(w)), (&plain, Some(w)), (&laid_out, None)];
             for ((soa, tiles), size) in cases
                 .into_iter()
-                .flat_map(|c| [4, 8, 16, 64, 256, 7, 32].map(|s| (c, s)))
+                .flat_map(|c| [1, 2, 4, 8, 16, 64, 256, 7, 32].map(|s| (c, s)))
             {
                 let stream = RayStream::new(&rays, soa);
                 let mut count = 0;
@@ -765,6 +799,121 @@ mod tests {
             for i in 0..n {
                 assert_eq!(stream.position(i), band_position(i, w, h), "{w}x{h}: {i}");
             }
+        }
+    }
+
+    /// `PacketInfo::of` as it was first written (per-chunk popcounts and an
+    /// unconditional direction sum): the oracle for the mask form.
+    fn reference_info<L: Lanes>(chunks: &[RayChunk<L>]) -> PacketInfo {
+        let inf = L::splat(f32::INFINITY);
+        let ninf = L::splat(f32::NEG_INFINITY);
+        let zero = L::splat(0.0);
+        let mut lo = [inf; 3];
+        let mut hi = [ninf; 3];
+        let mut ilo = [inf; 3];
+        let mut ihi = [ninf; 3];
+        let mut sum = [zero; 3];
+        let mut negs = [0u32; 3];
+        let mut finite = [true; 3];
+        let mut tmin_lo = inf;
+        let mut tmax_hi = ninf;
+        let mut valid = 0u32;
+        for c in chunks {
+            let m = c.valid;
+            valid += m.bits().count_ones();
+            let o = [c.origin.x, c.origin.y, c.origin.z];
+            let d = [c.dir.x, c.dir.y, c.dir.z];
+            let inv = [c.inv_dir.x, c.inv_dir.y, c.inv_dir.z];
+            for a in 0..3 {
+                lo[a] = lo[a].min(L::select(m, o[a], inf));
+                hi[a] = hi[a].max(L::select(m, o[a], ninf));
+                ilo[a] = ilo[a].min(L::select(m, inv[a], inf));
+                ihi[a] = ihi[a].max(L::select(m, inv[a], ninf));
+                sum[a] = sum[a] + L::select(m, d[a], zero);
+                negs[a] += (c.neg[a] & m).bits().count_ones();
+                finite[a] &= (inv[a].abs().lt(inf) | !m).bits().count_ones() as usize == L::LANES;
+            }
+            tmin_lo = tmin_lo.min(L::select(m, c.tmin, inf));
+            tmax_hi = tmax_hi.max(L::select(m, c.tmax, ninf));
+        }
+        let valid = valid as usize;
+        let agree = |a: usize| negs[a] == 0 || negs[a] as usize == valid;
+        let uniform_neg =
+            (valid > 0 && (0..3).all(agree)).then(|| [negs[0] > 0, negs[1] > 0, negs[2] > 0]);
+        let order_neg = std::array::from_fn(|a| {
+            if agree(a) {
+                negs[a] > 0
+            } else {
+                sum[a].reduce_add() < 0.0
+            }
+        });
+        PacketInfo {
+            uniform_neg,
+            order_neg,
+            origin_lo: lo.map(L::reduce_min),
+            origin_hi: hi.map(L::reduce_max),
+            inv_lo: ilo.map(L::reduce_min),
+            inv_hi: ihi.map(L::reduce_max),
+            ia_axis: std::array::from_fn(|a| finite[a] && agree(a) && valid > 0),
+            tmin_lo: tmin_lo.reduce_min(),
+            tmax_hi: tmax_hi.reduce_max(),
+            valid,
+            finite_inv: finite.iter().all(|&f| f),
+        }
+    }
+
+    #[test]
+    fn packet_info_matches_the_popcount_form() {
+        use wide::{f32x4, f32x8, f32x16};
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        let pick = |choices: &[f32], r: u32| choices[r as usize % choices.len()];
+        fn check<L: Lanes>(rays: &[Ray]) {
+            let soa = RaySoA::new(rays, None);
+            let stream = RayStream::new(rays, &soa);
+            let positions: Vec<u32> = (0..rays.len() as u32).collect();
+            let chunks: Vec<RayChunk<L>> = positions
+                .chunks(L::LANES)
+                .map(|p| RayChunk::load(&stream, p))
+                .collect();
+            assert_eq!(
+                format!("{:?}", PacketInfo::of(&chunks)),
+                format!("{:?}", reference_info(&chunks)),
+                "{} lanes, rays {rays:?}",
+                L::LANES
+            );
+        }
+        for trial in 0..400 {
+            let n = 1 + next() as usize % 64;
+            // Mostly one octant (as packets are grouped), sometimes mixed.
+            let mixed = trial % 3 == 0;
+            let rays: Vec<Ray> = (0..n)
+                .map(|_| {
+                    let mut c = || {
+                        let r = next();
+                        pick(&[0.5, -0.5, 0.0, -0.0, 1e-30, 3.0, -2.0], r)
+                    };
+                    let o = Vec3::new(c(), c(), c());
+                    let mut d = Vec3::new(c(), c(), c());
+                    if !mixed {
+                        d = d.abs();
+                    }
+                    let (tmin, tmax) = if next() % 7 == 0 {
+                        (1.0, 0.5)
+                    } else {
+                        (0.0, 10.0)
+                    };
+                    Ray::new(o, d, tmin, tmax)
+                })
+                .collect();
+            check::<f32x4>(&rays);
+            check::<f32x8>(&rays);
+            check::<f32x16>(&rays);
         }
     }
 }

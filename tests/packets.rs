@@ -9,9 +9,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use volley::accel::{
-    Accelerator, BvhAccelerator, PACKET_SHAPES, accelerator_names, build_accelerator,
-};
+use volley::accel::{Accelerator, BvhAccelerator, accelerator_names, build_accelerator};
 use volley::bvh::{BuildParams, Builder, PacketOptions, SignOrdered};
 use volley::geometry::{Triangle, Watertight};
 use volley::hits::HitSoA;
@@ -46,15 +44,29 @@ fn assert_same(what: &str, rays: &[Ray], scalar: &[Option<Hit>], packet: &[Optio
 }
 
 /// The packet accelerators to sweep: every shape and test with the sign
-/// order, and the static orders on one single-register and one large shape.
+/// order, the static orders on one single-register and one large shape, and
+/// hybrid thresholds at 4 and 8 lanes (named, not in the shape list).
 fn packet_names(kind: &str) -> Vec<String> {
-    accelerator_names(kind)
+    let mut names: Vec<String> = accelerator_names(kind)
         .into_iter()
         .filter(|n| n.starts_with("bvh2-sah-") && n.contains("-packet"))
         .filter(|n| {
             n.contains("-sign-") || n.contains("-packet16-") || n.contains("-packet256x16-")
         })
-        .collect()
+        .collect();
+    let test = names[0].rsplit('-').next().unwrap().to_string();
+    for shape in ["packet4h2", "packet8h2", "packet8h4", "packet8h8"] {
+        names.push(format!("bvh2-sah-sign-{shape}-{test}"));
+    }
+    names
+}
+
+/// The scalar accelerator on the same tree as the packet accelerator `name`
+/// (`bvh2-{builder}-{order}-{shape}-{test}`).
+fn scalar_counterpart(name: &str) -> String {
+    let mut parts: Vec<&str> = name.split('-').collect();
+    parts[3] = "scalar";
+    parts.join("-")
 }
 
 /// Every packet accelerator on a scene equals its scalar counterpart, on
@@ -62,9 +74,7 @@ fn packet_names(kind: &str) -> Vec<String> {
 fn check_scene(scene: &Scene, sets: &[(Vec<Ray>, Option<usize>)]) {
     for name in packet_names(scene.kind()) {
         let packet = build_accelerator(&name, scene, BuildParams::default()).unwrap();
-        let scalar_name = PACKET_SHAPES.iter().fold(name.clone(), |n, (shape, _)| {
-            n.replace(&format!("-{shape}-"), "-scalar-")
-        });
+        let scalar_name = scalar_counterpart(&name);
         let scalar = build_accelerator(&scalar_name, scene, BuildParams::default()).unwrap();
         for (rays, image_width) in sets {
             let soa = RaySoA::new(rays, *image_width);

@@ -205,7 +205,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// closest hit in `prim` (`u32::MAX` for none), `tmax`, `u`, `v` (before
     /// [`PacketIntersector::finalize`]). `opts.hybrid_threshold > 0` (single-chunk
     /// packets only) hands subtrees to the scalar kernel when fewer lanes than
-    /// that hit a node.
+    /// that hit an interior node.
     ///
     /// With `ANY` (occlusion), a lane stops at its first hit: it keeps that
     /// primitive in `prim` and its interval is emptied, so no later box or
@@ -289,6 +289,12 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 if C::COUNTS {
                     live[c] &= m.bits();
                 }
+                if !first && nd.is_leaf() {
+                    // A leaf tests every chunk: no branch on each answer.
+                    masks[c] = m;
+                    hit |= (m.any() as u32) << c;
+                    continue;
+                }
                 if m.any() {
                     hit |= 1 << c;
                     masks[c] = m;
@@ -308,14 +314,13 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 first = false;
             }
             if hit != 0 {
-                let mask = masks[0];
-                if N == 1 && !nd.is_leaf() && mask.bits().count_ones() < opts.hybrid_threshold {
+                if N == 1 && !nd.is_leaf() && masks[0].bits().count_ones() < opts.hybrid_threshold {
                     // Hybrid: the few active lanes finish this subtree alone.
                     // Not at a leaf, whose few primitive tests cost the packet
                     // less than handing its lanes over.
-                    counter.scalar(mask.bits().count_ones());
+                    let bits = masks[0].bits();
+                    counter.scalar(bits.count_ones());
                     let c = &mut chunks[0];
-                    let bits = mask.bits();
                     for i in (0..L::LANES).filter(|i| bits >> i & 1 != 0) {
                         let ray = lane_ray(c, i);
                         let prim = L::ids_lane(c.prim, i);
@@ -869,4 +874,48 @@ thread_local! {
     /// Per-thread hit columns for [`Bvh::trace_packets`]' transpose (one
     /// image band, or the whole stream), reused from call to call.
     static SOA_SCRATCH: std::cell::RefCell<HitSoA> = std::cell::RefCell::new(HitSoA::default());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::packet::RaySoA;
+    use wide::f32x8;
+
+    #[test]
+    fn lane_rays_are_the_scalar_rays_bit_for_bit() {
+        let comps = [1.5, -0.25, 0.0, -0.0, 3e38, -3e38, 1e-39];
+        let rays: Vec<Ray> = (0..comps.len().pow(3))
+            .map(|k| {
+                let c = |j: usize| comps[k / comps.len().pow(j as u32) % comps.len()];
+                Ray::new(
+                    Vec3::new(c(1), -2.0, 0.5),
+                    Vec3::new(c(0), c(1), c(2)),
+                    0.0,
+                    5.0,
+                )
+            })
+            // The SoA holds valid rays only (others are inert padding); a
+            // huge component has a subnormal reciprocal, a subnormal or zero
+            // one an infinite.
+            .filter(|r| r.validate().is_ok())
+            .collect();
+        assert!(rays.len() > 100);
+        let soa = RaySoA::new(&rays, None);
+        let stream = RayStream::new(&rays, &soa);
+        let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+        for (start, chunk_rays) in (0..rays.len()).step_by(8).zip(rays.chunks(8)) {
+            let positions: Vec<u32> = (start as u32..(start + chunk_rays.len()) as u32).collect();
+            let chunk = RayChunk::<f32x8>::load(&stream, &positions);
+            for (i, r) in chunk_rays.iter().enumerate() {
+                let lane = lane_ray(&chunk, i);
+                assert_eq!(bits(lane.origin), bits(r.origin), "{r:?}");
+                assert_eq!(bits(lane.dir), bits(r.dir), "{r:?}");
+                assert_eq!(bits(lane.inv_dir), bits(r.inv_dir), "{r:?}");
+                assert_eq!(lane.sign, r.sign, "{r:?}");
+                assert_eq!(lane.tmin.to_bits(), r.tmin.to_bits());
+                assert_eq!(lane.tmax.to_bits(), r.tmax.to_bits());
+            }
+        }
+    }
 }

@@ -172,7 +172,7 @@ pub fn all_accelerators(kind: &str) -> Vec<String> {
 ///   Möller–Trumbore variant of the sign-ordered SAH BVH (the two tests on
 ///   one tree);
 /// - packets on the sign-ordered SAH BVH at every width and shape, the
-///   hybrid threshold swept on 16 lanes, the large packet in the other
+///   hybrid threshold swept on 8 and 16 lanes, the large packet in the other
 ///   orders, on the midpoint tree and with Möller–Trumbore;
 /// - three uniform grids: exact and bounding-box insertion, and a bricked
 ///   nested grid, the latter also by coherent grid traversal (64-ray
