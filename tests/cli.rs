@@ -49,6 +49,16 @@ fn errors_exit_non_zero_with_one_line() {
             "no-such-accelerator",
         ],
         vec!["report", "--scene", "flake", "--runs", "2"],
+        vec!["stats", "--scene", "flake", "--leaf-size", "0"],
+        vec![
+            "stats",
+            "--scene",
+            "flake",
+            "--accel",
+            "bvh2-sah-sign-packet256x8p-wt",
+            "--leaf-size",
+            "8",
+        ],
         vec![
             "report",
             "--scene",
@@ -66,7 +76,10 @@ fn errors_exit_non_zero_with_one_line() {
         assert_eq!(lines.len(), 1, "{args:?}: {err}");
         assert!(lines[0].starts_with("volley: error: "), "{args:?}: {err}");
         // The reason names the option at fault.
-        if let Some(flag) = args.iter().find(|a| a.starts_with("--ramp")) {
+        if let Some(flag) = args
+            .iter()
+            .find(|a| a.starts_with("--ramp") || a.starts_with("--leaf"))
+        {
             assert!(lines[0].contains(flag), "{args:?}: {err}");
         }
     }
@@ -128,6 +141,30 @@ fn report_rows_as_json_with_pool_start() {
             // Every lane and thread count gives the reference's hits here.
             assert_eq!(row["hitmiss_disagree"], 0.0, "{row}");
             assert_eq!(row["wrong_triangle"], 0.0, "{row}");
+        }
+    }
+}
+
+#[test]
+fn stats_leaf_size_bounds_the_leaves() {
+    for (leaf_size, expect_at_most) in [(None, 4.0), (Some("1"), 1.0), (Some("8"), 8.0)] {
+        let mut args = vec!["stats", "--scene", "flake", "--json"];
+        if let Some(n) = leaf_size {
+            args.extend(["--leaf-size", n]);
+        }
+        let out = volley(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        for row in rows.as_array().unwrap() {
+            let max = row["max_leaf_size"].as_f64().unwrap();
+            assert!(
+                (1.0..=expect_at_most).contains(&max),
+                "{leaf_size:?}: {row}"
+            );
         }
     }
 }

@@ -44,9 +44,10 @@ enum Command {
         /// Accelerator name (repeatable); default: both BVH builders.
         #[arg(long)]
         accel: Vec<String>,
-        /// Largest number of primitives per leaf.
-        #[arg(long, default_value_t = BuildParams::default().max_leaf_size)]
-        leaf_size: usize,
+        /// Largest number of primitives per leaf [default: 4]; not for the
+        /// packed-leaf accelerators (`…p`), which build leaves of up to 16.
+        #[arg(long)]
+        leaf_size: Option<usize>,
         /// Also trace the scene's protocol primary rays once and print the work per
         /// ray (nodes, tests, SIMD utilization).
         #[arg(long)]
@@ -346,7 +347,7 @@ fn load(name: &str) -> Result<Scene> {
 fn cmd_stats(
     scene_name: &str,
     accels: &[String],
-    leaf_size: usize,
+    leaf_size: Option<usize>,
     work: bool,
     json: bool,
 ) -> Result<()> {
@@ -359,8 +360,28 @@ fn cmd_stats(
     } else {
         accels.to_vec()
     };
+    if leaf_size == Some(0) {
+        return Err("--leaf-size must be at least 1".into());
+    }
+    if let Some(n) = leaf_size {
+        // Packed-leaf accelerators build their own tree (leaves of up to
+        // `PACKED_LEAF_SIZE`), so a leaf size would be silently ignored.
+        for name in &names {
+            let packed = matches!(
+                volley::accel::parse_accelerator(name, scene.kind()).map(|s| s.traversal),
+                Ok(volley::accel::Traversal::LargePacket { packed: true, .. })
+            );
+            if packed {
+                return Err(format!(
+                    "--leaf-size {n} does not apply to '{name}', which builds leaves of up to {} primitives",
+                    volley::bvh::PACKED_LEAF_SIZE
+                )
+                .into());
+            }
+        }
+    }
     let params = BuildParams {
-        max_leaf_size: leaf_size.max(1),
+        max_leaf_size: leaf_size.unwrap_or(BuildParams::default().max_leaf_size),
         ..BuildParams::default()
     };
     let mut built = Vec::new();

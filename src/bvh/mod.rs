@@ -8,7 +8,7 @@ pub mod order;
 pub mod packet;
 mod traverse;
 
-pub use build::{BuildParams, Builder, MAX_DEPTH};
+pub use build::{BuildParams, Builder, MAX_DEPTH, PACKED_LEAF_SIZE};
 pub use node::Node;
 pub use order::{ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered};
 pub use packet::{PacketCounters, PacketOptions, PacketOrder};
