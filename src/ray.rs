@@ -42,7 +42,19 @@ impl Ray {
     /// `t` is measured in units of `dir`.
     #[inline]
     pub fn new(origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Self {
-        let inv_dir = dir.recip();
+        Self::with_reciprocal(origin, dir, dir.recip(), tmin, tmax)
+    }
+
+    /// [`Ray::new`] with `inv_dir = 1 / dir` already computed (by the same
+    /// IEEE division, as packet lanes hold it), so it is not divided again.
+    #[inline]
+    pub(crate) fn with_reciprocal(
+        origin: Vec3,
+        dir: Vec3,
+        inv_dir: Vec3,
+        tmin: f32,
+        tmax: f32,
+    ) -> Self {
         let sign = [
             inv_dir.x.is_sign_negative() as u8,
             inv_dir.y.is_sign_negative() as u8,

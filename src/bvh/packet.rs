@@ -185,19 +185,13 @@ impl PacketCounter for PacketCounters {
 #[inline]
 fn lane_ray<L: Lanes>(c: &RayChunk<L>, i: usize) -> Ray {
     let lane = |v: &V3<L>| Vec3::new(v.x.lane(i), v.y.lane(i), v.z.lane(i));
-    let inv_dir = lane(&c.inv_dir);
-    Ray {
-        origin: lane(&c.origin),
-        dir: lane(&c.dir),
-        inv_dir,
-        tmin: c.tmin.lane(i),
-        tmax: c.tmax.lane(i),
-        sign: [
-            inv_dir.x.is_sign_negative() as u8,
-            inv_dir.y.is_sign_negative() as u8,
-            inv_dir.z.is_sign_negative() as u8,
-        ],
-    }
+    Ray::with_reciprocal(
+        lane(&c.origin),
+        lane(&c.dir),
+        lane(&c.inv_dir),
+        c.tmin.lane(i),
+        c.tmax.lane(i),
+    )
 }
 
 impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
