@@ -114,8 +114,9 @@ fn key(h: &Option<Hit>) -> Option<(u32, u32)> {
 proptest! {
     // The saved cases are read (and new failures written) by path, as
     // proptest cannot find a source root for an integration test.
+    // `PROPTEST_CASES` searches longer (README).
     #![proptest_config(ProptestConfig {
-        cases: 96,
+        cases: std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(96),
         failure_persistence: Some(Box::new(
             proptest::test_runner::FileFailurePersistence::Direct(
                 "tests/properties.proptest-regressions",
@@ -177,13 +178,19 @@ proptest! {
                 // then cull it while the grid, which tests a cell's triangles
                 // without their boxes, takes it (found with d = (-1e30, 0,
                 // 1e-30) along an edge; the f64 reference misses it too).
+                // The third barycentric is not stored: `1 − u − v` from the
+                // rounded u and v is zero only to within their ulps (found
+                // with u = 0.6666667, v = 0.33333334).
                 let on_edge = |h: &Option<Hit>| {
-                    h.is_some_and(|h| h.u == 0.0 || h.v == 0.0 || 1.0 - h.u - h.v == 0.0)
+                    h.is_some_and(|h| {
+                        let (u, v) = (h.u as f64, h.v as f64);
+                        u.min(v).min(1.0 - u - v) <= 2.0 * f32::EPSILON as f64
+                    })
                 };
                 if name.starts_with("grid-") && !tame.contains(&i) && (on_edge(a) || on_edge(b)) {
                     continue;
                 }
-                prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}", ACCELS[0], name, i, rays[i]);
+                prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}: {:?} vs {:?}", ACCELS[0], name, i, rays[i], a, b);
             }
         }
     }

@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::{SCALE_TOL, T_TOL, check_agreement, scale_from};
+use common::{SCALE_TOL, T_TOL, check_agreement, scale_from, watertight_bounds};
 use glam::Vec3;
 use std::sync::OnceLock;
 use volley::accel::{AccelError, build_accelerator};
@@ -69,7 +69,9 @@ fn traced() -> &'static [Traced] {
 /// by the plane's rounding over `sin α`, down to 10⁻⁷) and slivers (the
 /// barycentrics of a triangle 10⁻⁶ wide carry relative errors of order
 /// `ε / 10⁻⁶`, and t inherits them through the depth differences of the
-/// vertices). There only hit or miss is checked against the reference.
+/// vertices). There the watertight accelerators' hit or miss must match
+/// the reference, and t on the same triangle must lie within
+/// [`common::WatertightBounds`], which follows that conditioning.
 const ILL_CONDITIONED: [&str; 2] = ["grazing", "slivers"];
 
 /// Both hit, different triangles, and t agrees within the tolerance of
@@ -98,6 +100,19 @@ fn every_case_agrees_with_the_reference() {
                 if name.ends_with("-wt") {
                     for (i, (h, r)) in hits.iter().zip(&t.refs).enumerate() {
                         assert_eq!(h.is_some(), r.is_some(), "{what}: ray {i} hit/miss");
+                        if let (Some(h), Some(r)) = (h, r)
+                            && h.prim == r.prim
+                        {
+                            let (tri, ray) = (&t.case.tris[r.prim as usize], &t.case.rays[i]);
+                            let allowed = T_TOL * r.t.max(1.0)
+                                + SCALE_TOL * scale_from(tri, ray.origin)
+                                + watertight_bounds(tri, ray).t;
+                            let err = (h.t as f64 - r.t).abs();
+                            assert!(
+                                err <= allowed,
+                                "{what}: ray {i} t error {err:e} > {allowed:e}"
+                            );
+                        }
                     }
                 }
                 continue;

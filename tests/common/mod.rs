@@ -125,6 +125,87 @@ pub const T_TOL: f64 = 1e-5;
 /// A few ulps (ε = 6e-8) of that scale are allowed.
 pub const SCALE_TOL: f64 = 1e-6;
 
+/// First-order bounds on the rounding errors of what the f32 watertight
+/// test (Woop, Benthin and Wald 2013) computes for one ray on one triangle,
+/// evaluated in f64 on the f32 inputs by [`watertight_bounds`].
+///
+/// The test computes the edge functions `eᵢ`, `det = Σ eᵢ`, the
+/// barycentrics `bᵢ = eᵢ / det` and `t = Σ eᵢ zᵢ / det` from the vertices'
+/// depths `zᵢ` in ray space. Let each `eᵢ` carry an error of at most `δE`
+/// (the bound of Pharr, Jakob and Humphreys, PBRT 3rd ed., §3.9.6, which
+/// includes the translation and the shear). Then, exactly,
+/// `b'ᵢ − bᵢ = (δeᵢ − b'ᵢ Σ δeⱼ) / det` and `t' − t = Σ δeᵢ (zᵢ − t') / det`.
+///
+/// `det` is twice the triangle's area projected along the ray, so both
+/// bounds grow as a ray grazes the triangle: there f32 cannot pin the hit
+/// down, however the test is written. Property runs found a ray 1.1° off a
+/// triangle's plane hitting at a vertex with a t error of 1.8e-5 (its t
+/// bound: 7.8e-4), and a near miss 2.3e-4 inside an edge. Over 300 000
+/// property hits the t error never passed 0.36 of its bound.
+#[derive(Clone, Copy, Debug)]
+pub struct WatertightBounds {
+    /// `δE · Σ |zᵢ − t| / |det|`, plus the depths' and the sums' own
+    /// rounding, `(γ₃ max |z| + δz) Σ |eᵢ| / |det| + γ₁ |t|`. Tighter than
+    /// PBRT's `3 (…) / |det|`, which takes `max |z|` in place of the spread
+    /// of the depths about t.
+    pub t: f64,
+    /// `4 δE / |det|`: the bound on each barycentric, for `|b'ᵢ| ≤ 1`.
+    pub barycentric: f64,
+}
+
+/// `γ(n) = nε / (1 − nε)` with ε = 2⁻²⁴, the f32 unit roundoff: the bound
+/// on the relative error of `n` rounded operations (Higham 2002, §3.1).
+fn gamma(n: f64) -> f64 {
+    let eps = f32::EPSILON as f64 / 2.0;
+    n * eps / (1.0 - n * eps)
+}
+
+/// The [`WatertightBounds`] of `ray` on `tri`. With the same permutation
+/// and shear as the reference, so `det` is the reference's own: non-zero
+/// wherever the reference hits. Where it is zero (a ray exactly in the
+/// triangle's plane) the bounds are infinite, as f32 may then round either
+/// way.
+pub fn watertight_bounds(tri: &Triangle, ray: &Ray) -> WatertightBounds {
+    let d = ray.dir.as_dvec3();
+    let ad = d.abs();
+    let kz = if ad.x > ad.y && ad.x > ad.z {
+        0
+    } else if ad.y > ad.z {
+        1
+    } else {
+        2
+    };
+    let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+    let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+    let sheared = tri.vertices().map(|v| {
+        let p = v.as_dvec3() - ray.origin.as_dvec3();
+        glam::DVec3::new(p[kx] - sx * p[kz], p[ky] - sy * p[kz], sz * p[kz])
+    });
+    let max_of = |f: fn(&glam::DVec3) -> f64| sheared.iter().map(f).fold(0.0, f64::max);
+    let max_x = max_of(|p| p.x.abs());
+    let max_y = max_of(|p| p.y.abs());
+    let max_z = max_of(|p| p.z.abs());
+    let [a, b, c] = sheared;
+    let e = [
+        c.x * b.y - c.y * b.x,
+        a.x * c.y - a.y * c.x,
+        b.x * a.y - b.y * a.x,
+    ];
+    let det = e[0] + e[1] + e[2];
+    let delta_z = gamma(3.0) * max_z;
+    let delta_x = gamma(5.0) * (max_x + max_z);
+    let delta_y = gamma(5.0) * (max_y + max_z);
+    let delta_e = 2.0 * (gamma(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    let t = (e[0] * a.z + e[1] * b.z + e[2] * c.z) / det;
+    let spread = (a.z - t).abs() + (b.z - t).abs() + (c.z - t).abs();
+    let sum_e = e.iter().map(|x| x.abs()).sum::<f64>();
+    WatertightBounds {
+        t: (delta_e * spread + (gamma(3.0) * max_z + delta_z) * sum_e) / det.abs()
+            + gamma(1.0) * t.abs(),
+        barycentric: 4.0 * delta_e / det.abs(),
+    }
+}
+
 /// `max |v − o|` over a triangle's vertices (max norm).
 pub fn scale_from(tri: &Triangle, origin: Vec3) -> f64 {
     tri.vertices()
@@ -135,13 +216,16 @@ pub fn scale_from(tri: &Triangle, origin: Vec3) -> f64 {
 
 /// Checks one accelerator's hits against the reference, ray by ray.
 /// - Where both hit the same triangle (or tie), t must agree within
-///   `T_TOL · max(1, t) + SCALE_TOL · scale`.
+///   `T_TOL · max(1, t) + SCALE_TOL · scale` plus the
+///   [`WatertightBounds`] t bound, which matters only for grazing rays.
 /// - A hit/miss disagreement or a different triangle is accepted only as
-///   rounding: where the ray passes within `EDGE_EPS` of an edge (of the
+///   rounding: where the ray passes within `EDGE_EPS` plus the
+///   [`WatertightBounds`] barycentric bound of an edge (of the
 ///   reference triangle, or of the accelerator's), or where the contested hit
-///   lies at the ray's origin (`t ≤ SCALE_TOL · scale`: a ray starting on a
-///   surface, where `tmin = 0` is exclusive and f32 and f64 round t to either
-///   side of 0). At most `max_excused_share` of the rays may need an excuse.
+///   lies at the ray's origin (`t ≤ SCALE_TOL · scale` plus the t bound: a
+///   ray starting on a surface, where `tmin = 0` is exclusive and f32 and
+///   f64 round t to either side of 0). At most `max_excused_share` of the
+///   rays may need an excuse.
 ///
 /// Returns the number of excused rays.
 pub fn check_agreement(
@@ -152,12 +236,16 @@ pub fn check_agreement(
     refs: &[Option<RefHit>],
     max_excused_share: f64,
 ) -> usize {
-    let near_edge_f32 = |h: &Hit| {
+    let edge_eps =
+        |prim: u32, ray: &Ray| EDGE_EPS + watertight_bounds(&tris[prim as usize], ray).barycentric;
+    let near_edge_f32 = |h: &Hit, ray: &Ray| {
         let (u, v) = (h.u as f64, h.v as f64);
-        (1.0 - u - v).min(u).min(v) < EDGE_EPS
+        (1.0 - u - v).min(u).min(v) < edge_eps(h.prim, ray)
     };
+    let near_edge_ref = |r: &RefHit, ray: &Ray| r.edge_distance() < edge_eps(r.prim, ray);
     let at_origin = |prim: u32, t: f64, ray: &Ray| {
-        t <= SCALE_TOL * scale_from(&tris[prim as usize], ray.origin).max(1.0)
+        let tri = &tris[prim as usize];
+        t <= SCALE_TOL * scale_from(tri, ray.origin).max(1.0) + watertight_bounds(tri, ray).t
     };
     let mut excused = 0;
     for (i, ((ray, h), r)) in rays.iter().zip(hits).zip(refs).enumerate() {
@@ -167,7 +255,9 @@ pub fn check_agreement(
                 let (h, r) = (h.unwrap(), r.unwrap());
                 let err = (h.t as f64 - r.t).abs();
                 let scale = scale_from(&tris[r.prim as usize], ray.origin);
-                let allowed = T_TOL * r.t.max(1.0) + SCALE_TOL * scale;
+                let allowed = T_TOL * r.t.max(1.0)
+                    + SCALE_TOL * scale
+                    + watertight_bounds(&tris[r.prim as usize], ray).t;
                 assert!(
                     err <= allowed,
                     "{what}: ray {i} t error {err:e} > {allowed:e} ({h:?} vs {r:?})"
@@ -176,8 +266,8 @@ pub fn check_agreement(
             Agreement::WrongTriangle { t_err } => {
                 let (h, r) = (h.unwrap(), r.unwrap());
                 assert!(
-                    near_edge_f32(&h)
-                        || r.edge_distance() < EDGE_EPS
+                    near_edge_f32(&h, ray)
+                        || near_edge_ref(&r, ray)
                         || at_origin(h.prim, h.t as f64, ray)
                         || at_origin(r.prim, r.t, ray),
                     "{what}: ray {i} {ray:?} hit {h:?}, reference {r:?} (t error {t_err:e})"
@@ -187,7 +277,7 @@ pub fn check_agreement(
             Agreement::ExtraHit => {
                 let h = h.unwrap();
                 assert!(
-                    near_edge_f32(&h) || at_origin(h.prim, h.t as f64, ray),
+                    near_edge_f32(&h, ray) || at_origin(h.prim, h.t as f64, ray),
                     "{what}: ray {i} {ray:?} extra hit {h:?} on {:?}",
                     tris[h.prim as usize]
                 );
@@ -196,7 +286,7 @@ pub fn check_agreement(
             Agreement::MissedHit => {
                 let r = r.unwrap();
                 assert!(
-                    r.edge_distance() < EDGE_EPS || at_origin(r.prim, r.t, ray),
+                    near_edge_ref(&r, ray) || at_origin(r.prim, r.t, ray),
                     "{what}: ray {i} {ray:?} missed reference hit {r:?} on {:?}",
                     tris[r.prim as usize]
                 );
