@@ -36,6 +36,53 @@ pub trait RefPrimitive: Copy + Send + Sync {
     fn intersect_f64(&self, o: DVec3, d: DVec3, tmin: f64, tmax: f64) -> Option<(f64, f64, f64)>;
 }
 
+/// The ray frame of the watertight test (Woop, Benthin and Wald 2013) in
+/// f64: the axis permutation that makes `z` the dominant axis of the
+/// direction, and the shear and scale that map the ray to `+z`. The
+/// reference intersects in it, and the tests' and the fuzz checks' rounding
+/// analyses of the f32 test work in it.
+#[derive(Clone, Copy, Debug)]
+pub struct ShearFrame {
+    /// `[kx, ky, kz]`: `kz` the dominant axis (ties towards the higher
+    /// axis), then the next two cyclically.
+    pub axes: [usize; 3],
+    /// `d[kx] / d[kz]`, `d[ky] / d[kz]` and `1 / d[kz]`.
+    pub sx: f64,
+    pub sy: f64,
+    pub sz: f64,
+}
+
+impl ShearFrame {
+    pub fn new(d: DVec3) -> Self {
+        let ad = d.abs();
+        let kz = if ad.x > ad.y && ad.x > ad.z {
+            0
+        } else if ad.y > ad.z {
+            1
+        } else {
+            2
+        };
+        let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        ShearFrame {
+            axes: [kx, ky, kz],
+            sx: d[kx] / d[kz],
+            sy: d[ky] / d[kz],
+            sz: 1.0 / d[kz],
+        }
+    }
+
+    /// The sheared `(x, y)` of a point given relative to the ray origin.
+    pub fn shear(&self, p: DVec3) -> (f64, f64) {
+        let [kx, ky, kz] = self.axes;
+        (p[kx] - self.sx * p[kz], p[ky] - self.sy * p[kz])
+    }
+
+    /// The point's coordinate along the dominant axis (`p[kz]`, unscaled).
+    pub fn depth(&self, p: DVec3) -> f64 {
+        p[self.axes[2]]
+    }
+}
+
 fn dv(v: glam::Vec3) -> DVec3 {
     v.as_dvec3()
 }
@@ -53,23 +100,11 @@ impl RefPrimitive for Triangle {
         if self.is_degenerate() {
             return None;
         }
-        let ad = d.abs();
-        let kz = if ad.x > ad.y && ad.x > ad.z {
-            0
-        } else if ad.y > ad.z {
-            1
-        } else {
-            2
-        };
-        let kx = (kz + 1) % 3;
-        let ky = (kx + 1) % 3;
-        let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+        let frame = ShearFrame::new(d);
         let a = dv(self.v0) - o;
         let b = dv(self.v1) - o;
         let c = dv(self.v2) - o;
-        let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
-        let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
-        let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
+        let ((ax, ay), (bx, by), (cx, cy)) = (frame.shear(a), frame.shear(b), frame.shear(c));
         let u = cx * by - cy * bx;
         let v = ax * cy - ay * cx;
         let w = bx * ay - by * ax;
@@ -80,7 +115,8 @@ impl RefPrimitive for Triangle {
         if det == 0.0 || det.is_nan() {
             return None;
         }
-        let t = (u * sz * a[kz] + v * sz * b[kz] + w * sz * c[kz]) / det;
+        let (sz, z) = (frame.sz, |p| frame.depth(p));
+        let t = (u * sz * z(a) + v * sz * z(b) + w * sz * z(c)) / det;
         if t > tmin && t <= tmax {
             Some((t, v / det, w / det))
         } else {

@@ -29,7 +29,7 @@ use crate::geometry::{MollerTrumbore, Primitive, Triangle, Watertight, validate_
 use crate::grid::{Bricked, Grid, GridParams, Insertion, Linear};
 use crate::protocol::{decode_hits, decode_rays, encode_hits, encode_rays};
 use crate::ray::{Hit, Ray};
-use crate::reference::{RefHit, Reference};
+use crate::reference::{RefHit, Reference, ShearFrame};
 use crate::scene::{Camera, Geometry, Scene, load_obj_bytes, write_obj};
 use crate::score::{Agreement, classify};
 use glam::Vec3;
@@ -398,22 +398,14 @@ struct Conditioning {
 }
 
 fn conditioning(tri: &Triangle, ray: &Ray) -> Conditioning {
-    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
-    let ad = d.abs();
-    let kz = if ad.x > ad.y && ad.x > ad.z {
-        0
-    } else if ad.y > ad.z {
-        1
-    } else {
-        2
-    };
-    let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
-    let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+    let o = ray.origin.as_dvec3();
+    let frame = ShearFrame::new(ray.dir.as_dvec3());
+    let [_, _, kz] = frame.axes;
+    let sz = frame.sz;
     let rel = |v: Vec3| v.as_dvec3() - o;
     let (a, b, c) = (rel(tri.v0), rel(tri.v1), rel(tri.v2));
-    let shear = |p: glam::DVec3| (p[kx] - sx * p[kz], p[ky] - sy * p[kz]);
-    let mag = |p: glam::DVec3| p[kx].abs() + p[ky].abs() + p[kz].abs();
-    let ((ax, ay), (bx, by), (cx, cy)) = (shear(a), shear(b), shear(c));
+    let mag = |p: glam::DVec3| p.x.abs() + p.y.abs() + p.z.abs();
+    let ((ax, ay), (bx, by), (cx, cy)) = (frame.shear(a), frame.shear(b), frame.shear(c));
     let (ma, mb, mc) = (mag(a), mag(b), mag(c));
     let u = cx * by - cy * bx;
     let v = ax * cy - ay * cx;

@@ -5,7 +5,7 @@
 use glam::Vec3;
 use volley::geometry::Triangle;
 use volley::ray::{Hit, Ray};
-use volley::reference::{RefHit, Reference};
+use volley::reference::{RefHit, Reference, ShearFrame};
 use volley::score::{Agreement, classify};
 
 /// PCG32 (O'Neill 2014), enough for reproducible test inputs.
@@ -160,26 +160,17 @@ fn gamma(n: f64) -> f64 {
     n * eps / (1.0 - n * eps)
 }
 
-/// The [`WatertightBounds`] of `ray` on `tri`. With the same permutation
-/// and shear as the reference, so `det` is the reference's own: non-zero
+/// The [`WatertightBounds`] of `ray` on `tri`. In the reference's
+/// [`ShearFrame`], so `det` is the reference's own: non-zero
 /// wherever the reference hits. Where it is zero (a ray exactly in the
 /// triangle's plane) the bounds are infinite, as f32 may then round either
 /// way.
 pub fn watertight_bounds(tri: &Triangle, ray: &Ray) -> WatertightBounds {
-    let d = ray.dir.as_dvec3();
-    let ad = d.abs();
-    let kz = if ad.x > ad.y && ad.x > ad.z {
-        0
-    } else if ad.y > ad.z {
-        1
-    } else {
-        2
-    };
-    let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
-    let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+    let frame = ShearFrame::new(ray.dir.as_dvec3());
     let sheared = tri.vertices().map(|v| {
         let p = v.as_dvec3() - ray.origin.as_dvec3();
-        glam::DVec3::new(p[kx] - sx * p[kz], p[ky] - sy * p[kz], sz * p[kz])
+        let (x, y) = frame.shear(p);
+        glam::DVec3::new(x, y, frame.sz * frame.depth(p))
     });
     let max_of = |f: fn(&glam::DVec3) -> f64| sheared.iter().map(f).fold(0.0, f64::max);
     let max_x = max_of(|p| p.x.abs());
