@@ -1,14 +1,15 @@
 //! Property tests (proptest) over random small scenes and random rays,
 //! special values included: `±0`, huge and tiny components, axis-parallel
 //! directions, origins on vertices, shared vertices and edges (vertices
-//! drawn from a coarse lattice), NaN and infinite components. The scalar
-//! BVH, single-register and large packets and a grid give the same hits,
-//! bit for bit, and agree with the f64 reference within the stated
-//! tolerances of `tests/common`.
+//! drawn from a coarse lattice), NaN and infinite components. With each
+//! triangle test, the scalar BVH and packets of every lane width (single-
+//! register, hybrid, large, packed-leaf) and the grids' traversals give the
+//! same hits, bit for bit; with the watertight test they also agree with
+//! the f64 reference within the stated tolerances of `tests/common`.
 
 mod common;
 
-use common::check_agreement;
+use common::{EDGE_EPS, check_agreement};
 use glam::Vec3;
 use proptest::prelude::*;
 use volley::accel::build_accelerator;
@@ -18,11 +19,34 @@ use volley::ray::{Hit, Ray};
 use volley::reference::Reference;
 use volley::stress::{Expect, StressCase};
 
-const ACCELS: [&str; 4] = [
+/// The accelerators with the watertight test: every lane width (4, 8, 16),
+/// single-register, hybrid, large and packed-leaf packets, and the grids'
+/// scalar, lane-parallel and coherent traversals on flat and nested, linear
+/// and bricked grids. All agree with the reference, and bit for bit with
+/// the first.
+const WATERTIGHT: [&str; 11] = [
     "bvh2-sah-sign-scalar-wt",
+    "bvh2-sah-sign-packet4-wt",
+    "bvh2-sah-sign-packet8-wt",
     "bvh2-sah-sign-packet16-wt",
+    "bvh2-sah-sign-packet8h2-wt",
     "bvh2-sah-sign-packet64x4-wt",
+    "bvh2-sah-sign-packet256x8-wt",
+    "bvh2-sah-sign-packet256x16p-wt",
     "grid-exact-linear-flat-scalar-wt",
+    "grid-exact-brick-nested-packet8-wt",
+    "grid-exact-linear-flat-cgt16-wt",
+];
+
+/// The same with the Möller–Trumbore test. It is not watertight, so it is
+/// held to bit-for-bit agreement with its own scalar BVH (the first), not
+/// to the reference.
+const MOLLER_TRUMBORE: [&str; 5] = [
+    "bvh2-sah-sign-scalar-mt",
+    "bvh2-sah-sign-packet4-mt",
+    "bvh2-sah-sign-packet16-mt",
+    "bvh2-sah-sign-packet256x8-mt",
+    "grid-exact-brick-nested-packet16-mt",
 ];
 
 /// A coordinate: mostly a lattice point k/4 in [-1, 1] (so triangles share
@@ -107,6 +131,14 @@ fn rays(tris: Vec<Triangle>) -> impl Strategy<Value = (Vec<Triangle>, Vec<Ray>)>
     })
 }
 
+/// Whether `name` traverses another structure than the first accelerator's
+/// BVH: a grid, or the larger-leaf BVH of packed-leaf packets
+/// (`volley::bvh::PACKED_LEAF_SIZE`). Hits it finds may differ where f32
+/// cannot decide.
+fn other_structure(name: &str) -> bool {
+    name.starts_with("grid-") || name.rsplit('-').nth(1).is_some_and(|s| s.ends_with('p'))
+}
+
 fn key(h: &Option<Hit>) -> Option<(u32, u32)> {
     h.map(|h| (h.prim, h.t.to_bits()))
 }
@@ -144,8 +176,9 @@ proptest! {
                 && rays[i].dir.abs().max_element() < 1e6
                 && rays[i].dir.abs().max_element() > 1e-6)
             .collect();
+        for accels in [&WATERTIGHT[..], &MOLLER_TRUMBORE[..]] {
         let mut all = Vec::new();
-        for name in ACCELS {
+        for &name in accels {
             let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
             let mut hits = vec![None; rays.len()];
             a.trace(&rays, &mut hits);
@@ -161,10 +194,12 @@ proptest! {
             let pick_rays: Vec<Ray> = tame.iter().map(|&i| rays[i]).collect();
             let pick_hits: Vec<_> = tame.iter().map(|&i| hits[i]).collect();
             let pick_refs: Vec<_> = tame.iter().map(|&i| refs[i]).collect();
-            check_agreement(name, &tris, &pick_rays, &pick_hits, &pick_refs, 1.0);
+            if name.ends_with("-wt") {
+                check_agreement(name, &tris, &pick_rays, &pick_hits, &pick_refs, 1.0);
+            }
             all.push(hits);
         }
-        for (name, hits) in ACCELS.iter().zip(&all).skip(1) {
+        for (name, hits) in accels.iter().zip(&all).skip(1) {
             for (i, (a, b)) in all[0].iter().zip(hits).enumerate() {
                 // The grid's insertion pad covers rays starting within about
                 // 5000 cells of the grid (src/grid/mod.rs); a ray from 10⁷
@@ -176,22 +211,33 @@ proptest! {
                 // Outside the tame range, the f32 test can round a near miss
                 // onto an edge (a barycentric exactly 0): a BVH's box test may
                 // then cull it while the grid, which tests a cell's triangles
-                // without their boxes, takes it (found with d = (-1e30, 0,
-                // 1e-30) along an edge; the f64 reference misses it too).
+                // without their boxes, or the packed-leaf BVH, whose larger
+                // leaves have larger boxes, takes it (found with d = (-1e30,
+                // 0, 1e-30) along an edge; the f64 reference misses it too).
                 // The third barycentric is not stored: `1 − u − v` from the
                 // rounded u and v is zero only to within their ulps (found
                 // with u = 0.6666667, v = 0.33333334).
+                // Möller–Trumbore rounds near misses onto edges at any
+                // scale, and its three barycentrics are not computed as one
+                // partition of unity: there `EDGE_EPS` of `tests/common`
+                // counts as the edge (found: a ray 10⁻³⁰ above the plane of
+                // a triangle's edge, which the BVH's box culls and the grid
+                // hits with 1 − u − v = 3.5e-7).
+                let mt = name.ends_with("-mt");
+                let edge = if mt { EDGE_EPS } else { 2.0 * f32::EPSILON as f64 };
                 let on_edge = |h: &Option<Hit>| {
                     h.is_some_and(|h| {
                         let (u, v) = (h.u as f64, h.v as f64);
-                        u.min(v).min(1.0 - u - v) <= 2.0 * f32::EPSILON as f64
+                        u.min(v).min(1.0 - u - v) <= edge
                     })
                 };
-                if name.starts_with("grid-") && !tame.contains(&i) && (on_edge(a) || on_edge(b)) {
+                let rounds = !tame.contains(&i) || mt;
+                if other_structure(name) && rounds && (on_edge(a) || on_edge(b)) {
                     continue;
                 }
-                prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}: {:?} vs {:?}", ACCELS[0], name, i, rays[i], a, b);
+                prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}: {:?} vs {:?}", accels[0], name, i, rays[i], a, b);
             }
+        }
         }
     }
 }
@@ -200,7 +246,8 @@ proptest! {
 /// d = (-1e30, 0, 1e-30) running along an edge of triangle 9 at z = 0.75.
 /// The f32 watertight test rounds the near miss of triangle 9 onto its edge
 /// (w = 0); the BVH's box test culls it and gives the reference's hit, the
-/// grid (no per-triangle box) may take the edge hit.
+/// grid (no per-triangle box) and the packed-leaf BVH (larger leaf boxes)
+/// may take the edge hit.
 #[test]
 fn huge_direction_along_an_edge() {
     const TRIS: [[[f32; 3]; 3]; 11] = [
@@ -267,13 +314,13 @@ fn huge_direction_along_an_edge() {
     let ray = Ray::infinite(Vec3::new(1.0, 0.25, 0.75), Vec3::new(-1e30, 0.0, 1e-30));
     let want = Reference::new(&tris).closest_hit(&ray).map(|h| h.prim);
     let scene = StressCase::new("edge", tris.clone()).scene();
-    for name in ACCELS {
+    for name in WATERTIGHT {
         let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
         let mut hits = vec![None; 1];
         a.trace(&[ray], &mut hits);
         let h = hits[0].expect("the ray crosses triangle 0");
         let on_edge = h.u == 0.0 || h.v == 0.0 || 1.0 - h.u - h.v == 0.0;
-        if name.starts_with("bvh2-") {
+        if !other_structure(name) {
             assert_eq!(Some(h.prim), want, "{name}");
         } else {
             assert!(Some(h.prim) == want || on_edge, "{name}: {h:?}");
