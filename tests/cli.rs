@@ -68,6 +68,8 @@ fn errors_exit_non_zero_with_one_line() {
             "--ramp-up-ms",
             "3",
         ],
+        vec!["report", "--scene", "flake", "--side-by-side", "0"],
+        vec!["report", "--stress", "--side-by-side", "4"],
     ] {
         let out = volley(&args);
         assert!(!out.status.success(), "{args:?} should fail");
@@ -78,7 +80,7 @@ fn errors_exit_non_zero_with_one_line() {
         // The reason names the option at fault.
         if let Some(flag) = args
             .iter()
-            .find(|a| a.starts_with("--ramp") || a.starts_with("--leaf"))
+            .find(|a| a.starts_with("--ramp") || a.starts_with("--leaf") || a.starts_with("--side"))
         {
             assert!(lines[0].contains(flag), "{args:?}: {err}");
         }
@@ -95,7 +97,9 @@ fn report_rows_as_json_with_pool_start() {
     .unwrap();
     let json = scratch("tetrahedron.json");
     let accels = ["bvh2-sah-sign-scalar-wt", "bvh2-sah-sign-packet16-wt"];
-    for (pool_start, ramp_up) in [("hot", "2"), ("cold", "0")] {
+    // The cold runs measure one accelerator (two rows) at a time: the
+    // batches still give every row, and each its scaling.
+    for (pool_start, ramp_up, side_by_side) in [("hot", "2", "24"), ("cold", "0", "2")] {
         let out = volley(&[
             "report",
             "--scene",
@@ -113,6 +117,8 @@ fn report_rows_as_json_with_pool_start() {
             pool_start,
             "--ramp-up-ms",
             ramp_up,
+            "--side-by-side",
+            side_by_side,
             "--json",
             json.to_str().unwrap(),
         ]);

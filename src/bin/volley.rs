@@ -115,6 +115,12 @@ enum Command {
         /// Timed runs per accelerator (the median is the score; at least 5).
         #[arg(long, default_value_t = 5)]
         runs: usize,
+        /// Rows (accelerator × thread count) measured side by side, each taking its runs
+        /// in turn, so that ratios between them share the machine's load; more rows hold
+        /// more structures and hits in memory at once. Rows beyond it form further
+        /// batches, measured after. Default: 24.
+        #[arg(long)]
+        side_by_side: Option<usize>,
         /// Write the rows as JSON (PROTOCOL.md's report rows) to this file.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -242,6 +248,7 @@ fn run(cli: Cli) -> Result<()> {
             stress,
             stress_size,
             case,
+            side_by_side,
             ..
         } if stress => cmd_stress(
             &accel,
@@ -250,7 +257,7 @@ fn run(cli: Cli) -> Result<()> {
             json.as_deref(),
             &stress_size,
             &case,
-            (scene, rays, plot, list),
+            (scene, rays, plot, list, side_by_side),
         ),
         Command::Report {
             scene,
@@ -263,13 +270,14 @@ fn run(cli: Cli) -> Result<()> {
             list,
             pool_start,
             ramp_up_ms,
+            side_by_side,
             ..
         } => cmd_report(
             &scene,
             &rays,
             &accel,
             (&threads, pool_start == "cold", ramp_up_ms),
-            runs,
+            (runs, side_by_side),
             json.as_deref(),
             plot.as_deref(),
             list,
@@ -642,7 +650,7 @@ fn cmd_report(
     rays: &[String],
     accels: &[String],
     (threads, cold_pool, ramp_up_ms): (&[usize], bool, Option<u64>),
-    runs: usize,
+    (runs, side_by_side): (usize, Option<usize>),
     json: Option<&Path>,
     plot: Option<&Path>,
     list: bool,
@@ -676,6 +684,10 @@ fn cmd_report(
     }
     if threads.contains(&0) {
         return Err("--threads must be at least 1".into());
+    }
+    let side_by_side = side_by_side.unwrap_or(SIDE_BY_SIDE);
+    if side_by_side == 0 {
+        return Err("--side-by-side 0: at least one row must be measured at a time".into());
     }
     let mut threads = threads.to_vec();
     let mut seen = std::collections::HashSet::new();
@@ -730,7 +742,7 @@ fn cmd_report(
         } else {
             String::new()
         },
-        SIDE_BY_SIDE.max(threads.len()),
+        side_by_side.max(threads.len()),
     );
     let mut rows = Vec::new();
     for scene in &loaded {
@@ -756,7 +768,7 @@ fn cmd_report(
         );
         // Accelerators are built and measured in small batches, every row of
         // a batch (accelerator × thread count) taking its runs in turn.
-        for batch in accel_names.chunks((SIDE_BY_SIDE / threads.len()).max(1)) {
+        for batch in accel_names.chunks((side_by_side / threads.len()).max(1)) {
             bar.set_message(format!("{} {}", scene.name, batch.join(" ")));
             let built: Vec<Box<dyn Accelerator>> = batch
                 .iter()
@@ -837,9 +849,11 @@ fn cmd_report(
 }
 
 /// Rows (accelerator × thread count) that `volley report` measures side by
-/// side, taking their runs in turn; more at once would hold more structures
-/// and hits in memory.
-const SIDE_BY_SIDE: usize = 8;
+/// side by default, taking their runs in turn (`--side-by-side`): enough
+/// for a few volley kernels beside obvhs's six presets on 1 and 2 threads,
+/// while a protocol mesh's structures and hits for them take a few hundred
+/// MB.
+const SIDE_BY_SIDE: usize = 24;
 
 /// `volley report --stress`: the stress cases, their table and the totals
 /// per accelerator. `ignored` holds the options that apply to scenes only.
@@ -850,12 +864,25 @@ fn cmd_stress(
     json: Option<&Path>,
     size: &str,
     cases: &[String],
-    ignored: (Vec<String>, Vec<String>, Option<PathBuf>, bool),
+    ignored: (
+        Vec<String>,
+        Vec<String>,
+        Option<PathBuf>,
+        bool,
+        Option<usize>,
+    ),
 ) -> Result<()> {
-    let (scenes, rays, plot, list) = ignored;
-    if list || plot.is_some() || scenes != [scene::DEFAULT_SCENE] || rays != ["both"] {
+    let (scenes, rays, plot, list, side_by_side) = ignored;
+    if list
+        || plot.is_some()
+        || side_by_side.is_some()
+        || scenes != [scene::DEFAULT_SCENE]
+        || rays != ["both"]
+    {
         return Err(
-            "--stress runs its own cases: --scene, --rays, --plot and --list do not apply".into(),
+            "--stress runs its own cases: --scene, --rays, --plot, --list and \
+             --side-by-side do not apply"
+                .into(),
         );
     }
     if runs < 5 {
