@@ -400,11 +400,11 @@ struct Conditioning {
 fn conditioning(tri: &Triangle, ray: &Ray) -> Conditioning {
     let o = ray.origin.as_dvec3();
     let frame = ShearFrame::new(ray.dir.as_dvec3());
-    let [_, _, kz] = frame.axes;
+    let [kx, ky, kz] = frame.axes;
     let sz = frame.sz;
     let rel = |v: Vec3| v.as_dvec3() - o;
     let (a, b, c) = (rel(tri.v0), rel(tri.v1), rel(tri.v2));
-    let mag = |p: glam::DVec3| p.x.abs() + p.y.abs() + p.z.abs();
+    let mag = |p: glam::DVec3| p[kx].abs() + p[ky].abs() + p[kz].abs();
     let ((ax, ay), (bx, by), (cx, cy)) = (frame.shear(a), frame.shear(b), frame.shear(c));
     let (ma, mb, mc) = (mag(a), mag(b), mag(c));
     let u = cx * by - cy * bx;

@@ -39,8 +39,9 @@ const WATERTIGHT: [&str; 11] = [
 ];
 
 /// The same with the Möller–Trumbore test. It is not watertight, so it is
-/// held to bit-for-bit agreement with its own scalar BVH (the first), not
-/// to the reference.
+/// held to agreement with its own scalar BVH (the first), not to the
+/// reference: bit for bit on the same tree, and on a grid up to a different
+/// triangle or hit/miss where a hit lies within `EDGE_EPS` of an edge.
 const MOLLER_TRUMBORE: [&str; 5] = [
     "bvh2-sah-sign-scalar-mt",
     "bvh2-sah-sign-packet4-mt",
@@ -231,8 +232,11 @@ proptest! {
                         u.min(v).min(1.0 - u - v) <= edge
                     })
                 };
+                // Only a different triangle or hit/miss is excused: two
+                // hits on one triangle must have the same t bits.
                 let rounds = !tame.contains(&i) || mt;
-                if other_structure(name) && rounds && (on_edge(a) || on_edge(b)) {
+                let other_prim = a.map(|h| h.prim) != b.map(|h| h.prim);
+                if other_structure(name) && rounds && other_prim && (on_edge(a) || on_edge(b)) {
                     continue;
                 }
                 prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}: {:?} vs {:?}", accels[0], name, i, rays[i], a, b);

@@ -319,3 +319,45 @@ fn large_size_has_ten_million_rays() {
     let n: usize = cases(StressSize::Large).iter().map(|c| c.rays.len()).sum();
     assert!(n >= 10_000_000, "{n} rays");
 }
+
+/// The rounding bounds of the watertight test that widen the agreement
+/// check stay well inside the fixed tolerances for a head-on ray, grow as
+/// `1 / det` for a grazing one, and do not depend on the direction's length
+/// (f32's error does not).
+#[test]
+fn watertight_bounds_are_tight_head_on_and_follow_conditioning() {
+    use common::EDGE_EPS;
+    // The unit right triangle turned off the axes (in an axis plane the
+    // shear's terms are as small as the result, and f32 stays exact).
+    let turn = glam::Quat::from_axis_angle(Vec3::new(1.0, 2.0, 3.0).normalize(), 0.7);
+    let tri = Triangle::new(turn * Vec3::ZERO, turn * Vec3::X, turn * Vec3::Y);
+    let (target, normal) = (turn * Vec3::new(0.25, 0.25, 0.0), turn * Vec3::Z);
+    let head_on_ray = Ray::infinite(target + normal, -normal);
+    let head_on = watertight_bounds(&tri, &head_on_ray);
+    assert!(head_on.t < T_TOL / 4.0, "{head_on:?}");
+    assert!(head_on.barycentric < EDGE_EPS / 10.0, "{head_on:?}");
+    // 10⁻³ rad off the plane, aimed at the same point from 1 away.
+    let d = -(turn * Vec3::X) - 1e-3 * normal;
+    let grazing_ray = Ray::infinite(target - d, d);
+    let grazing = watertight_bounds(&tri, &grazing_ray);
+    assert!(grazing.t > 100.0 * head_on.t, "{grazing:?} vs {head_on:?}");
+    assert!(
+        grazing.barycentric > 100.0 * head_on.barycentric,
+        "{grazing:?} vs {head_on:?}"
+    );
+    for scale in [1e-5f32, 1e-3, 1e3, 1e5] {
+        for (ray, b) in [(head_on_ray, head_on), (grazing_ray, grazing)] {
+            let scaled = watertight_bounds(&tri, &Ray::infinite(ray.origin, ray.dir * scale));
+            // t is in units of the direction's length.
+            let t = scaled.t * scale as f64;
+            assert!(
+                (t / b.t - 1.0).abs() < 1e-2,
+                "scale {scale}: {scaled:?} vs {b:?}"
+            );
+            assert!(
+                (scaled.barycentric / b.barycentric - 1.0).abs() < 1e-2,
+                "scale {scale}: {scaled:?} vs {b:?}"
+            );
+        }
+    }
+}

@@ -131,23 +131,30 @@ pub const SCALE_TOL: f64 = 1e-6;
 ///
 /// The test computes the edge functions `eᵢ`, `det = Σ eᵢ`, the
 /// barycentrics `bᵢ = eᵢ / det` and `t = Σ eᵢ zᵢ / det` from the vertices'
-/// depths `zᵢ` in ray space. Let each `eᵢ` carry an error of at most `δE`
-/// (the bound of Pharr, Jakob and Humphreys, PBRT 3rd ed., §3.9.6, which
-/// includes the translation and the shear). Then, exactly,
+/// sheared coordinates `(xᵢ, yᵢ)` and depths `zᵢ` in ray space. Let each
+/// `eᵢ` carry an error of at most `δE` (the form of the bound of Pharr,
+/// Jakob and Humphreys, PBRT 3rd ed., §3.9.6). Then, exactly,
 /// `b'ᵢ − bᵢ = (δeᵢ − b'ᵢ Σ δeⱼ) / det` and `t' − t = Σ δeᵢ (zᵢ − t') / det`.
+///
+/// The sheared `x = p[kx] − sx p[kz]` is rounded in the translation, the
+/// shear's quotient, its product and the difference: `δx = γ₅ max (|p[kx]| +
+/// |sx p[kz]|)` over the vertices, with the *unscaled* `p[kz]`. (PBRT's
+/// `γ₅ (max |x| + max |z|)` takes the scaled depth there, which matches only
+/// for unit directions; the bound here does not change with the
+/// direction's length, as the f32 error does not.)
 ///
 /// `det` is twice the triangle's area projected along the ray, so both
 /// bounds grow as a ray grazes the triangle: there f32 cannot pin the hit
 /// down, however the test is written. Property runs found a ray 1.1° off a
-/// triangle's plane hitting at a vertex with a t error of 1.8e-5 (its t
-/// bound: 7.8e-4), and a near miss 2.3e-4 inside an edge. Over 300 000
-/// property hits the t error never passed 0.36 of its bound.
+/// triangle's plane hitting at a vertex with a t error of 1.8e-5, and a
+/// near miss 2.3e-4 inside an edge. For a head-on ray at distance 1 on a
+/// unit right triangle the bounds are about 1e-6 (t) and 3e-6 (barycentric),
+/// well inside `T_TOL` and `EDGE_EPS` (`tests/stress.rs` checks this).
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightBounds {
-    /// `δE · Σ |zᵢ − t| / |det|`, plus the depths' and the sums' own
-    /// rounding, `(γ₃ max |z| + δz) Σ |eᵢ| / |det| + γ₁ |t|`. Tighter than
-    /// PBRT's `3 (…) / |det|`, which takes `max |z|` in place of the spread
-    /// of the depths about t.
+    /// `δE · Σ |zᵢ − t| / |det|`, plus the depths' own rounding
+    /// `(γ₃ max |z| + δz) Σ |eᵢ| / |det|`, the rounding of `det`'s sum
+    /// `γ₂ |t| Σ |eᵢ| / |det|` and of `t = T · (1 / det)`, `γ₂ |t|`.
     pub t: f64,
     /// `4 δE / |det|`: the bound on each barycentric, for `|b'ᵢ| ≤ 1`.
     pub barycentric: f64,
@@ -161,21 +168,25 @@ fn gamma(n: f64) -> f64 {
 }
 
 /// The [`WatertightBounds`] of `ray` on `tri`. In the reference's
-/// [`ShearFrame`], so `det` is the reference's own: non-zero
-/// wherever the reference hits. Where it is zero (a ray exactly in the
-/// triangle's plane) the bounds are infinite, as f32 may then round either
-/// way.
+/// [`ShearFrame`], so `det` is the reference's own: non-zero wherever the
+/// reference hits. Where it is zero (a ray exactly in the triangle's plane)
+/// the bounds are infinite or NaN; NaN makes no excuse.
 pub fn watertight_bounds(tri: &Triangle, ray: &Ray) -> WatertightBounds {
     let frame = ShearFrame::new(ray.dir.as_dvec3());
-    let sheared = tri.vertices().map(|v| {
-        let p = v.as_dvec3() - ray.origin.as_dvec3();
+    let [kx, ky, kz] = frame.axes;
+    let rel = tri.vertices().map(|v| v.as_dvec3() - ray.origin.as_dvec3());
+    let max_of = |f: &dyn Fn(&glam::DVec3) -> f64| rel.iter().map(f).fold(0.0, f64::max);
+    // Magnitudes of the shear's two terms, per axis.
+    let shear_x = max_of(&|p| p[kx].abs() + (frame.sx * p[kz]).abs());
+    let shear_y = max_of(&|p| p[ky].abs() + (frame.sy * p[kz]).abs());
+    let sheared = rel.map(|p| {
         let (x, y) = frame.shear(p);
         glam::DVec3::new(x, y, frame.sz * frame.depth(p))
     });
-    let max_of = |f: fn(&glam::DVec3) -> f64| sheared.iter().map(f).fold(0.0, f64::max);
-    let max_x = max_of(|p| p.x.abs());
-    let max_y = max_of(|p| p.y.abs());
-    let max_z = max_of(|p| p.z.abs());
+    let max_sheared = |f: fn(&glam::DVec3) -> f64| sheared.iter().map(f).fold(0.0, f64::max);
+    let max_x = max_sheared(|p| p.x.abs());
+    let max_y = max_sheared(|p| p.y.abs());
+    let max_z = max_sheared(|p| p.z.abs());
     let [a, b, c] = sheared;
     let e = [
         c.x * b.y - c.y * b.x,
@@ -184,15 +195,16 @@ pub fn watertight_bounds(tri: &Triangle, ray: &Ray) -> WatertightBounds {
     ];
     let det = e[0] + e[1] + e[2];
     let delta_z = gamma(3.0) * max_z;
-    let delta_x = gamma(5.0) * (max_x + max_z);
-    let delta_y = gamma(5.0) * (max_y + max_z);
+    let delta_x = gamma(5.0) * shear_x;
+    let delta_y = gamma(5.0) * shear_y;
     let delta_e = 2.0 * (gamma(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
     let t = (e[0] * a.z + e[1] * b.z + e[2] * c.z) / det;
     let spread = (a.z - t).abs() + (b.z - t).abs() + (c.z - t).abs();
     let sum_e = e.iter().map(|x| x.abs()).sum::<f64>();
     WatertightBounds {
-        t: (delta_e * spread + (gamma(3.0) * max_z + delta_z) * sum_e) / det.abs()
-            + gamma(1.0) * t.abs(),
+        t: (delta_e * spread + (gamma(3.0) * max_z + delta_z + gamma(2.0) * t.abs()) * sum_e)
+            / det.abs()
+            + gamma(2.0) * t.abs(),
         barycentric: 4.0 * delta_e / det.abs(),
     }
 }
