@@ -38,9 +38,11 @@
 //!   the margin is beside the insertion pad, which alone already covers the
 //!   scalar walk's rounding;
 //! - a lane's segment ends at its candidate's `t` (inclusive, so a tie at
-//!   equal `t` with a lower id is still found), and a lane stops only when
-//!   its candidate `t` is at or before the next slice's widened start: every
-//!   closer or tying hit point then lies in a visited slice;
+//!   equal `t` with a lower id is still found) but not before the lane's
+//!   span starts (a candidate found before it, at a vertex on the grid's
+//!   box, still leaves the span's first cell to test), and a lane stops
+//!   only when its candidate `t` is at or before the next slice's widened
+//!   start: every closer or tying hit point then lies in a visited slice;
 //! - each primitive is tested once per packet against every lane still
 //!   running, whether or not the lane's segment passes the cell, with that
 //!   lane's current candidate as `tmax`: a later test could only find hits
@@ -297,7 +299,11 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 let (t_in, t_out) = bounds(r, s);
                 let (t0, t1) = spans[r];
                 let a = t0.max(t_in);
-                let b = t1.min(run.cands[r].chunk.tmax).min(t_out);
+                // Never ending before the span starts: a candidate found
+                // there (another lane's cell; rounding puts the hit just
+                // outside the padded box) leaves the span's first cell,
+                // where a tie of lower id may be, as in the scalar walk.
+                let b = t1.min(run.cands[r].chunk.tmax.max(t0)).min(t_out);
                 let m = W::mask_from_bits(walking[r]) & a.le(b);
                 in_slice[r] = m.bits();
                 if m.none() {
