@@ -12,7 +12,7 @@ mod common;
 use common::{EDGE_EPS, check_agreement};
 use glam::Vec3;
 use proptest::prelude::*;
-use volley::accel::build_accelerator;
+use volley::accel::{Traversal, build_accelerator, parse_accelerator};
 use volley::bvh::BuildParams;
 use volley::geometry::Triangle;
 use volley::ray::{Hit, Ray};
@@ -137,7 +137,9 @@ fn rays(tris: Vec<Triangle>) -> impl Strategy<Value = (Vec<Triangle>, Vec<Ray>)>
 /// (`volley::bvh::PACKED_LEAF_SIZE`). Hits it finds may differ where f32
 /// cannot decide.
 fn other_structure(name: &str) -> bool {
-    name.starts_with("grid-") || name.rsplit('-').nth(1).is_some_and(|s| s.ends_with('p'))
+    name.starts_with("grid-")
+        || parse_accelerator(name, "tri")
+            .is_ok_and(|spec| matches!(spec.traversal, Traversal::LargePacket { packed: true, .. }))
 }
 
 fn key(h: &Option<Hit>) -> Option<(u32, u32)> {
