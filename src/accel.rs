@@ -24,7 +24,7 @@ use crate::geometry::{
     SphereIntersector, Watertight,
 };
 use crate::hits::HitColumns;
-use crate::packet::{RaySoA, RayStream};
+use crate::packet::RayStream;
 use crate::ray::{Hit, Ray};
 use crate::scene::{Geometry, Scene};
 use crate::simd::Lanes;
@@ -100,6 +100,14 @@ pub trait Accelerator: Send + Sync {
         }
     }
 
+    /// Whether [`Accelerator::trace_stream_soa`] is a kernel of its own that
+    /// reads prepared SoA columns and writes SoA hits, so that its
+    /// kernel-only figure differs from the user's call
+    /// ([`Accelerator::trace`]); for the others the two are the same work.
+    fn has_soa_kernel(&self) -> bool {
+        false
+    }
+
     /// Occlusion for a stream: `occluded[i]` is whether ray `i` hits
     /// anything in its interval ([`Accelerator::any_hit`] per ray; packet
     /// accelerators trace any-hit packets).
@@ -116,7 +124,9 @@ pub trait Accelerator: Send + Sync {
 
     /// [`Accelerator::trace_stream`] split over the current rayon pool:
     /// bands of [`IMAGE_BAND_ROWS`] rows for an image, else chunks of `chunk`
-    /// rays. The hits do not depend on the thread count.
+    /// rays. The hits do not depend on the thread count. For the rays as the
+    /// caller holds them, pass [`RayStream::of_rays`]: nothing of the size
+    /// of the ray list is made.
     fn trace_parallel(
         &self,
         stream: &RayStream,
@@ -268,16 +278,14 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         self.bvh.any_hit::<O>(ray)
     }
 
-    /// Converts to SoA, then traces packets (the conversion is timed here;
-    /// use [`Accelerator::trace_stream`] to do it once beforehand).
+    /// Traces packets straight from the caller's rays: each chunk gathers
+    /// its lanes from them and scatters its hits back ([`RayStream::of_rays`]).
     fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
-        let soa = RaySoA::new(rays, None);
-        self.trace_stream(&RayStream::new(rays, &soa), None, hits);
+        self.trace_stream(&RayStream::of_rays(rays), None, hits);
     }
 
     fn trace_image(&self, rays: &[Ray], width: usize, hits: &mut [Option<Hit>]) {
-        let soa = RaySoA::new(rays, Some(width));
-        self.trace_stream(&RayStream::new(rays, &soa), Some(width), hits);
+        self.trace_stream(&RayStream::of_rays(rays), Some(width), hits);
     }
 
     fn trace_stream(
@@ -298,6 +306,10 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
     ) {
         self.bvh
             .trace_packets_soa::<L, O, N>(stream, hits, image_width, self.options);
+    }
+
+    fn has_soa_kernel(&self) -> bool {
+        true
     }
 
     fn occluded_stream(

@@ -269,6 +269,77 @@ impl<'a> HitColumns<'a> {
     }
 }
 
+/// Where a packet kernel puts a traced chunk's hits: SoA columns by the
+/// rays' positions ([`HitColumns`]), or one `Option<Hit>` per ray in ray
+/// order (`[Option<Hit>]`), scattered straight from the chunk's registers.
+pub trait HitSink {
+    /// Stores a chunk's lanes: lane `k` is ray `ids[k]`, at SoA position
+    /// `positions[k]` (`prim` is [`NO_HIT`] for a miss).
+    fn store_lanes<L: Lanes>(
+        &mut self,
+        ids: &[u32],
+        positions: &[u32],
+        prim: L::Ids,
+        t: L,
+        u: L,
+        v: L,
+    );
+    /// Stores the hit of ray `id`, at SoA position `position`.
+    fn set_hit(&mut self, id: usize, position: usize, hit: Option<Hit>);
+    /// Starts fetching where the `n` hits after SoA position `last` will go
+    /// (the next image tile's, in the tile layout).
+    #[inline(always)]
+    fn prefetch_after(&self, _last: usize, _n: usize) {}
+}
+
+impl HitSink for HitColumns<'_> {
+    #[inline(always)]
+    fn store_lanes<L: Lanes>(
+        &mut self,
+        _: &[u32],
+        positions: &[u32],
+        prim: L::Ids,
+        t: L,
+        u: L,
+        v: L,
+    ) {
+        HitColumns::store_lanes::<L>(self, positions, prim, t, u, v)
+    }
+    #[inline(always)]
+    fn set_hit(&mut self, _: usize, position: usize, hit: Option<Hit>) {
+        self.set(position, hit)
+    }
+    #[inline(always)]
+    fn prefetch_after(&self, last: usize, n: usize) {
+        self.prefetch_run(last + 1, n)
+    }
+}
+
+impl HitSink for [Option<Hit>] {
+    #[inline(always)]
+    fn store_lanes<L: Lanes>(&mut self, ids: &[u32], _: &[u32], prim: L::Ids, t: L, u: L, v: L) {
+        use crate::packet::MAX_LANES;
+        let mut p = [0u32; MAX_LANES];
+        let (mut tt, mut uu, mut vv) = ([0.0f32; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
+        L::ids_store(prim, &mut p);
+        t.store(&mut tt);
+        u.store(&mut uu);
+        v.store(&mut vv);
+        for (k, &id) in ids.iter().enumerate() {
+            self[id as usize] = (p[k] != NO_HIT).then_some(Hit {
+                prim: p[k],
+                t: tt[k],
+                u: uu[k],
+                v: vv[k],
+            });
+        }
+    }
+    #[inline(always)]
+    fn set_hit(&mut self, id: usize, _: usize, hit: Option<Hit>) {
+        self[id] = hit;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,12 +1,17 @@
 //! Measuring an accelerator on a ray set: throughput over repeated runs and
 //! error against the reference (PROTOCOL.md, "Scores").
 //!
-//! Only tracing is timed: no build, no file I/O, no reference, and not the
-//! one-time transpose of the rays into the SoA form packet kernels read
-//! (made once per ray set, as a packet API receives SoA input), nor the
-//! transpose of the SoA hit columns every accelerator writes into
-//! ([`crate::hits`]; a packet API's output form) back to one hit per ray for
-//! scoring. Each run
+//! Only tracing is timed: no build, no file I/O, no reference. The headline
+//! figure ([`Measurement::throughput`]) is the call a user makes: the rays as
+//! the caller holds them (`&[Ray]`, in ray order) in, one `Option<Hit>` per
+//! ray in ray order out, every conversion between those layouts and the
+//! kernels' inside the clock ([`Accelerator::trace`], or
+//! [`Accelerator::trace_image`] for an image). Beside it, for accelerators
+//! with a kernel of their own for SoA input ([`Accelerator::has_soa_kernel`]),
+//! the kernel-only figure ([`Measurement::kernel`]): rays transposed into
+//! SoA form once, before the clock, and hits left in SoA columns
+//! ([`crate::hits`]), as a packet API that receives and returns SoA does.
+//! Each run
 //! traces every ray once; the median of the runs is the score, min and max
 //! are reported beside it. With more than one thread the rays are split into
 //! fixed work items (image bands or ray chunks) over a rayon pool of exactly
@@ -21,7 +26,7 @@
 //! ([`measure_side_by_side`]).
 
 use crate::accel::{Accelerator, parallel_step};
-use crate::hits::{HitColumns, HitSoA};
+use crate::hits::HitSoA;
 use crate::packet::{RaySoA, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::reference::{RefHit, RefPrimitive, Reference};
@@ -96,9 +101,18 @@ impl Throughput {
 /// A measured accelerator on one ray set.
 #[derive(Clone, Debug)]
 pub struct Measurement {
+    /// The user's call: `&[Ray]` in, `Option<Hit>` per ray out.
     pub throughput: Throughput,
+    /// Kernel only: prepared SoA rays in, SoA hit columns out (`None` for an
+    /// accelerator without a SoA kernel of its own, whose two paths are one).
+    pub kernel: Option<Throughput>,
+    /// Errors of the user path's hits against the reference.
     pub errors: ErrorStats,
+    /// The user path's hits, in ray order.
     pub hits: Vec<Option<Hit>>,
+    /// Whether the kernel-only path gave the same hits, bit for bit (always
+    /// `true` without one).
+    pub kernel_agrees: bool,
 }
 
 /// When a run on more than one thread starts its clock.
@@ -193,18 +207,61 @@ pub fn measure_side_by_side(
                 .expect("thread pool")
         });
     }
-    // The SoA form is made once, untimed, like loading the ray file.
+    // For the kernel-only figure the SoA form is made once, untimed.
     let soa = RaySoA::new(rays, image_width);
     let stream = RayStream::new(rays, &soa);
-    // Hits are traced into SoA columns, the output form of a packet API
-    // (`crate::hits`), and turned into one `Option<Hit>` per ray for scoring
-    // after the timed runs, as the rays were turned into SoA form before.
-    let mut hits: Vec<HitSoA> = contenders.iter().map(|_| HitSoA::new(rays.len())).collect();
-    let mut mrays = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
+    let user_stream = RayStream::of_rays(rays);
+    let mut hits: Vec<Vec<Option<Hit>>> =
+        contenders.iter().map(|_| vec![None; rays.len()]).collect();
+    let mut kernel_hits: Vec<Option<HitSoA>> = contenders
+        .iter()
+        .map(|c| c.accel.has_soa_kernel().then(|| HitSoA::new(rays.len())))
+        .collect();
+    let mut user = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
+    let mut kernel = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
+    let mrays = |secs: Duration| rays.len() as f64 / secs.as_secs_f64().max(1e-12) / 1e6;
     for _ in 0..runs.max(1) {
         for (k, c) in contenders.iter().enumerate() {
-            let mut out = hits[k].columns();
-            let secs = match (pools.get(&c.threads), c.pool_start) {
+            let pool = pools.get(&c.threads);
+            // The user's call: rays in their layout, hits in ray order.
+            let out = &mut hits[k][..];
+            let secs = match (pool, c.pool_start) {
+                (None, pool_start) => {
+                    if pool_start == PoolStart::Hot {
+                        spin_until(Instant::now() + c.ramp_up);
+                    }
+                    let start = Instant::now();
+                    match image_width {
+                        Some(w) => c.accel.trace_image(rays, w, out),
+                        None => c.accel.trace(rays, out),
+                    }
+                    start.elapsed()
+                }
+                (Some(pool), PoolStart::Cold) => {
+                    let start = Instant::now();
+                    pool.install(|| {
+                        c.accel
+                            .trace_parallel(&user_stream, out, CHUNK, image_width)
+                    });
+                    start.elapsed()
+                }
+                (Some(pool), PoolStart::Hot) => {
+                    let (step, width) = parallel_step(&user_stream, CHUNK, image_width);
+                    let items = out.chunks_mut(step).collect();
+                    on_running_pool(pool, items, c.ramp_up, |i, h: &mut [Option<Hit>]| {
+                        let first = i * step;
+                        let part = user_stream.slice(first, first + h.len());
+                        c.accel.trace_stream(&part, width, h)
+                    })
+                }
+            };
+            user[k].push(mrays(secs));
+            // The kernel alone: prepared SoA rays, SoA hit columns.
+            let Some(soa_hits) = &mut kernel_hits[k] else {
+                continue;
+            };
+            let mut out = soa_hits.columns();
+            let secs = match (pool, c.pool_start) {
                 (None, pool_start) => {
                     if pool_start == PoolStart::Hot {
                         spin_until(Instant::now() + c.ramp_up);
@@ -219,21 +276,29 @@ pub fn measure_side_by_side(
                     start.elapsed()
                 }
                 (Some(pool), PoolStart::Hot) => {
-                    trace_on_running_pool(pool, c.accel, &stream, out, image_width, c.ramp_up)
+                    let (step, width) = parallel_step(&stream, CHUNK, image_width);
+                    let (out, _) = out.split_at(stream.len());
+                    on_running_pool(pool, out.chunks(step), c.ramp_up, |i, mut h| {
+                        let first = i * step;
+                        let part = stream.slice(first, first + h.len());
+                        c.accel.trace_stream_soa(&part, width, &mut h)
+                    })
                 }
-            }
-            .as_secs_f64();
-            mrays[k].push(rays.len() as f64 / secs.max(1e-12) / 1e6);
+            };
+            kernel[k].push(mrays(secs));
         }
     }
     hits.into_iter()
-        .zip(mrays)
-        .map(|(soa, runs)| {
-            let hits = soa.to_hits(&stream);
+        .zip(kernel_hits)
+        .zip(user.into_iter().zip(kernel))
+        .map(|((hits, soa), (user, kernel))| {
+            let kernel_agrees = soa.as_ref().is_none_or(|s| s.to_hits(&stream) == hits);
             Measurement {
-                throughput: Throughput { runs },
+                throughput: Throughput { runs: user },
+                kernel: soa.map(|_| Throughput { runs: kernel }),
                 errors: ErrorStats::compare(&hits, reference),
                 hits,
+                kernel_agrees,
             }
         })
         .collect()
@@ -270,28 +335,21 @@ fn spin_until(deadline: Instant) {
     }
 }
 
-/// [`Accelerator::trace_parallel_soa`]'s work on `pool`, timed from the
+/// Work items traced on `pool` by `work(index, item)`, timed from the
 /// moment every worker is running, and has run for `ramp_up`, to the moment
-/// the last one finishes ([`PoolStart::Hot`]). The work items are the same,
-/// so the hits are too; they are taken in order from a shared counter, the
-/// dynamic schedule that balances threads whatever each item costs.
-fn trace_on_running_pool(
+/// the last one finishes ([`PoolStart::Hot`]). The work items are those of
+/// [`Accelerator::trace_parallel`], so the hits are too; they are taken in
+/// order from a shared counter, the dynamic schedule that balances threads
+/// whatever each item costs.
+fn on_running_pool<T: Send>(
     pool: &rayon::ThreadPool,
-    accel: &dyn Accelerator,
-    stream: &RayStream,
-    hits: HitColumns<'_>,
-    image_width: Option<usize>,
+    items: Vec<T>,
     ramp_up: Duration,
+    work: impl Fn(usize, T) + Sync,
 ) -> Duration {
-    let (step, width) = parallel_step(stream, CHUNK, image_width);
-    let (hits, _) = hits.split_at(stream.len());
     // Each item is taken out exactly once, by the worker that claims its
     // index; the locks are never contended.
-    let items: Vec<Mutex<Option<HitColumns<'_>>>> = hits
-        .chunks(step)
-        .into_iter()
-        .map(|h| Mutex::new(Some(h)))
-        .collect();
+    let items: Vec<Mutex<Option<T>>> = items.into_iter().map(|h| Mutex::new(Some(h))).collect();
     let next = AtomicUsize::new(0);
     let arrived = AtomicUsize::new(0);
     let start = OnceLock::new();
@@ -315,13 +373,12 @@ fn trace_on_running_pool(
         loop {
             let i = next.fetch_add(1, Ordering::Relaxed);
             let Some(item) = items.get(i) else { break };
-            let mut h = item
+            let h = item
                 .lock()
                 .expect("no worker panicked holding an item")
                 .take()
                 .expect("each item is claimed once");
-            let first = i * step;
-            accel.trace_stream_soa(&stream.slice(first, first + h.len()), width, &mut h);
+            work(i, h);
         }
         Instant::now()
     });

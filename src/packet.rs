@@ -124,10 +124,19 @@ impl RaySoA {
     }
 }
 
-/// A view of rays with their SoA form: what accelerators trace.
+/// A view of rays, with their SoA form when the caller made one: what
+/// accelerators trace.
+///
+/// [`RayStream::new`] pairs rays with a [`RaySoA`] made beforehand; packets
+/// then load their lanes from its columns and store hits at the rays' SoA
+/// positions. [`RayStream::of_rays`] is the rays alone, as a caller holds
+/// them: packets gather each chunk's lanes from the `Ray`s themselves and
+/// every position is the ray's index, so nothing of the size of the ray list
+/// is made.
 #[derive(Clone, Copy, Debug)]
 pub struct RayStream<'a> {
     pub rays: &'a [Ray],
+    /// Empty for a stream of rays alone ([`RayStream::of_rays`]).
     cols: [&'a [f32]; 8],
     /// The SoA's image width (band layout), if any.
     pub image_width: Option<usize>,
@@ -148,6 +157,25 @@ impl<'a> RayStream<'a> {
             height: soa.image_width.map_or(0, |w| rays.len() / w),
             inv_width: soa.image_width.map_or(0.0, |w| 1.0 / w as f64),
         }
+    }
+
+    /// The stream of `rays` alone, in the caller's layout: packets gather
+    /// their lanes from the rays, and each ray's position is its index.
+    pub fn of_rays(rays: &'a [Ray]) -> Self {
+        RayStream {
+            rays,
+            cols: [&[]; 8],
+            image_width: None,
+            height: 0,
+            inv_width: 0.0,
+        }
+    }
+
+    /// Whether the stream has SoA columns ([`RayStream::new`]), rather than
+    /// the rays alone ([`RayStream::of_rays`]).
+    #[inline(always)]
+    pub fn has_soa(&self) -> bool {
+        !self.rays.is_empty() && !self.cols[0].is_empty()
     }
 
     /// Position of ray `i` in the SoA columns.
@@ -209,12 +237,50 @@ impl<'a> RayStream<'a> {
         }
         RayStream {
             rays: &self.rays[start..end],
-            cols: self.cols.map(|c| &c[start..end]),
+            cols: self.cols.map(|c| c.get(start..end).unwrap_or_default()),
             image_width: self.image_width,
             height: self.image_width.map_or(0, |w| (end - start) / w),
             inv_width: self.inv_width,
         }
     }
+}
+
+/// The SoA columns of the rays `ids` of `rays` (at most `L::LANES`): the
+/// transpose into SoA form fused into a chunk's load, for streams of rays
+/// alone ([`RayStream::of_rays`]). Lanes past `ids` and invalid rays become
+/// inert padding, exactly as [`RaySoA::new`] makes them: the validity test
+/// is [`Ray::validate`]'s, lane by lane (NaN fails every comparison, so a
+/// NaN anywhere invalidates the ray).
+#[inline(always)]
+fn gather_rays<L: Lanes>(rays: &[Ray], ids: &[u32]) -> [L; 8] {
+    let mut buf = [[0.0f32; MAX_LANES]; 8];
+    if ids.len() < L::LANES {
+        for (c, row) in buf.iter_mut().enumerate() {
+            row[ids.len()..L::LANES].fill(PAD[c]);
+        }
+    }
+    for (k, &i) in ids.iter().enumerate() {
+        let r = &rays[i as usize];
+        let v = [
+            r.origin.x, r.origin.y, r.origin.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax,
+        ];
+        for (row, x) in buf.iter_mut().zip(v) {
+            row[k] = x;
+        }
+    }
+    let col: [L; 8] = std::array::from_fn(|c| L::load(&buf[c][..L::LANES]));
+    let inf = L::splat(f32::INFINITY);
+    let zero = L::splat(0.0);
+    let finite = |x: L| x.abs().lt(inf);
+    let mut ok = col[6].le(col[7]) & col[7].ge(zero);
+    for x in &col[..6] {
+        ok = ok & finite(*x);
+    }
+    ok = ok & !(col[3].eq(zero) & col[4].eq(zero) & col[5].eq(zero));
+    if (!ok).none() {
+        return col;
+    }
+    std::array::from_fn(|c| L::select(ok, col[c], L::splat(PAD[c])))
 }
 
 /// `L::LANES` rays in SoA form, with their running closest hits.
@@ -246,13 +312,15 @@ impl<L: Lanes> RayChunk<L> {
     #[inline(always)]
     pub fn load(stream: &RayStream, positions: &[u32]) -> Self {
         debug_assert!(positions.len() <= L::LANES && L::LANES <= MAX_LANES);
-        debug_assert!(positions.is_sorted_by(|a, b| a < b));
+        debug_assert!(!stream.has_soa() || positions.is_sorted_by(|a, b| a < b));
         let n = positions.len();
         let first = positions.first().map_or(0, |&p| p as usize);
         // Strictly increasing positions with equal end points are one
         // contiguous run.
         let contiguous = n == L::LANES && positions[n - 1] as usize == first + n - 1;
-        let col: [L; 8] = if contiguous {
+        let col: [L; 8] = if !stream.has_soa() {
+            gather_rays(stream.rays, positions)
+        } else if contiguous {
             std::array::from_fn(|c| L::load(&stream.cols[c][first..first + n]))
         } else {
             let mut buf = [[0.0f32; MAX_LANES]; 8];
@@ -578,8 +646,17 @@ pub fn for_each_packet(
 ) {
     let rays = stream.rays;
     let size = size.max(1);
-    let mut positions = Vec::with_capacity(size);
-    let mut pairs = Vec::new();
+    // The grouping's buffers are the thread's, reused from call to call, so
+    // tracing allocates nothing per call (taken out of the thread-local
+    // while in use, so a nested call would only allocate its own).
+    let mut scratch = PACKET_SCRATCH.take();
+    let PacketScratch {
+        positions,
+        pairs,
+        ids,
+        pattern,
+        order,
+    } = &mut scratch;
     match image_width {
         Some(w) if w > 0 && rays.len().is_multiple_of(w) => {
             let h = rays.len() / w;
@@ -592,15 +669,27 @@ pub fn for_each_packet(
             let nested = nests(tw) && nests(th);
             // The stream is laid out as this very image.
             let laid_out = stream.image_width == Some(w);
-            let mut ids = Vec::with_capacity(tw * th);
+            // Rays alone: positions are indices, in any order.
+            let by_index = !stream.has_soa();
             // The ray offsets of a whole tile from its corner pixel, in the
             // order below: whole tiles are this pattern plus a base index.
-            let mut pattern = Vec::with_capacity(tw * th);
-            push_tile_ids(&mut pattern, w, (0, 0), (tw, th));
+            pattern.clear();
+            push_tile_ids(pattern, w, (0, 0), (tw, th));
             let mut tile = |tx: usize, ty: usize| {
                 ids.clear();
                 let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
-                if nested && laid_out && x1 - tx == tw && y1 - ty == th {
+                let whole = x1 - tx == tw && y1 - ty == th;
+                if by_index {
+                    if whole {
+                        let base = (ty * w + tx) as u32;
+                        ids.extend(pattern.iter().map(|&o| base + o));
+                    } else {
+                        push_tile_ids(ids, w, (tx, ty), (x1, y1));
+                    }
+                    f(&ids[..], &ids[..]);
+                    return;
+                }
+                if nested && laid_out && whole {
                     let base = (ty * w + tx) as u32;
                     ids.extend(pattern.iter().map(|&o| base + o));
                     // Each row of blocks of a whole nested tile is one run of
@@ -612,15 +701,15 @@ pub fn for_each_packet(
                     }
                     debug_assert!(
                         ids.iter()
-                            .zip(&positions)
+                            .zip(positions.iter())
                             .all(|(&i, &p)| stream.position(i as usize) == p as usize)
                     );
-                    f(&ids, &positions);
+                    f(ids, positions);
                     return;
                 }
-                push_tile_ids(&mut ids, w, (tx, ty), (x1, y1));
-                in_position_order(stream, &mut ids, &mut positions, &mut pairs);
-                f(&ids, &positions);
+                push_tile_ids(ids, w, (tx, ty), (x1, y1));
+                in_position_order(stream, ids, positions, pairs);
+                f(ids, positions);
             };
             if nested {
                 // Square by square, so that packets read the layout in order.
@@ -651,13 +740,13 @@ pub fn for_each_packet(
             }
             let starts = counts;
             let mut next = counts;
-            let mut order = vec![0u32; rays.len()];
+            order.clear();
+            order.resize(rays.len(), 0);
             for (i, r) in rays.iter().enumerate() {
                 let o = r.octant();
                 order[next[o]] = i as u32;
                 next[o] += 1;
             }
-            let mut ids = Vec::with_capacity(size);
             for o in 0..8 {
                 for packet in order[starts[o]..starts[o + 1]].chunks(size) {
                     if stream.image_width.is_none() {
@@ -666,13 +755,28 @@ pub fn for_each_packet(
                     } else {
                         ids.clear();
                         ids.extend_from_slice(packet);
-                        in_position_order(stream, &mut ids, &mut positions, &mut pairs);
-                        f(&ids, &positions);
+                        in_position_order(stream, ids, positions, pairs);
+                        f(ids, positions);
                     }
                 }
             }
         }
     }
+    PACKET_SCRATCH.set(scratch);
+}
+
+/// [`for_each_packet`]'s buffers.
+#[derive(Default)]
+struct PacketScratch {
+    positions: Vec<u32>,
+    pairs: Vec<(u32, u32)>,
+    ids: Vec<u32>,
+    pattern: Vec<u32>,
+    order: Vec<u32>,
+}
+
+thread_local! {
+    static PACKET_SCRATCH: std::cell::Cell<PacketScratch> = std::cell::Cell::default();
 }
 
 /// Sorts a packet's ray indices by their positions in `stream`, and writes

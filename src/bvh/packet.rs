@@ -32,7 +32,7 @@ use super::Bvh;
 use super::build::MAX_DEPTH;
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
 use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
-use crate::hits::{HitColumns, HitSoA, NO_HIT};
+use crate::hits::{HitColumns, HitSink, NO_HIT};
 use crate::packet::{BoxPlanes, MAX_LANES, PacketInfo, RayChunk, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask, V3};
@@ -678,13 +678,13 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         image_width: Option<usize>,
         opts: PacketOptions,
     ) {
-        self.trace_packets_impl::<L, O, N, _>(rays, hits, image_width, opts, &mut NoPacketCount)
+        assert!(hits.len() >= rays.len(), "a hit position per ray");
+        self.trace_packets_impl::<L, O, N, _, _>(rays, hits, image_width, opts, &mut NoPacketCount)
     }
 
     /// [`Bvh::trace_packets_soa`] with one `Option<Hit>` per ray, in ray
-    /// order. The hits are traced into SoA columns (the thread's own scratch,
-    /// one image band at a time so that it stays in cache) and then
-    /// transposed.
+    /// order: each chunk's hits are scattered from its registers to their
+    /// rays' entries, with no buffer in between.
     pub fn trace_packets<L: Lanes, O: PacketOrder, const N: usize>(
         &self,
         rays: &RayStream,
@@ -692,7 +692,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         image_width: Option<usize>,
         opts: PacketOptions,
     ) {
-        self.trace_packets_aos::<L, O, N, _>(rays, hits, image_width, opts, &mut NoPacketCount)
+        assert_eq!(rays.len(), hits.len(), "one hit per ray");
+        self.trace_packets_impl::<L, O, N, _, _>(rays, hits, image_width, opts, &mut NoPacketCount)
     }
 
     /// [`Bvh::trace_packets`], also counting SIMD utilization.
@@ -704,32 +705,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         opts: PacketOptions,
         counters: &mut PacketCounters,
     ) {
-        self.trace_packets_aos::<L, O, N, _>(rays, hits, image_width, opts, counters)
-    }
-
-    fn trace_packets_aos<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
-        &self,
-        rays: &RayStream,
-        hits: &mut [Option<Hit>],
-        image_width: Option<usize>,
-        opts: PacketOptions,
-        counter: &mut C,
-    ) {
         assert_eq!(rays.len(), hits.len(), "one hit per ray");
-        let band = match image_width {
-            Some(w) if rays.image_width == image_width => w * crate::packet::IMAGE_BAND_ROWS,
-            _ => rays.len(),
-        }
-        .max(1);
-        SOA_SCRATCH.with_borrow_mut(|scratch| {
-            scratch.resize(band.min(rays.len()));
-            for (i, out) in hits.chunks_mut(band).enumerate() {
-                let part = rays.slice(i * band, i * band + out.len());
-                let mut cols = scratch.columns().split_at(out.len()).0;
-                self.trace_packets_impl::<L, O, N, C>(&part, &mut cols, image_width, opts, counter);
-                scratch.write_hits(&part, out);
-            }
-        });
+        self.trace_packets_impl::<L, O, N, _, _>(rays, hits, image_width, opts, counters)
     }
 
     /// Occlusion for `rays` in packets of `N · L::LANES` rays: `occluded[i]`
@@ -794,15 +771,20 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         });
     }
 
-    fn trace_packets_impl<L: Lanes, O: PacketOrder, const N: usize, C: PacketCounter>(
+    fn trace_packets_impl<
+        L: Lanes,
+        O: PacketOrder,
+        const N: usize,
+        S: HitSink + ?Sized,
+        C: PacketCounter,
+    >(
         &self,
         rays: &RayStream,
-        hits: &mut HitColumns<'_>,
+        hits: &mut S,
         image_width: Option<usize>,
         opts: PacketOptions,
         counter: &mut C,
     ) {
-        assert!(hits.len() >= rays.len(), "a hit position per ray");
         self.trace_each_packet::<L, O, N, false, C>(
             rays,
             image_width,
@@ -814,7 +796,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 if let Some(&last) = positions.last()
                     && rays.image_width.is_some()
                 {
-                    hits.prefetch_run(last as usize + 1, positions.len());
+                    hits.prefetch_after(last as usize, positions.len());
                 }
             },
         );
@@ -823,18 +805,18 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// Writes a traced packet's hits at their rays' SoA `positions` (the
     /// rays `ids`).
     #[inline(always)]
-    fn store_hits<L: Lanes, const N: usize>(
+    fn store_hits<L: Lanes, const N: usize, S: HitSink + ?Sized>(
         &self,
         chunks: &[RayChunk<L>; N],
         rays: &RayStream,
         ids: &[u32],
         positions: &[u32],
-        hits: &mut HitColumns<'_>,
+        hits: &mut S,
     ) {
         let lanes = ids.chunks(L::LANES).zip(positions.chunks(L::LANES));
         for (c, (lane_ids, lane_positions)) in chunks.iter().zip(lanes) {
             if !I::FINALIZES {
-                hits.store_lanes::<L>(lane_positions, c.prim, c.tmax, c.u, c.v);
+                hits.store_lanes::<L>(lane_ids, lane_positions, c.prim, c.tmax, c.u, c.v);
                 continue;
             }
             for (i, (&ray_index, &position)) in lane_ids.iter().zip(lane_positions).enumerate() {
@@ -858,16 +840,10 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                         v: h.v,
                     }
                 });
-                hits.set(position as usize, hit);
+                hits.set_hit(ray_index as usize, position as usize, hit);
             }
         }
     }
-}
-
-thread_local! {
-    /// Per-thread hit columns for [`Bvh::trace_packets`]' transpose (one
-    /// image band, or the whole stream), reused from call to call.
-    static SOA_SCRATCH: std::cell::RefCell<HitSoA> = std::cell::RefCell::new(HitSoA::default());
 }
 
 #[cfg(test)]

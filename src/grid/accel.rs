@@ -24,7 +24,7 @@ use crate::geometry::{
     SphereIntersector, Triangle, Watertight,
 };
 use crate::hits::HitColumns;
-use crate::packet::{RaySoA, RayStream};
+use crate::packet::RayStream;
 use crate::ray::{Hit, Ray};
 use crate::scene::{Geometry, Scene};
 use std::marker::PhantomData;
@@ -438,16 +438,14 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
         self.grid.any_hit(ray)
     }
 
-    /// Converts to SoA, then traces packets (the conversion is timed here;
-    /// use [`Accelerator::trace_stream`] to do it once beforehand).
+    /// Traces packets straight from the caller's rays: each chunk gathers
+    /// its lanes from them and scatters its hits back ([`RayStream::of_rays`]).
     fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
-        let soa = RaySoA::new(rays, None);
-        self.trace_stream(&RayStream::new(rays, &soa), None, hits);
+        self.trace_stream(&RayStream::of_rays(rays), None, hits);
     }
 
     fn trace_image(&self, rays: &[Ray], width: usize, hits: &mut [Option<Hit>]) {
-        let soa = RaySoA::new(rays, Some(width));
-        self.trace_stream(&RayStream::new(rays, &soa), Some(width), hits);
+        self.trace_stream(&RayStream::of_rays(rays), Some(width), hits);
     }
 
     fn trace_stream(
@@ -471,6 +469,10 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
         crate::hits::trace_via_aos(stream, hits, |out| {
             self.trace_stream(stream, image_width, out)
         });
+    }
+
+    fn has_soa_kernel(&self) -> bool {
+        true
     }
 
     fn build_ms(&self) -> f64 {

@@ -7,7 +7,7 @@ pub mod stress;
 
 use crate::accel::{AccelError, Accelerator, accelerator_names, build_accelerator};
 use crate::bvh::BuildParams;
-use crate::measure::{self, Measurement, PoolStart};
+use crate::measure::{self, Measurement, PoolStart, Throughput};
 use crate::protocol::{self, RaySet};
 use crate::ray::Ray;
 use crate::reference::{RefHit, Reference};
@@ -33,9 +33,14 @@ pub struct Row {
     pub count: usize,
     pub build_ms: f64,
     pub bytes: usize,
+    /// The user's call (rays in their layout, hits in ray order; see
+    /// [`measure`]): median, min and max Mrays/s.
     pub mrays_median: f64,
     pub mrays_min: f64,
     pub mrays_max: f64,
+    /// The kernel alone (prepared SoA rays, SoA hit columns), median Mrays/s;
+    /// `None` where it is the same work as the user's call.
+    pub kernel_mrays_median: Option<f64>,
     /// Throughput over that of the same accelerator on one thread, measured
     /// side by side: the median of the per-round ratios
     /// ([`measure::Throughput::median_ratio_to`]). `None` for one thread or
@@ -69,6 +74,7 @@ impl Row {
             mrays_median: m.throughput.median(),
             mrays_min: m.throughput.min(),
             mrays_max: m.throughput.max(),
+            kernel_mrays_median: m.kernel.as_ref().map(Throughput::median),
             scaling: None,
             hitmiss_disagree: m.errors.hitmiss_share(),
             wrong_triangle: m.errors.wrong_triangle_share(),
@@ -109,7 +115,9 @@ impl Row {
             "ramp_up_ms": num(self.ramp_up_ms), "count": self.count,
             "build_ms": num(self.build_ms), "bytes": self.bytes,
             "mrays_median": num(self.mrays_median), "mrays_min": num(self.mrays_min),
-            "mrays_max": num(self.mrays_max), "scaling": self.scaling.map(num),
+            "mrays_max": num(self.mrays_max),
+            "kernel_mrays_median": self.kernel_mrays_median.map(num),
+            "scaling": self.scaling.map(num),
             "hitmiss_disagree": num(self.hitmiss_disagree),
             "wrong_triangle": num(self.wrong_triangle),
             "t_err_max": num(self.t_err_max), "t_err_mean": num(self.t_err_mean),
@@ -139,6 +147,7 @@ impl Row {
             mrays_median: f("mrays_median"),
             mrays_min: f("mrays_min"),
             mrays_max: f("mrays_max"),
+            kernel_mrays_median: v.get("kernel_mrays_median").and_then(Value::as_f64),
             scaling: v.get("scaling").and_then(Value::as_f64),
             hitmiss_disagree: f("hitmiss_disagree"),
             wrong_triangle: f("wrong_triangle"),
@@ -394,7 +403,7 @@ pub fn table(rows: &[Row]) -> String {
             .unwrap_or(10)
             .max(11);
         out.push_str(&format!(
-            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
+            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
             "accelerator",
             "isa",
             "thr",
@@ -402,6 +411,7 @@ pub fn table(rows: &[Row]) -> String {
             "bytes",
             "Mrays/s",
             "(min-max)",
+            "kernel",
             "vs 1t",
             "hit/miss",
             "wrong tri",
@@ -410,7 +420,7 @@ pub fn table(rows: &[Row]) -> String {
         ));
         for r in group {
             out.push_str(&format!(
-                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
+                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
                 r.accelerator,
                 r.isa,
                 match r.pool_start {
@@ -421,6 +431,8 @@ pub fn table(rows: &[Row]) -> String {
                 human_bytes(r.bytes),
                 r.mrays_median,
                 format!("({:.2}-{:.2})", r.mrays_min, r.mrays_max),
+                r.kernel_mrays_median
+                    .map_or(String::new(), |k| format!("{k:.2}")),
                 match r.scaling {
                     Some(x) if x.is_finite() => format!("{x:.2}x"),
                     Some(_) => "-".into(),
@@ -488,6 +500,7 @@ mod tests {
             mrays_median: 40.5,
             mrays_min: 30.25,
             mrays_max: 45.75,
+            kernel_mrays_median: Some(50.5),
             scaling: (threads > 1).then_some(1.75),
             hitmiss_disagree: 0.0,
             wrong_triangle: 1e-6,

@@ -1239,6 +1239,7 @@ mod tests {
             mrays_median: median,
             mrays_min: median * 0.9,
             mrays_max: median * 1.1,
+            kernel_mrays_median: None,
             scaling: None,
             hitmiss_disagree: 0.0,
             wrong_triangle: 0.0,
