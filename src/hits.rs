@@ -290,6 +290,10 @@ pub trait HitSink {
     /// (the next image tile's, in the tile layout).
     #[inline(always)]
     fn prefetch_after(&self, _last: usize, _n: usize) {}
+    /// Starts fetching the hits of the pixels `from..to` (corners, exclusive
+    /// end) of a row-major image `width` wide, stored by ray index.
+    #[inline(always)]
+    fn prefetch_pixels(&self, _width: usize, _from: (usize, usize), _to: (usize, usize)) {}
 }
 
 impl HitSink for HitColumns<'_> {
@@ -337,6 +341,10 @@ impl HitSink for [Option<Hit>] {
     #[inline(always)]
     fn set_hit(&mut self, id: usize, _: usize, hit: Option<Hit>) {
         self[id] = hit;
+    }
+    #[inline(always)]
+    fn prefetch_pixels(&self, width: usize, from: (usize, usize), to: (usize, usize)) {
+        crate::packet::prefetch_rows(self, width, from, to)
     }
 }
 

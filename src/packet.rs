@@ -253,22 +253,10 @@ impl<'a> RayStream<'a> {
 /// NaN anywhere invalidates the ray).
 #[inline(always)]
 fn gather_rays<L: Lanes>(rays: &[Ray], ids: &[u32]) -> [L; 8] {
-    let mut buf = [[0.0f32; MAX_LANES]; 8];
-    if ids.len() < L::LANES {
-        for (c, row) in buf.iter_mut().enumerate() {
-            row[ids.len()..L::LANES].fill(PAD[c]);
-        }
-    }
-    for (k, &i) in ids.iter().enumerate() {
-        let r = &rays[i as usize];
-        let v = [
-            r.origin.x, r.origin.y, r.origin.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax,
-        ];
-        for (row, x) in buf.iter_mut().zip(v) {
-            row[k] = x;
-        }
-    }
-    let col: [L; 8] = std::array::from_fn(|c| L::load(&buf[c][..L::LANES]));
+    // Each ray's columns are its first 8 values (`Ray` is laid out so), one
+    // row each, transposed in registers.
+    let col: [L; 8] =
+        L::transpose_rows(|k| ids.get(k).map_or(PAD, |&i| rays[i as usize].soa_row()));
     let inf = L::splat(f32::INFINITY);
     let zero = L::splat(0.0);
     let finite = |x: L| x.abs().lt(inf);
@@ -686,6 +674,11 @@ pub fn for_each_packet(
                     } else {
                         push_tile_ids(ids, w, (tx, ty), (x1, y1));
                     }
+                    // The rays of the tile to the right, the next one or
+                    // close to it in both orders below: a tile's rows are
+                    // far apart in the caller's row-major list, too many
+                    // streams for the hardware prefetcher alone.
+                    prefetch_rows(rays, w, (x1, ty), ((x1 + tw).min(w), y1));
                     f(&ids[..], &ids[..]);
                     return;
                 }
@@ -763,6 +756,22 @@ pub fn for_each_packet(
         }
     }
     PACKET_SCRATCH.set(scratch);
+}
+
+/// Prefetches the entries of the pixels `from..to` (corners, exclusive end)
+/// of a row-major image `width` wide (its rays, or its hits).
+#[inline(always)]
+pub(crate) fn prefetch_rows<T>(
+    items: &[T],
+    width: usize,
+    from: (usize, usize),
+    to: (usize, usize),
+) {
+    if from.0 < to.0 {
+        for y in from.1..to.1 {
+            crate::simd::prefetch_slice(&items[y * width + from.0..y * width + to.0]);
+        }
+    }
 }
 
 /// [`for_each_packet`]'s buffers.

@@ -11,14 +11,20 @@ use glam::Vec3;
 
 /// A ray `origin + t * dir` for `tmin < t <= tmax` (tmin exclusive, tmax
 /// inclusive, as in Embree and the benchmark protocol).
+///
+/// The fields are laid out in this order (`repr(C)`), so that the 8 values a
+/// packet lane loads (origin, direction, interval) are the first 32 bytes
+/// and a chunk's lanes gather them with one load per ray
+/// ([`Ray::soa_row`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Ray {
     pub origin: Vec3,
     pub dir: Vec3,
-    /// `1 / dir` per component; `±inf` for a `±0` component.
-    pub inv_dir: Vec3,
     pub tmin: f32,
     pub tmax: f32,
+    /// `1 / dir` per component; `±inf` for a `±0` component.
+    pub inv_dir: Vec3,
     /// `sign[a] == 1` when the ray travels towards `-a` (sign bit of `inv_dir[a]` set).
     pub sign: [u8; 3],
 }
@@ -101,6 +107,14 @@ impl Ray {
             return Err(InvalidRay::EmptyInterval);
         }
         Ok(())
+    }
+
+    /// Origin, direction and interval, in the order of the SoA columns
+    /// ([`crate::packet::RaySoA`]): the ray's first 32 bytes.
+    #[inline(always)]
+    pub(crate) fn soa_row(&self) -> [f32; 8] {
+        let (o, d) = (self.origin, self.dir);
+        [o.x, o.y, o.z, d.x, d.y, d.z, self.tmin, self.tmax]
     }
 
     /// The point at distance `t`.

@@ -93,6 +93,11 @@ pub trait Lanes:
         compress::by_lane(bits, out, |i| Self::ids_lane(ids, i))
     }
     /// Ids from the first `LANES` values of `v`.
+    /// The 8 columns of `Self::LANES` rows of 8 values (`row(k)[c]` becomes
+    /// lane `k` of column `c`): the transpose of rays held one by one into
+    /// SoA lanes, done in registers (`wide`'s 4 × 4 and 8 × 8 transposes) so
+    /// no column is written to memory lane by lane and read back.
+    fn transpose_rows(row: impl FnMut(usize) -> [f32; 8]) -> [Self; 8];
     fn ids_load(v: &[u32]) -> Self::Ids;
     fn ids_lane(ids: Self::Ids, i: usize) -> u32;
     fn ids_set_lane(ids: &mut Self::Ids, i: usize, v: u32);
@@ -116,6 +121,26 @@ pub fn prefetch<T>(value: &T) {
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = value;
+}
+
+/// Starts fetching every cache line of `values` into the cache, each once.
+#[inline(always)]
+pub fn prefetch_slice<T>(values: &[T]) {
+    const LINE: usize = 64;
+    let start = values.as_ptr() as usize & !(LINE - 1);
+    let end = values.as_ptr() as usize + size_of_val(values);
+    #[cfg(target_arch = "x86_64")]
+    for line in (start..end).step_by(LINE) {
+        // SAFETY: as in `prefetch`: a prefetch cannot fault and accesses
+        // nothing architecturally, so any address is sound (these are the
+        // lines of a live slice).
+        unsafe {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            _mm_prefetch::<_MM_HINT_T0>(line as *const i8);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (start, end);
 }
 
 /// Reduction of `N` lanes (4, 8 or 16) by halves: the upper half is
@@ -157,6 +182,10 @@ impl Lanes for f32 {
     type Mask = bool;
     type Ids = u32;
 
+    #[inline(always)]
+    fn transpose_rows(mut row: impl FnMut(usize) -> [f32; 8]) -> [Self; 8] {
+        row(0)
+    }
     #[inline(always)]
     fn splat(x: f32) -> Self {
         x
@@ -427,6 +456,10 @@ macro_rules! wide_lanes {
                 }
             )?
             #[inline(always)]
+            fn transpose_rows(row: impl FnMut(usize) -> [f32; 8]) -> [Self; 8] {
+                transpose::$f(std::array::from_fn(row))
+            }
+            #[inline(always)]
             fn ids_load(v: &[u32]) -> $u {
                 let lanes: [u32; $n] = v[..$n].try_into().expect("at least LANES ids");
                 $u::new(lanes)
@@ -483,6 +516,39 @@ mod compress {
             let packed = unsafe { _mm512_maskz_compress_epi32(bits as __mmask16, v.into()) };
             out[..16].copy_from_slice(u32x16::from(packed).as_array());
         }
+    }
+}
+
+/// [`Lanes::transpose_rows`] for each width.
+mod transpose {
+    use wide::{f32x4, f32x8, f32x16};
+
+    #[inline(always)]
+    pub(super) fn f32x4(rows: [[f32; 8]; 4]) -> [f32x4; 8] {
+        let half = |h: usize| {
+            f32x4::transpose(std::array::from_fn(|k| {
+                f32x4::new(rows[k][4 * h..4 * h + 4].try_into().expect("4 values"))
+            }))
+        };
+        let (a, b) = (half(0), half(1));
+        [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
+    }
+
+    #[inline(always)]
+    pub(super) fn f32x8(rows: [[f32; 8]; 8]) -> [f32x8; 8] {
+        f32x8::transpose(rows.map(f32x8::new))
+    }
+
+    #[inline(always)]
+    pub(super) fn f32x16(rows: [[f32; 8]; 16]) -> [f32x16; 8] {
+        let half = |h: usize| f32x8(std::array::from_fn(|k| rows[8 * h + k]));
+        let (lo, hi) = (half(0), half(1));
+        std::array::from_fn(|c| {
+            let mut lanes = [0.0f32; 16];
+            lanes[..8].copy_from_slice(lo[c].as_array());
+            lanes[8..].copy_from_slice(hi[c].as_array());
+            f32x16::new(lanes)
+        })
     }
 }
 

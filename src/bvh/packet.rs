@@ -792,11 +792,20 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             counter,
             |chunks, ids, positions| {
                 self.store_hits(chunks, rays, ids, positions, hits);
-                // The next tile's hits go right after this one's.
                 if let Some(&last) = positions.last()
                     && rays.image_width.is_some()
                 {
+                    // The next tile's hits go right after this one's.
                     hits.prefetch_after(last as usize, positions.len());
+                } else if let (Some(w), Some(&first), false) =
+                    (image_width, ids.first(), rays.has_soa())
+                {
+                    // Rays alone: the hits of the tile to the right (the next
+                    // one, or close), a row each in the caller's list.
+                    let (tw, th) = crate::packet::tile_shape(N * L::LANES);
+                    let (x, y) = (first as usize % w + tw, first as usize / w);
+                    let h = rays.len() / w;
+                    hits.prefetch_pixels(w, (x, y), ((x + tw).min(w), (y + th).min(h)));
                 }
             },
         );
