@@ -610,6 +610,9 @@ pub enum AccelError {
     Unknown { name: String, valid: Vec<String> },
     #[error(transparent)]
     Geometry(#[from] GeometryError),
+    /// A comparison library (Embree) failed to build the named structure.
+    #[error("{name}: {reason}")]
+    Comparison { name: String, reason: String },
 }
 
 /// The (at most three) valid names sharing the longest prefix with `name`,

@@ -51,6 +51,8 @@
 pub mod aabb;
 pub mod accel;
 pub mod bvh;
+#[cfg(feature = "embree")]
+pub mod embree;
 pub mod geometry;
 pub mod grid;
 pub mod hits;

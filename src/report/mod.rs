@@ -172,7 +172,17 @@ pub fn all_accelerators(kind: &str) -> Vec<String> {
     if kind == <crate::geometry::Triangle as crate::geometry::Primitive>::KIND {
         names.extend(crate::obvhs_compare::names());
     }
+    #[cfg(feature = "embree")]
+    if kind == <crate::geometry::Triangle as crate::geometry::Primitive>::KIND {
+        names.extend(crate::embree::names());
+    }
     names
+}
+
+/// Whether `name` is a comparison row (obvhs or Embree), not one of
+/// volley's own accelerators.
+pub fn is_comparison(name: &str) -> bool {
+    name.starts_with("obvhs-") || name.starts_with("embree-")
 }
 
 /// The accelerators a report runs when none are named, chosen to answer
@@ -186,7 +196,10 @@ pub fn all_accelerators(kind: &str) -> Vec<String> {
 /// - three uniform grids: exact and bounding-box insertion, and a bricked
 ///   nested grid, the latter also by coherent grid traversal (64-ray
 ///   tiles);
-/// - obvhs's BVH2 and CWBVH at its fast, medium and slow presets.
+/// - obvhs's BVH2 and CWBVH at its fast, medium and slow presets;
+/// - with feature `embree`, Embree's four query calls at build quality
+///   high, its 16-ray packets at medium and with the robust scene flag, and
+///   its single rays with the robust flag.
 ///
 /// `all` selects [`all_accelerators`] (every order and test for every
 /// shape, and every obvhs preset).
@@ -248,6 +261,15 @@ pub fn default_accelerators(kind: &str) -> Vec<String> {
             }
         }
     }
+    #[cfg(feature = "embree")]
+    if test == "wt" {
+        for call in crate::embree::CALLS {
+            names.push(format!("embree-high-{call}"));
+        }
+        names.push("embree-medium-16".into());
+        names.push("embree-high-robust-16".into());
+        names.push("embree-high-robust-1".into());
+    }
     names
 }
 
@@ -272,6 +294,17 @@ pub fn build_named(name: &str, scene: &Scene) -> Result<Box<dyn Accelerator>, Ac
         && let Some(o) = crate::obvhs_compare::Obvhs::build(name, tris)
     {
         return Ok(Box::new(o));
+    }
+    #[cfg(feature = "embree")]
+    if let (Some(tris), true) = (scene.triangles(), name.starts_with("embree-"))
+        && let Some(built) = crate::embree::Embree::build(name, tris)
+    {
+        return built
+            .map(|e| Box::new(e) as Box<dyn Accelerator>)
+            .map_err(|reason| AccelError::Comparison {
+                name: name.to_string(),
+                reason,
+            });
     }
     build_accelerator(name, scene, BuildParams::default()).map_err(|e| match e {
         AccelError::Unknown { name, .. } => AccelError::Unknown {
@@ -460,7 +493,7 @@ pub fn pick_fastest(rows: &[Row], coherent: bool, scene: &str) -> Option<String>
     let set = if coherent { "primary" } else { "bounce" };
     let ok = |r: &&Row| {
         r.rays == set
-            && !r.accelerator.starts_with("obvhs-")
+            && !is_comparison(&r.accelerator)
             && r.hitmiss_disagree <= AUTO_MAX_ERROR
             && r.wrong_triangle <= AUTO_MAX_ERROR
             && r.mrays_median.is_finite()
