@@ -1,9 +1,16 @@
-//! Traversal throughput in rays (criterion `Throughput::Elements`): volley's
-//! scalar BVHs in every child order and its packet kernels at each width
-//! against obvhs's BVH2 and CWBVH, and the bricked nested grid scalar, by
-//! the lane-parallel DDA and by coherent grid traversal, on primary rays (the protocol camera at
-//! 320 × 180) and diffuse bounce rays of the default procedural scene and,
-//! when the data is found, the bunny and the kitchen. Single thread.
+//! Traversal throughput in rays (criterion `Throughput::Elements`) on
+//! primary rays (the protocol camera at 320 × 180) and diffuse bounce rays
+//! of the default procedural scene and, when the data is found, the bunny
+//! and the kitchen. Single thread. Two groups per scene and ray set:
+//! - `user/...`: the call a user makes, rays as held (`&[Ray]`) in and one
+//!   `Option<Hit>` per ray in ray order out (`Accelerator::trace_image` for
+//!   primary rays, `trace` for bounce rays), for volley's fastest kernels
+//!   against obvhs's BVH2 and CWBVH and, with feature `embree`, Embree's
+//!   query calls: the report's headline comparison;
+//! - `kernel/...`: volley's scalar BVHs in every child order, its packet
+//!   kernels at each width and the bricked nested grid's traversals from a
+//!   SoA made beforehand into SoA hit columns (the report's kernel-only
+//!   column).
 
 mod common;
 
@@ -28,9 +35,9 @@ fn bounce_rays(scene: &Scene, primary: &[Ray]) -> Vec<Ray> {
     volley::protocol::bounce_rays(scene, primary, &reference.hits(primary))
 }
 
-/// volley's accelerators, then obvhs's (through the same adapter the report
-/// uses: obvhs's own traversal and triangle test).
-const ACCELERATORS: [&str; 17] = [
+/// volley's accelerators for the kernel-only group (obvhs and Embree have
+/// no SoA kernel of their own: they are in the user-path group).
+const ACCELERATORS: [&str; 15] = [
     "bvh2-sah-sign-scalar-wt",
     "bvh2-sah-left-scalar-wt",
     "bvh2-sah-rsign-scalar-wt",
@@ -46,9 +53,55 @@ const ACCELERATORS: [&str; 17] = [
     "grid-exact-brick-nested-scalar-wt",
     "grid-exact-brick-nested-packet16-wt",
     "grid-exact-brick-nested-cgt64x16-wt",
-    "obvhs-bvh2-medium",
-    "obvhs-cwbvh-medium",
 ];
+
+/// The user-path comparison: volley's fastest kernels per ISA and ray kind,
+/// obvhs's presets, and Embree's calls when built with it.
+fn user_path_accelerators() -> Vec<&'static str> {
+    #[allow(unused_mut)]
+    let mut names = vec![
+        "bvh2-sah-sign-packet16-wt",
+        "bvh2-sah-sign-packet256x8-wt",
+        "bvh2-sah-sign-packet256x16-wt",
+        "bvh2-sah-sign-packet256x16p-wt",
+        "obvhs-bvh2-fast",
+        "obvhs-cwbvh-fast",
+    ];
+    #[cfg(feature = "embree")]
+    names.extend([
+        "embree-high-1",
+        "embree-high-8",
+        "embree-high-16",
+        "embree-high-1m",
+    ]);
+    names
+}
+
+fn user_path(c: &mut Criterion) {
+    for scene in bench_scenes() {
+        let primary = primary_rays(&scene);
+        let bounce = bounce_rays(&scene, &primary);
+        for (set, rays, width) in [
+            ("primary", &primary, Some(WIDTH as usize)),
+            ("bounce", &bounce, None),
+        ] {
+            let mut group = c.benchmark_group(format!("user/{set}/{}", scene.name));
+            group.throughput(Throughput::Elements(rays.len() as u64));
+            group.sample_size(10);
+            for name in user_path_accelerators() {
+                let accel = volley::report::build_named(name, &scene).unwrap();
+                let mut hits = vec![None; rays.len()];
+                group.bench_function(BenchmarkId::from_parameter(name), |b| {
+                    b.iter(|| match width {
+                        Some(w) => accel.trace_image(black_box(rays), w, &mut hits),
+                        None => accel.trace(black_box(rays), &mut hits),
+                    })
+                });
+            }
+            group.finish();
+        }
+    }
+}
 
 fn traverse(c: &mut Criterion) {
     for scene in bench_scenes() {
@@ -62,7 +115,7 @@ fn traverse(c: &mut Criterion) {
             // traced into SoA columns, as in the report.
             let soa = RaySoA::new(rays, width);
             let stream = RayStream::new(rays, &soa);
-            let mut group = c.benchmark_group(format!("{set}/{}", scene.name));
+            let mut group = c.benchmark_group(format!("kernel/{set}/{}", scene.name));
             group.throughput(Throughput::Elements(rays.len() as u64));
             group.sample_size(10);
             for name in ACCELERATORS {
@@ -79,5 +132,5 @@ fn traverse(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, traverse);
+criterion_group!(benches, user_path, traverse);
 criterion_main!(benches);

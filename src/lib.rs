@@ -72,7 +72,7 @@ pub mod score;
 pub mod simd;
 pub mod stress;
 
-pub use isa::isa;
+pub use isa::{RELEASE_PROFILE, build_profile, isa};
 
 // Compile the README's Rust example as a doctest, so it cannot rot.
 #[cfg(doctest)]

@@ -36,6 +36,18 @@ fn check(a: &dyn Accelerator, rays: &[Ray], image_width: Option<usize>, pool: &r
     for (i, h) in by_ray.iter().enumerate() {
         assert_eq!(columns.of_ray(&stream, i), *h, "{what}: ray {i}");
     }
+    // The user's call from the rays as held, on one thread and split over
+    // two (no SoA made): the same hits in ray order.
+    let mut user = vec![None; rays.len()];
+    match image_width {
+        Some(w) => a.trace_image(rays, w, &mut user),
+        None => a.trace(rays, &mut user),
+    }
+    assert_eq!(user, by_ray, "{what}: user path");
+    let mut user_parallel = vec![None; rays.len()];
+    let held = RayStream::of_rays(rays);
+    pool.install(|| a.trace_parallel(&held, &mut user_parallel, 97, image_width));
+    assert_eq!(user_parallel, by_ray, "{what}: parallel user path");
     // Split over two threads in small work items: the same columns.
     let mut parallel = HitSoA::new(rays.len());
     pool.install(|| a.trace_parallel_soa(&stream, parallel.columns(), 97, image_width));
@@ -119,6 +131,14 @@ fn measured_hits_do_not_depend_on_threads_or_pool_start() {
                     c.threads, c.pool_start, c.ramp_up
                 );
                 assert_eq!(m.hits, expected, "{what}");
+                // The kernel-only path, timed for packet accelerators alone,
+                // gave the same hits.
+                assert!(m.kernel_agrees, "{what}");
+                assert_eq!(
+                    m.kernel.as_ref().map(|k| k.runs.len()),
+                    a.has_soa_kernel().then_some(runs),
+                    "{what}"
+                );
                 assert_eq!(m.throughput.runs.len(), runs, "{what}");
                 assert!(
                     m.throughput.runs.iter().all(|r| r.is_finite() && *r > 0.0),

@@ -94,6 +94,19 @@ fn check_scene(scene: &Scene, sets: &[(Vec<Ray>, Option<usize>)]) {
                 &s_hits,
                 &soa_hits,
             );
+            // The user's call, from the rays as held (chunks gather their
+            // lanes from the `Ray`s, hits scattered in ray order): the same.
+            let mut user = vec![None; rays.len()];
+            match image_width {
+                Some(w) => packet.trace_image(rays, *w, &mut user),
+                None => packet.trace(rays, &mut user),
+            }
+            assert_same(
+                &format!("{} {name} user path", scene.name),
+                rays,
+                &s_hits,
+                &user,
+            );
             // Any-hit packets answer exactly the scalar any-hit query.
             let mut occluded = vec![false; rays.len()];
             packet.occluded_stream(&stream, *image_width, &mut occluded);

@@ -730,6 +730,11 @@ fn cmd_report(
         }
     }
     eprintln!(
+        "volley report: built for {}; {}",
+        volley::isa(),
+        volley::build_profile()
+    );
+    eprintln!(
         "volley report: isa {}, threads {}{}, {runs} runs each, taken in turn by up to {} rows",
         volley::isa(),
         threads
@@ -793,6 +798,15 @@ fn cmd_report(
                     runs,
                     set.image_width,
                 );
+                if let Some((c, _)) = contenders.iter().zip(&ms).find(|(_, m)| !m.kernel_agrees) {
+                    return Err(format!(
+                        "{}: the kernel-only path's hits differ from the user path's on {} / {}",
+                        c.accel.name(),
+                        scene.name,
+                        set.name
+                    )
+                    .into());
+                }
                 let scaling = measure::scaling_over_one_thread(&contenders, &ms);
                 for ((c, m), scaling) in contenders.iter().zip(&ms).zip(scaling) {
                     rows.push(
@@ -809,8 +823,9 @@ fn cmd_report(
     // Tables grouped by scene and ray set.
     print!("{}", report::table(&rows));
     println!(
-        "\nisa {}; Mrays/s is the median of {runs} runs; errors are against the f64 watertight reference.",
-        volley::isa()
+        "\nisa {}; {}.\nMrays/s is the user's call (rays as held in, one hit per ray in ray order out), the median of {runs} runs; kernel: the same kernel from prepared SoA rays into SoA hit columns. Errors are against the f64 watertight reference.",
+        volley::isa(),
+        volley::build_profile()
     );
     let several = threads.iter().any(|&t| t > 1);
     match pool_start {
@@ -980,10 +995,6 @@ fn image_width_of(rays: &[Ray]) -> Option<usize> {
     (rays.len() == w * protocol::HEIGHT as usize && looks_coherent(rays)).then_some(w)
 }
 
-/// Fallbacks for `--accel auto` when no report is at hand.
-const AUTO_COHERENT: &str = "bvh2-sah-sign-scalar-wt";
-const AUTO_INCOHERENT: &str = "bvh2-sah-sign-scalar-wt";
-
 #[allow(clippy::too_many_arguments)]
 fn cmd_trace(
     scene_name: &str,
@@ -1024,17 +1035,20 @@ fn cmd_trace(
                 n
             }
             None => {
-                let n = if coherent {
-                    AUTO_COHERENT
+                let (n, why) = report::auto_default(coherent);
+                let n = if scene.triangles().is_some() {
+                    n.to_string()
                 } else {
-                    AUTO_INCOHERENT
+                    // A sphere scene: the same kernel with the sphere test.
+                    n.replace("-wt", "-sphere")
                 };
                 eprintln!(
-                    "auto: {n} for {kind} rays (no usable report at {}; run `volley report --json {}`)",
+                    "auto: {n} for {kind} rays on {}: {why} (no usable report at {}; `volley report --json {}` measures this machine)",
+                    volley::isa(),
                     report_path.display(),
                     report_path.display()
                 );
-                n.to_string()
+                n
             }
         }
     } else {

@@ -481,6 +481,32 @@ pub fn table(rows: &[Row]) -> String {
     out
 }
 
+/// The accelerator `--accel auto` takes when no report is at hand, for the
+/// ISA this build targets and rays of the given coherence, with the reason:
+/// the fastest watertight row on the user's call in the report runs that
+/// papers.md gives for that ISA (primary rays for coherent, bounce rays for
+/// incoherent). Never the scalar BVH, which every packet kernel beats.
+pub fn auto_default(coherent: bool) -> (&'static str, &'static str) {
+    match (crate::isa(), coherent) {
+        ("avx512", true) => (
+            "bvh2-sah-sign-packet256x16-wt",
+            "256-ray packets of 16 lanes led the AVX-512 primary-ray rows",
+        ),
+        ("avx512", false) => (
+            "bvh2-sah-sign-packet256x16p-wt",
+            "256-ray packets with packed leaves led the AVX-512 bounce-ray rows",
+        ),
+        (_, true) => (
+            "bvh2-sah-sign-packet256x8-wt",
+            "256-ray packets of 8-lane chunks led the AVX2 primary-ray rows",
+        ),
+        (_, false) => (
+            "bvh2-sah-sign-packet8-wt",
+            "8-lane packets: without AVX-512 compress, packed leaves lose",
+        ),
+    }
+}
+
 /// The largest error share `--accel auto` accepts: f32 rounding at
 /// silhouette edges, not a wrong traversal.
 pub const AUTO_MAX_ERROR: f64 = 1e-4;
