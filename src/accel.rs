@@ -26,7 +26,7 @@ use crate::geometry::{
 use crate::hits::HitColumns;
 use crate::packet::RayStream;
 use crate::ray::{Hit, Ray};
-use crate::scene::{Geometry, Scene};
+use crate::scene::{CameraBasis, Geometry, Scene};
 use crate::simd::Lanes;
 use rayon::prelude::*;
 use std::marker::PhantomData;
@@ -98,6 +98,43 @@ pub trait Accelerator: Send + Sync {
                 hits.set(stream.position(b * BLOCK + k), *h);
             }
         }
+    }
+
+    /// Closest hits of the primary rays of `camera` (its image's rows from
+    /// `first_row` on, as many whole rows as `hits` holds), in ray order
+    /// (`(y - first_row) · width + x`): the same hits as tracing
+    /// [`CameraBasis::rays`] with [`Accelerator::trace_image`]. BVH packet
+    /// accelerators make each chunk's rays in registers from the camera
+    /// basis and never store a ray; the others make one band of
+    /// [`IMAGE_BAND_ROWS`] rows of rays at a time, in a buffer the thread
+    /// reuses.
+    fn trace_camera(&self, camera: &CameraBasis, first_row: u32, hits: &mut [Option<Hit>]) {
+        let w = camera.width as usize;
+        assert!(
+            w > 0 && hits.len().is_multiple_of(w),
+            "whole rows of the camera's image"
+        );
+        thread_local! {
+            static BAND: std::cell::Cell<Vec<Ray>> = const { std::cell::Cell::new(Vec::new()) };
+        }
+        let mut band = BAND.take();
+        for (b, out) in hits.chunks_mut(w * IMAGE_BAND_ROWS).enumerate() {
+            let y0 = first_row + (b * IMAGE_BAND_ROWS) as u32;
+            band.clear();
+            band.extend((0..out.len()).map(|i| camera.ray((i % w) as u32, y0 + (i / w) as u32)));
+            self.trace_image(&band, w, out);
+        }
+        BAND.set(band);
+    }
+
+    /// [`Accelerator::trace_camera`] for the camera's whole image, over the
+    /// current rayon pool in bands of [`IMAGE_BAND_ROWS`] rows: the same
+    /// hits whatever the thread count.
+    fn trace_camera_parallel(&self, camera: &CameraBasis, hits: &mut [Option<Hit>]) {
+        let w = camera.width as usize;
+        hits.par_chunks_mut((w * IMAGE_BAND_ROWS).max(1))
+            .enumerate()
+            .for_each(|(b, h)| self.trace_camera(camera, (b * IMAGE_BAND_ROWS) as u32, h));
     }
 
     /// Whether [`Accelerator::trace_stream_soa`] is a kernel of its own that
@@ -310,6 +347,11 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
 
     fn has_soa_kernel(&self) -> bool {
         true
+    }
+
+    fn trace_camera(&self, camera: &CameraBasis, first_row: u32, hits: &mut [Option<Hit>]) {
+        self.bvh
+            .trace_camera::<L, O, N>(camera, first_row, hits, self.options);
     }
 
     fn occluded_stream(

@@ -329,13 +329,27 @@ impl HitSink for [Option<Hit>] {
         t.store(&mut tt);
         u.store(&mut uu);
         v.store(&mut vv);
-        for (k, &id) in ids.iter().enumerate() {
-            self[id as usize] = (p[k] != NO_HIT).then_some(Hit {
+        let mut put = |k: usize| {
+            self[ids[k] as usize] = (p[k] != NO_HIT).then_some(Hit {
                 prim: p[k],
                 t: tt[k],
                 u: uu[k],
                 v: vv[k],
             });
+        };
+        // A whole chunk of an image tile holds columns of 4 pixels
+        // (`crate::packet::for_each_tile`): store it row by row, so that
+        // consecutive stores fill one row's run of hits in the caller's
+        // row-major list instead of four rows in turn.
+        let n = ids.len();
+        if n == L::LANES && n >= 8 && n.is_multiple_of(4) && ids[4] == ids[0] + 1 {
+            for r in 0..4 {
+                for c in 0..n / 4 {
+                    put(4 * c + r);
+                }
+            }
+        } else {
+            (0..n).for_each(put);
         }
     }
     #[inline(always)]

@@ -27,9 +27,11 @@
 
 use crate::accel::{Accelerator, parallel_step};
 use crate::hits::HitSoA;
+use crate::packet::IMAGE_BAND_ROWS;
 use crate::packet::{RaySoA, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::reference::{RefHit, RefPrimitive, Reference};
+use crate::scene::CameraBasis;
 use crate::score::ErrorStats;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -110,8 +112,12 @@ pub struct Measurement {
     pub errors: ErrorStats,
     /// The user path's hits, in ray order.
     pub hits: Vec<Option<Hit>>,
-    /// Whether the kernel-only path gave the same hits, bit for bit (always
-    /// `true` without one).
+    /// Camera rays made in registers ([`Accelerator::trace_camera`]), for
+    /// primary rays whose camera is given and accelerators with a kernel of
+    /// their own ([`Accelerator::has_soa_kernel`]); else `None`.
+    pub camera: Option<Throughput>,
+    /// Whether the kernel-only and camera paths gave the user path's hits,
+    /// bit for bit (always `true` without them).
     pub kernel_agrees: bool,
 }
 
@@ -197,6 +203,23 @@ pub fn measure_side_by_side(
     runs: usize,
     image_width: Option<usize>,
 ) -> Vec<Measurement> {
+    measure_with_camera(contenders, rays, reference, runs, image_width, None)
+}
+
+/// [`measure_side_by_side`] for an image of primary rays made by `camera`
+/// (`rays` are [`CameraBasis::rays`]), which also times tracing the camera's
+/// rays made in registers ([`Measurement::camera`]).
+pub fn measure_with_camera(
+    contenders: &[Contender<'_>],
+    rays: &[Ray],
+    reference: &[Option<RefHit>],
+    runs: usize,
+    image_width: Option<usize>,
+    camera: Option<&CameraBasis>,
+) -> Vec<Measurement> {
+    let camera = camera.filter(|c| {
+        image_width == Some(c.width as usize) && rays.len() == (c.width * c.height) as usize
+    });
     // One pool per thread count above 1, shared by the contenders using it.
     let mut pools = std::collections::BTreeMap::new();
     for c in contenders.iter().filter(|c| c.threads > 1) {
@@ -217,8 +240,13 @@ pub fn measure_side_by_side(
         .iter()
         .map(|c| c.accel.has_soa_kernel().then(|| HitSoA::new(rays.len())))
         .collect();
+    let mut camera_hits: Vec<Option<Vec<Option<Hit>>>> = contenders
+        .iter()
+        .map(|c| (camera.is_some() && c.accel.has_soa_kernel()).then(|| vec![None; rays.len()]))
+        .collect();
     let mut user = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
     let mut kernel = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
+    let mut made = vec![Vec::with_capacity(runs.max(1)); contenders.len()];
     let mrays = |secs: Duration| rays.len() as f64 / secs.as_secs_f64().max(1e-12) / 1e6;
     for _ in 0..runs.max(1) {
         for (k, c) in contenders.iter().enumerate() {
@@ -286,16 +314,45 @@ pub fn measure_side_by_side(
                 }
             };
             kernel[k].push(mrays(secs));
+            // The camera's rays made in registers, never stored.
+            let (Some(cam), Some(out)) = (camera, &mut camera_hits[k]) else {
+                continue;
+            };
+            let secs = match (pool, c.pool_start) {
+                (None, pool_start) => {
+                    if pool_start == PoolStart::Hot {
+                        spin_until(Instant::now() + c.ramp_up);
+                    }
+                    let start = Instant::now();
+                    c.accel.trace_camera(cam, 0, out);
+                    start.elapsed()
+                }
+                (Some(pool), PoolStart::Cold) => {
+                    let start = Instant::now();
+                    pool.install(|| c.accel.trace_camera_parallel(cam, out));
+                    start.elapsed()
+                }
+                (Some(pool), PoolStart::Hot) => {
+                    let band = cam.width as usize * IMAGE_BAND_ROWS;
+                    let items = out.chunks_mut(band).collect();
+                    on_running_pool(pool, items, c.ramp_up, |i, h: &mut [Option<Hit>]| {
+                        c.accel.trace_camera(cam, (i * IMAGE_BAND_ROWS) as u32, h)
+                    })
+                }
+            };
+            made[k].push(mrays(secs));
         }
     }
     hits.into_iter()
-        .zip(kernel_hits)
-        .zip(user.into_iter().zip(kernel))
-        .map(|((hits, soa), (user, kernel))| {
-            let kernel_agrees = soa.as_ref().is_none_or(|s| s.to_hits(&stream) == hits);
+        .zip(kernel_hits.into_iter().zip(camera_hits))
+        .zip(user.into_iter().zip(kernel).zip(made))
+        .map(|((hits, (soa, cam)), ((user, kernel), made))| {
+            let kernel_agrees = soa.as_ref().is_none_or(|s| s.to_hits(&stream) == hits)
+                && cam.as_ref().is_none_or(|c| *c == hits);
             Measurement {
                 throughput: Throughput { runs: user },
                 kernel: soa.map(|_| Throughput { runs: kernel }),
+                camera: cam.map(|_| Throughput { runs: made }),
                 errors: ErrorStats::compare(&hits, reference),
                 hits,
                 kernel_agrees,

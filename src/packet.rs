@@ -14,6 +14,7 @@
 //! deformable scenes using dynamic bounding volume hierarchies", ACM TOG).
 
 use crate::ray::Ray;
+use crate::scene::CameraBasis;
 use crate::simd::{Lanes, Mask, V3};
 
 /// The widest lane type supported.
@@ -322,6 +323,53 @@ impl<L: Lanes> RayChunk<L> {
             }
             std::array::from_fn(|c| L::load(&buf[c]))
         };
+        Self::from_columns(col)
+    }
+
+    /// The primary rays of `camera` through the pixels `(x, y)` (at most
+    /// `L::LANES`; missing lanes are padding) of the rows from `first_row`
+    /// on (`y` counted from `first_row`), made in registers: the arithmetic
+    /// of [`CameraBasis::ray`], lane by lane in the same order, so each lane
+    /// is that ray bit for bit.
+    #[inline(always)]
+    pub fn primary(camera: &CameraBasis, first_row: u32, pixels: &[(u32, u32)]) -> Self {
+        debug_assert!(pixels.len() <= L::LANES && L::LANES <= MAX_LANES);
+        let ids = pixels;
+        let xs = L::from_fn(|k| ids.get(k).map_or(0.0, |&(x, _)| x as f32));
+        let ys = L::from_fn(|k| ids.get(k).map_or(0.0, |&(_, y)| (first_row + y) as f32));
+        let (w, h) = (camera.width as f32, camera.height as f32);
+        let (sw, sh, half) = (L::splat(w), L::splat(h), L::splat(0.5));
+        let (one, two) = (L::splat(1.0), L::splat(2.0));
+        let u = ((xs + half) / sw * two - one) * L::splat(camera.h) * L::splat(w / h);
+        let v = (one - (ys + half) / sh * two) * L::splat(camera.h);
+        let axis = |f: f32, r: f32, up: f32| L::splat(f) + u * L::splat(r) + v * L::splat(up);
+        let (f, r, up) = (camera.forward, camera.right, camera.up_cam);
+        let d = [
+            axis(f.x, r.x, up.x),
+            axis(f.y, r.y, up.y),
+            axis(f.z, r.z, up.z),
+        ];
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let e = camera.eye;
+        let valid = L::mask_from_bits(((1u64 << ids.len()) - 1) as u32);
+        let col = [
+            L::splat(e.x),
+            L::splat(e.y),
+            L::splat(e.z),
+            d[0] / len,
+            d[1] / len,
+            d[2] / len,
+            L::select(valid, L::splat(0.0), L::splat(PAD[6])),
+            L::select(valid, L::splat(f32::INFINITY), L::splat(PAD[7])),
+        ];
+        Self::from_columns(col)
+    }
+
+    /// A chunk of rays from their SoA columns (origin, direction, `tmin`,
+    /// `tmax`; invalid lanes already padding), with their per-ray constants
+    /// and no hit yet.
+    #[inline(always)]
+    fn from_columns(col: [L; 8]) -> Self {
         // A valid ray has `tmin <= tmax` (`Ray::validate`); invalid rays and
         // padding hold the empty interval `+inf > -inf`.
         let valid = col[6].le(col[7]);
@@ -634,6 +682,20 @@ pub fn for_each_packet(
 ) {
     let rays = stream.rays;
     let size = size.max(1);
+    if let Some(w) = image_width.filter(|&w| w > 0 && rays.len().is_multiple_of(w))
+        && !stream.has_soa()
+    {
+        // Rays alone: positions are indices, in any order.
+        let (tw, _) = tile_shape(size);
+        for_each_tile(w, rays.len() / w, size, |ids, (_, ty), (x1, y1)| {
+            // The rays of the tile to the right, the next one or close to it:
+            // a tile's rows are far apart in the caller's row-major list,
+            // too many streams for the hardware prefetcher alone.
+            prefetch_rows(rays, w, (x1, ty), ((x1 + tw).min(w), y1));
+            f(ids, ids)
+        });
+        return;
+    }
     // The grouping's buffers are the thread's, reused from call to call, so
     // tracing allocates nothing per call (taken out of the thread-local
     // while in use, so a nested call would only allocate its own).
@@ -657,8 +719,6 @@ pub fn for_each_packet(
             let nested = nests(tw) && nests(th);
             // The stream is laid out as this very image.
             let laid_out = stream.image_width == Some(w);
-            // Rays alone: positions are indices, in any order.
-            let by_index = !stream.has_soa();
             // The ray offsets of a whole tile from its corner pixel, in the
             // order below: whole tiles are this pattern plus a base index.
             pattern.clear();
@@ -667,21 +727,6 @@ pub fn for_each_packet(
                 ids.clear();
                 let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
                 let whole = x1 - tx == tw && y1 - ty == th;
-                if by_index {
-                    if whole {
-                        let base = (ty * w + tx) as u32;
-                        ids.extend(pattern.iter().map(|&o| base + o));
-                    } else {
-                        push_tile_ids(ids, w, (tx, ty), (x1, y1));
-                    }
-                    // The rays of the tile to the right, the next one or
-                    // close to it in both orders below: a tile's rows are
-                    // far apart in the caller's row-major list, too many
-                    // streams for the hardware prefetcher alone.
-                    prefetch_rows(rays, w, (x1, ty), ((x1 + tw).min(w), y1));
-                    f(&ids[..], &ids[..]);
-                    return;
-                }
                 if nested && laid_out && whole {
                     let base = (ty * w + tx) as u32;
                     ids.extend(pattern.iter().map(|&o| base + o));
@@ -774,6 +819,92 @@ pub(crate) fn prefetch_rows<T>(
     }
 }
 
+/// Calls `f` with the pixel ids (`y · width + x`) of each tile of
+/// [`tile_shape`]`(size)` of an image `width` × `height`, with the tile's
+/// corners (exclusive end, clipped at the image's edges): the packets of
+/// [`for_each_packet`] for an image of rays alone, square by square when the
+/// tiles nest in [`BAND_ROWS`] squares, ids block by block, each block
+/// column by column.
+pub fn for_each_tile(
+    width: usize,
+    height: usize,
+    size: usize,
+    mut f: impl FnMut(&[u32], (usize, usize), (usize, usize)),
+) {
+    for_each_tile_pixels(width, height, size, false, |ids, _, from, to| {
+        f(ids, from, to)
+    })
+}
+
+/// [`for_each_tile`], also handing over each id's pixel `(x, y)` (in the
+/// same order) when `pixels` is set, so that rays made from pixel
+/// coordinates need no division.
+pub(crate) fn for_each_tile_pixels(
+    width: usize,
+    height: usize,
+    size: usize,
+    pixels: bool,
+    mut f: impl FnMut(&[u32], &[(u32, u32)], (usize, usize), (usize, usize)),
+) {
+    let (w, h) = (width, height);
+    let (tw, th) = tile_shape(size.max(1));
+    let mut scratch = PACKET_SCRATCH.take();
+    let PacketScratch {
+        ids,
+        pattern,
+        pairs: xy,
+        ..
+    } = &mut scratch;
+    pattern.clear();
+    push_tile_ids(pattern, w, (0, 0), (tw, th));
+    let mut tile = |tx: usize, ty: usize| {
+        ids.clear();
+        let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
+        if x1 - tx == tw && y1 - ty == th {
+            let base = (ty * w + tx) as u32;
+            ids.extend(pattern.iter().map(|&o| base + o));
+        } else {
+            push_tile_ids(ids, w, (tx, ty), (x1, y1));
+        }
+        xy.clear();
+        if pixels {
+            // The order of `push_tile_ids`: blocks row by row, each column
+            // by column.
+            for by in (ty..y1).step_by(BLOCK) {
+                for bx in (tx..x1).step_by(BLOCK) {
+                    for x in bx..(bx + BLOCK).min(x1) {
+                        xy.extend((by..(by + BLOCK).min(y1)).map(|y| (x as u32, y as u32)));
+                    }
+                }
+            }
+            debug_assert!(
+                ids.iter()
+                    .zip(xy.iter())
+                    .all(|(&i, &(x, y))| i as usize == y as usize * w + x as usize)
+            );
+        }
+        f(ids, xy, (tx, ty), (x1, y1));
+    };
+    if BAND_ROWS.is_multiple_of(tw) && BAND_ROWS.is_multiple_of(th) {
+        for y0 in (0..h).step_by(BAND_ROWS) {
+            for x0 in (0..w).step_by(BAND_ROWS) {
+                for ty in (y0..(y0 + BAND_ROWS).min(h)).step_by(th) {
+                    for tx in (x0..(x0 + BAND_ROWS).min(w)).step_by(tw) {
+                        tile(tx, ty);
+                    }
+                }
+            }
+        }
+    } else {
+        for ty in (0..h).step_by(th) {
+            for tx in (0..w).step_by(tw) {
+                tile(tx, ty);
+            }
+        }
+    }
+    PACKET_SCRATCH.set(scratch);
+}
+
 /// [`for_each_packet`]'s buffers.
 #[derive(Default)]
 struct PacketScratch {
@@ -853,6 +984,80 @@ pub fn group_rays(stream: &RayStream, size: usize, image_width: Option<usize>) -
 mod tests {
     use super::*;
     use glam::Vec3;
+
+    #[test]
+    fn camera_lanes_are_the_camera_rays_bit_for_bit() {
+        use crate::scene::Camera;
+        use wide::{f32x4, f32x8, f32x16};
+        let cam = Camera::new(Vec3::new(0.3, 1.7, -4.0), Vec3::new(-0.2, 0.9, 1.0), 61.0);
+        let basis = cam.basis(37, 23);
+        let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+        fn check<L: Lanes>(basis: &CameraBasis, first_row: u32, bits: impl Fn(Vec3) -> [u32; 3]) {
+            let rows = basis.height - first_row;
+            let ids: Vec<(u32, u32)> = (0..basis.width * rows)
+                .map(|i| (i % basis.width, i / basis.width))
+                .collect();
+            for lane_ids in ids.chunks(L::LANES) {
+                let c = RayChunk::<L>::primary(basis, first_row, lane_ids);
+                assert_eq!(c.valid.bits().count_ones() as usize, lane_ids.len());
+                for (k, &(x, y)) in lane_ids.iter().enumerate() {
+                    let (i, r) = ((x, y), basis.ray(x, first_row + y));
+                    let lane = |v: &V3<L>| Vec3::new(v.x.lane(k), v.y.lane(k), v.z.lane(k));
+                    assert_eq!(bits(lane(&c.origin)), bits(r.origin), "ray {i:?}");
+                    assert_eq!(bits(lane(&c.dir)), bits(r.dir), "ray {i:?}");
+                    assert_eq!(bits(lane(&c.inv_dir)), bits(r.inv_dir), "ray {i:?}");
+                    assert_eq!((c.tmin.lane(k), c.tmax.lane(k)), (r.tmin, r.tmax));
+                }
+            }
+        }
+        for first_row in [0, 7] {
+            check::<f32>(&basis, first_row, bits);
+            check::<f32x4>(&basis, first_row, bits);
+            check::<f32x8>(&basis, first_row, bits);
+            check::<f32x16>(&basis, first_row, bits);
+        }
+    }
+
+    #[test]
+    fn gathered_lanes_are_the_soa_lanes_bit_for_bit() {
+        use wide::f32x16;
+        // Valid rays, and invalid ones of every kind, which both forms pad.
+        let mut rays: Vec<Ray> = (0..61)
+            .map(|i| {
+                let f = i as f32;
+                Ray::new(
+                    Vec3::new(f, -f * 0.5, 2.0),
+                    Vec3::new(1.0 - f * 0.03, -0.0, f * 0.1 - 2.0),
+                    f * 0.01,
+                    100.0 + f,
+                )
+            })
+            .collect();
+        rays[3].origin.x = f32::NAN;
+        rays[8].dir = Vec3::ZERO;
+        rays[9].dir.y = f32::INFINITY;
+        rays[15].tmin = 5.0;
+        rays[15].tmax = 1.0;
+        rays[20].tmax = f32::NAN;
+        rays[33].tmax = -1.0;
+        rays[40].origin.z = f32::NEG_INFINITY;
+        let soa = RaySoA::new(&rays, None);
+        let stream = RayStream::new(&rays, &soa);
+        let held = RayStream::of_rays(&rays);
+        let ids: Vec<u32> = (0..rays.len() as u32).collect();
+        for lane_ids in ids.chunks(16) {
+            let a = RayChunk::<f32x16>::load(&stream, lane_ids);
+            let b = RayChunk::<f32x16>::load(&held, lane_ids);
+            assert_eq!(a.valid.bits(), b.valid.bits(), "{lane_ids:?}");
+            let cols = |c: &RayChunk<f32x16>| {
+                [
+                    c.origin.x, c.origin.y, c.origin.z, c.dir.x, c.dir.y, c.dir.z, c.tmin, c.tmax,
+                ]
+                .map(|v| v.to_array().map(f32::to_bits))
+            };
+            assert_eq!(cols(&a), cols(&b), "{lane_ids:?}");
+        }
+    }
 
     #[test]
     fn image_layout_is_a_bijection_and_packets_follow_it() {

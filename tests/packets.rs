@@ -338,3 +338,58 @@ fn packed_leaves_change_no_hit_and_fill_lanes() {
         assert_eq!(named, packed, "{scene_name}: the named accelerator");
     }
 }
+
+/// Tracing a camera's rays made in registers (`trace_camera`) gives the hits
+/// of tracing the camera's materialized rays, bit for bit, for every packet
+/// shape, for the scalar BVH (which makes them a band at a time), for a
+/// sphere scene, on ragged image sizes, from a row offset and over a pool.
+#[test]
+fn camera_rays_made_in_registers_trace_as_the_stored_rays() {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    for scene_name in ["flake", "flake-spheres"] {
+        let scene = scene::load_scene(scene_name).unwrap();
+        let test = if scene.triangles().is_some() {
+            "wt"
+        } else {
+            "sphere"
+        };
+        let mut names: Vec<String> = packet_names(scene.kind())
+            .into_iter()
+            .filter(|n| n.starts_with("bvh2-sah-sign-"))
+            .collect();
+        names.push(format!("bvh2-sah-sign-scalar-{test}"));
+        for name in names {
+            let a = build_accelerator(&name, &scene, BuildParams::default()).unwrap();
+            for (w, h) in [(37u32, 23u32), (64, 48)] {
+                let basis = scene.camera.basis(w, h);
+                let rays = basis.rays();
+                let mut expected = vec![None; rays.len()];
+                a.trace_image(&rays, w as usize, &mut expected);
+                let mut made = vec![None; rays.len()];
+                a.trace_camera(&basis, 0, &mut made);
+                assert_same(&format!("{name} {w}x{h} camera"), &rays, &expected, &made);
+                // Rows 5.. alone.
+                let skip = 5 * w as usize;
+                let mut tail = vec![None; rays.len() - skip];
+                a.trace_camera(&basis, 5, &mut tail);
+                assert_same(
+                    &format!("{name} {w}x{h} camera from row 5"),
+                    &rays[skip..],
+                    &expected[skip..],
+                    &tail,
+                );
+                let mut parallel = vec![None; rays.len()];
+                pool.install(|| a.trace_camera_parallel(&basis, &mut parallel));
+                assert_same(
+                    &format!("{name} {w}x{h} camera, 2 threads"),
+                    &rays,
+                    &expected,
+                    &parallel,
+                );
+            }
+        }
+    }
+}

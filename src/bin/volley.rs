@@ -765,6 +765,7 @@ fn cmd_report(
                 reference: reference.hits(r),
                 rays: r.clone(),
                 image_width: image_width_of(r),
+                camera: None,
             });
         }
         let bar = progress(
@@ -791,12 +792,13 @@ fn cmd_report(
                 })
                 .collect();
             for set in &prepared {
-                let ms = measure::measure_side_by_side(
+                let ms = measure::measure_with_camera(
                     &contenders,
                     &set.rays,
                     &set.reference,
                     runs,
                     set.image_width,
+                    set.camera.as_ref(),
                 );
                 if let Some((c, _)) = contenders.iter().zip(&ms).find(|(_, m)| !m.kernel_agrees) {
                     return Err(format!(
@@ -823,7 +825,7 @@ fn cmd_report(
     // Tables grouped by scene and ray set.
     print!("{}", report::table(&rows));
     println!(
-        "\nisa {}; {}.\nMrays/s is the user's call (rays as held in, one hit per ray in ray order out), the median of {runs} runs; kernel: the same kernel from prepared SoA rays into SoA hit columns. Errors are against the f64 watertight reference.",
+        "\nisa {}; {}.\nMrays/s is the user's call (rays as held in, one hit per ray in ray order out), the median of {runs} runs; kernel: the same kernel from prepared SoA rays into SoA hit columns; camera: primary rays made in registers from the camera, hits in ray order. Errors are against the f64 watertight reference.",
         volley::isa(),
         volley::build_profile()
     );

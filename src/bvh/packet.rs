@@ -35,6 +35,7 @@ use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
 use crate::packet::{BoxPlanes, MAX_LANES, PacketInfo, RayChunk, RayStream};
 use crate::ray::{Hit, Ray};
+use crate::scene::CameraBasis;
 use crate::simd::{Lanes, Mask, V3};
 use glam::Vec3;
 
@@ -791,7 +792,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             opts,
             counter,
             |chunks, ids, positions| {
-                self.store_hits(chunks, rays, ids, positions, hits);
+                self.store_hits(chunks, |i| rays.rays[i], ids, positions, hits);
                 if let Some(&last) = positions.last()
                     && rays.image_width.is_some()
                 {
@@ -811,13 +812,66 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         );
     }
 
+    /// Closest hits of the primary rays of `camera` for its rows from
+    /// `first_row` on (as many as `hits` holds, `width` hits a row), in
+    /// image tiles of `N · L::LANES` rays whose lanes are made in registers
+    /// from the camera basis ([`RayChunk::primary`]): no ray is ever stored.
+    /// Hits land in ray order (`(y - first_row) · width + x`), the same,
+    /// bit for bit, as tracing [`CameraBasis::rays`].
+    pub fn trace_camera<L: Lanes, O: PacketOrder, const N: usize>(
+        &self,
+        camera: &CameraBasis,
+        first_row: u32,
+        hits: &mut [Option<Hit>],
+        opts: PacketOptions,
+    ) {
+        let w = camera.width as usize;
+        assert!(
+            w > 0 && hits.len().is_multiple_of(w),
+            "whole rows of the camera's image"
+        );
+        let rows = hits.len() / w;
+        let mut chunks: [RayChunk<L>; N] =
+            std::array::from_fn(|_| RayChunk::primary(camera, first_row, &[]));
+        let mut pre: [I::LanePrepared<L>; N] =
+            std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
+        let mut scratch = PackScratch::new();
+        let (tw, _) = crate::packet::tile_shape(N * L::LANES);
+        let ray_of = |i: usize| camera.ray((i % w) as u32, first_row + (i / w) as u32);
+        let size = N * L::LANES;
+        crate::packet::for_each_tile_pixels(
+            w,
+            rows,
+            size,
+            true,
+            |ids, pixels, (_, ty), (x1, y1)| {
+                for (c, chunk) in chunks.iter_mut().enumerate() {
+                    let lo = (c * L::LANES).min(ids.len());
+                    let hi = ((c + 1) * L::LANES).min(ids.len());
+                    *chunk = RayChunk::primary(camera, first_row, &pixels[lo..hi]);
+                }
+                let info = PacketInfo::of(&chunks);
+                self.trace_chunks::<L, O, N, false, _>(
+                    &mut chunks,
+                    &mut pre,
+                    &mut scratch,
+                    &info,
+                    opts,
+                    &mut NoPacketCount,
+                );
+                self.store_hits(&chunks, ray_of, ids, ids, hits);
+                hits.prefetch_pixels(w, (x1, ty), ((x1 + tw).min(w), y1));
+            },
+        );
+    }
+
     /// Writes a traced packet's hits at their rays' SoA `positions` (the
-    /// rays `ids`).
+    /// rays `ids`, of which `ray_of` gives the ray).
     #[inline(always)]
     fn store_hits<L: Lanes, const N: usize, S: HitSink + ?Sized>(
         &self,
         chunks: &[RayChunk<L>; N],
-        rays: &RayStream,
+        ray_of: impl Fn(usize) -> Ray,
         ids: &[u32],
         positions: &[u32],
         hits: &mut S,
@@ -839,7 +893,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     // `slot == u32::MAX`: found by the scalar kernel, already final.
                     let slot = L::ids_lane(c.slot, i) as usize;
                     let h = match self.prims.get(slot) {
-                        Some(p) => I::finalize(p, &rays.rays[ray_index as usize], h),
+                        Some(p) => I::finalize(p, &ray_of(ray_index as usize), h),
                         None => h,
                     };
                     Hit {

@@ -41,6 +41,10 @@ pub struct Row {
     /// The kernel alone (prepared SoA rays, SoA hit columns), median Mrays/s;
     /// `None` where it is the same work as the user's call.
     pub kernel_mrays_median: Option<f64>,
+    /// The camera's primary rays made in registers, never stored
+    /// ([`Accelerator::trace_camera`]), median Mrays/s; `None` for other
+    /// ray sets and accelerators without a kernel of their own.
+    pub camera_mrays_median: Option<f64>,
     /// Throughput over that of the same accelerator on one thread, measured
     /// side by side: the median of the per-round ratios
     /// ([`measure::Throughput::median_ratio_to`]). `None` for one thread or
@@ -75,6 +79,7 @@ impl Row {
             mrays_min: m.throughput.min(),
             mrays_max: m.throughput.max(),
             kernel_mrays_median: m.kernel.as_ref().map(Throughput::median),
+            camera_mrays_median: m.camera.as_ref().map(Throughput::median),
             scaling: None,
             hitmiss_disagree: m.errors.hitmiss_share(),
             wrong_triangle: m.errors.wrong_triangle_share(),
@@ -117,6 +122,7 @@ impl Row {
             "mrays_median": num(self.mrays_median), "mrays_min": num(self.mrays_min),
             "mrays_max": num(self.mrays_max),
             "kernel_mrays_median": self.kernel_mrays_median.map(num),
+            "camera_mrays_median": self.camera_mrays_median.map(num),
             "scaling": self.scaling.map(num),
             "hitmiss_disagree": num(self.hitmiss_disagree),
             "wrong_triangle": num(self.wrong_triangle),
@@ -148,6 +154,7 @@ impl Row {
             mrays_min: f("mrays_min"),
             mrays_max: f("mrays_max"),
             kernel_mrays_median: v.get("kernel_mrays_median").and_then(Value::as_f64),
+            camera_mrays_median: v.get("camera_mrays_median").and_then(Value::as_f64),
             scaling: v.get("scaling").and_then(Value::as_f64),
             hitmiss_disagree: f("hitmiss_disagree"),
             wrong_triangle: f("wrong_triangle"),
@@ -345,6 +352,8 @@ pub struct PreparedRays {
     pub reference: Vec<Option<RefHit>>,
     /// `Some(width)` when the rays are a row-major image (primary rays).
     pub image_width: Option<usize>,
+    /// The camera that made them, for the protocol's primary rays.
+    pub camera: Option<crate::scene::CameraBasis>,
 }
 
 /// The protocol's ray sets of a scene with their reference hits. Bounce
@@ -365,6 +374,7 @@ pub fn protocol_rays(
             rays: bounce,
             reference: bounce_ref,
             image_width: None,
+            camera: None,
         });
     }
     if sets.contains(&RaySet::Primary) {
@@ -375,6 +385,7 @@ pub fn protocol_rays(
                 rays: primary,
                 reference: primary_ref,
                 image_width: Some(protocol::WIDTH as usize),
+                camera: Some(scene.camera.basis(protocol::WIDTH, protocol::HEIGHT)),
             },
         );
     }
@@ -436,7 +447,7 @@ pub fn table(rows: &[Row]) -> String {
             .unwrap_or(10)
             .max(11);
         out.push_str(&format!(
-            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
+            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>7} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
             "accelerator",
             "isa",
             "thr",
@@ -445,6 +456,7 @@ pub fn table(rows: &[Row]) -> String {
             "Mrays/s",
             "(min-max)",
             "kernel",
+            "camera",
             "vs 1t",
             "hit/miss",
             "wrong tri",
@@ -453,7 +465,7 @@ pub fn table(rows: &[Row]) -> String {
         ));
         for r in group {
             out.push_str(&format!(
-                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
+                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>7} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
                 r.accelerator,
                 r.isa,
                 match r.pool_start {
@@ -465,6 +477,8 @@ pub fn table(rows: &[Row]) -> String {
                 r.mrays_median,
                 format!("({:.2}-{:.2})", r.mrays_min, r.mrays_max),
                 r.kernel_mrays_median
+                    .map_or(String::new(), |k| format!("{k:.2}")),
+                r.camera_mrays_median
                     .map_or(String::new(), |k| format!("{k:.2}")),
                 match r.scaling {
                     Some(x) if x.is_finite() => format!("{x:.2}x"),
@@ -560,6 +574,7 @@ mod tests {
             mrays_min: 30.25,
             mrays_max: 45.75,
             kernel_mrays_median: Some(50.5),
+            camera_mrays_median: None,
             scaling: (threads > 1).then_some(1.75),
             hitmiss_disagree: 0.0,
             wrong_triangle: 1e-6,

@@ -1240,6 +1240,7 @@ mod tests {
             mrays_min: median * 0.9,
             mrays_max: median * 1.1,
             kernel_mrays_median: None,
+            camera_mrays_median: None,
             scaling: None,
             hitmiss_disagree: 0.0,
             wrong_triangle: 0.0,
