@@ -77,6 +77,57 @@ fn user_path_accelerators() -> Vec<&'static str> {
     names
 }
 
+/// obvhs's BVH2 at its fast preset, built and traced through obvhs's own
+/// API with nothing of volley's in between.
+struct ObvhsDirect {
+    bvh: obvhs::bvh2::Bvh2,
+    tris: Vec<obvhs::triangle::Triangle>,
+}
+
+impl ObvhsDirect {
+    fn new(tris: &[volley::geometry::Triangle]) -> Self {
+        use glam::Vec3A;
+        let input: Vec<obvhs::triangle::Triangle> = tris
+            .iter()
+            .map(|t| obvhs::triangle::Triangle {
+                v0: Vec3A::from(t.v0),
+                v1: Vec3A::from(t.v1),
+                v2: Vec3A::from(t.v2),
+            })
+            .collect();
+        let mut d = std::time::Duration::default();
+        let bvh = obvhs::bvh2::builder::build_bvh2_from_tris(
+            &input,
+            obvhs::BvhBuildParams::fast_build(),
+            &mut d,
+        );
+        let tris = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| input[i as usize])
+            .collect();
+        ObvhsDirect { bvh, tris }
+    }
+
+    /// Leaf-order primitive id and t per ray (`u32::MAX` for a miss).
+    fn trace(&self, rays: &[Ray], hits: &mut [(u32, f32)]) {
+        use glam::Vec3A;
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            let ray =
+                obvhs::ray::Ray::new(Vec3A::from(r.origin), Vec3A::from(r.dir), r.tmin, r.tmax);
+            let mut hit = obvhs::ray::RayHit::none();
+            let found = self
+                .bvh
+                .ray_traverse(ray, &mut hit, |ray, id| self.tris[id].intersect(ray));
+            *h = if found {
+                (hit.primitive_id, hit.t)
+            } else {
+                (u32::MAX, f32::INFINITY)
+            };
+        }
+    }
+}
+
 fn user_path(c: &mut Criterion) {
     for scene in bench_scenes() {
         let primary = primary_rays(&scene);
@@ -88,6 +139,15 @@ fn user_path(c: &mut Criterion) {
             let mut group = c.benchmark_group(format!("user/{set}/{}", scene.name));
             group.throughput(Throughput::Elements(rays.len() as u64));
             group.sample_size(10);
+            // obvhs called directly, as its own examples do (triangles in
+            // its leaf order, `ray_traverse` per ray), beside the report's
+            // obvhs row, to show the adapter adds nothing to the timed loop.
+            let tris = scene.triangles().expect("a triangle scene");
+            let direct = ObvhsDirect::new(tris);
+            let mut hits = vec![(u32::MAX, f32::INFINITY); rays.len()];
+            group.bench_function(BenchmarkId::from_parameter("obvhs-bvh2-fast-direct"), |b| {
+                b.iter(|| direct.trace(black_box(rays), &mut hits))
+            });
             for name in user_path_accelerators() {
                 let accel = volley::report::build_named(name, &scene).unwrap();
                 let mut hits = vec![None; rays.len()];
