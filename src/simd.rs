@@ -123,7 +123,10 @@ pub fn prefetch<T>(value: &T) {
     let _ = value;
 }
 
-/// Starts fetching every cache line of `values` into the cache, each once.
+/// Starts fetching every cache line of `values` into the second-level
+/// cache, each once: for data wanted a whole packet later, which the
+/// traversal in between may evict from the first level (the next tile's
+/// rays and hits).
 #[inline(always)]
 pub fn prefetch_slice<T>(values: &[T]) {
     const LINE: usize = 64;
@@ -135,8 +138,8 @@ pub fn prefetch_slice<T>(values: &[T]) {
         // nothing architecturally, so any address is sound (these are the
         // lines of a live slice).
         unsafe {
-            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-            _mm_prefetch::<_MM_HINT_T0>(line as *const i8);
+            use std::arch::x86_64::{_MM_HINT_T1, _mm_prefetch};
+            _mm_prefetch::<_MM_HINT_T1>(line as *const i8);
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
