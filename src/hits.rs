@@ -130,6 +130,30 @@ pub fn trace_via_aos(
     });
 }
 
+/// A chunk's hit lanes as arrays, for storing lane by lane.
+type LaneArrays = (
+    [u32; crate::packet::MAX_LANES],
+    [f32; crate::packet::MAX_LANES],
+    [f32; crate::packet::MAX_LANES],
+    [f32; crate::packet::MAX_LANES],
+);
+
+#[inline(always)]
+fn lane_arrays<L: Lanes>(prim: L::Ids, t: L, u: L, v: L) -> LaneArrays {
+    use crate::packet::MAX_LANES;
+    let mut out: LaneArrays = (
+        [0; MAX_LANES],
+        [0.0; MAX_LANES],
+        [0.0; MAX_LANES],
+        [0.0; MAX_LANES],
+    );
+    L::ids_store(prim, &mut out.0);
+    t.store(&mut out.1);
+    u.store(&mut out.2);
+    v.store(&mut out.3);
+    out
+}
+
 #[inline(always)]
 fn hit_at(prim: &[u32], t: &[f32], u: &[f32], v: &[f32], pos: usize) -> Option<Hit> {
     (prim[pos] != NO_HIT).then(|| Hit {
@@ -252,13 +276,7 @@ impl<'a> HitColumns<'a> {
             v.store(&mut self.v[run]);
             return;
         }
-        use crate::packet::MAX_LANES;
-        let mut p = [0u32; MAX_LANES];
-        let (mut tt, mut uu, mut vv) = ([0.0f32; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
-        L::ids_store(prim, &mut p);
-        t.store(&mut tt);
-        u.store(&mut uu);
-        v.store(&mut vv);
+        let (p, tt, uu, vv) = lane_arrays::<L>(prim, t, u, v);
         for (k, &pos) in positions.iter().enumerate() {
             let pos = pos as usize;
             self.prim[pos] = p[k];
@@ -322,13 +340,7 @@ impl HitSink for HitColumns<'_> {
 impl HitSink for [Option<Hit>] {
     #[inline(always)]
     fn store_lanes<L: Lanes>(&mut self, ids: &[u32], _: &[u32], prim: L::Ids, t: L, u: L, v: L) {
-        use crate::packet::MAX_LANES;
-        let mut p = [0u32; MAX_LANES];
-        let (mut tt, mut uu, mut vv) = ([0.0f32; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
-        L::ids_store(prim, &mut p);
-        t.store(&mut tt);
-        u.store(&mut uu);
-        v.store(&mut vv);
+        let (p, tt, uu, vv) = lane_arrays::<L>(prim, t, u, v);
         let mut put = |k: usize| {
             self[ids[k] as usize] = (p[k] != NO_HIT).then_some(Hit {
                 prim: p[k],

@@ -723,7 +723,7 @@ pub fn for_each_packet(
             // order below: whole tiles are this pattern plus a base index.
             pattern.clear();
             push_tile_ids(pattern, w, (0, 0), (tw, th));
-            let mut tile = |tx: usize, ty: usize| {
+            let tile = |tx: usize, ty: usize| {
                 ids.clear();
                 let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
                 let whole = x1 - tx == tw && y1 - ty == th;
@@ -749,24 +749,9 @@ pub fn for_each_packet(
                 in_position_order(stream, ids, positions, pairs);
                 f(ids, positions);
             };
-            if nested {
-                // Square by square, so that packets read the layout in order.
-                for y0 in (0..h).step_by(BAND_ROWS) {
-                    for x0 in (0..w).step_by(BAND_ROWS) {
-                        for ty in (y0..(y0 + BAND_ROWS).min(h)).step_by(th) {
-                            for tx in (x0..(x0 + BAND_ROWS).min(w)).step_by(tw) {
-                                tile(tx, ty);
-                            }
-                        }
-                    }
-                }
-            } else {
-                for ty in (0..h).step_by(th) {
-                    for tx in (0..w).step_by(tw) {
-                        tile(tx, ty);
-                    }
-                }
-            }
+            // Square by square when nested, so that packets read the layout
+            // in order.
+            for_each_tile_corner(w, h, (tw, th), nested, tile);
         }
         _ => {
             let mut counts = [0usize; 9];
@@ -857,7 +842,7 @@ pub(crate) fn for_each_tile_pixels(
     } = &mut scratch;
     pattern.clear();
     push_tile_ids(pattern, w, (0, 0), (tw, th));
-    let mut tile = |tx: usize, ty: usize| {
+    let tile = |tx: usize, ty: usize| {
         ids.clear();
         let (x1, y1) = ((tx + tw).min(w), (ty + th).min(h));
         if x1 - tx == tw && y1 - ty == th {
@@ -885,7 +870,22 @@ pub(crate) fn for_each_tile_pixels(
         }
         f(ids, xy, (tx, ty), (x1, y1));
     };
-    if BAND_ROWS.is_multiple_of(tw) && BAND_ROWS.is_multiple_of(th) {
+    let nested = BAND_ROWS.is_multiple_of(tw) && BAND_ROWS.is_multiple_of(th);
+    for_each_tile_corner(w, h, (tw, th), nested, tile);
+    PACKET_SCRATCH.set(scratch);
+}
+
+/// Calls `tile(tx, ty)` with the corner of every tile of `shape` of an image
+/// `w` × `h`: square by square of [`BAND_ROWS`] × [`BAND_ROWS`] pixels when
+/// the tiles nest in those squares, else row of tiles by row of tiles.
+fn for_each_tile_corner(
+    w: usize,
+    h: usize,
+    (tw, th): (usize, usize),
+    nested: bool,
+    mut tile: impl FnMut(usize, usize),
+) {
+    if nested {
         for y0 in (0..h).step_by(BAND_ROWS) {
             for x0 in (0..w).step_by(BAND_ROWS) {
                 for ty in (y0..(y0 + BAND_ROWS).min(h)).step_by(th) {
@@ -902,7 +902,6 @@ pub(crate) fn for_each_tile_pixels(
             }
         }
     }
-    PACKET_SCRATCH.set(scratch);
 }
 
 /// [`for_each_packet`]'s buffers.
