@@ -79,8 +79,8 @@ pub trait Accelerator: Send + Sync {
     }
 
     /// Closest hits for a stream into SoA hit columns, each at its ray's SoA
-    /// position ([`crate::hits`]): the output a packet API gives, and what
-    /// the report times. Packet accelerators store each chunk's hits with
+    /// position ([`crate::hits`]): the output a packet API gives, and the
+    /// report's kernel-only column. Packet accelerators store each chunk's hits with
     /// vector stores; the others trace blocks of rays with
     /// [`Accelerator::trace`] and store each hit at its position.
     fn trace_stream_soa(

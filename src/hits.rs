@@ -2,18 +2,19 @@
 //! stream.
 //!
 //! A packet kernel holds each chunk's hits as four vectors (primitive id,
-//! `t`, `u`, `v`). Handing them back as one `Option<Hit>` per ray means a
-//! transpose: about twenty scalar stores per ray, scattered over the image
-//! rows a tile covers. Packet APIs return SoA hits instead (Embree's
+//! `t`, `u`, `v`). Where hits go is a [`HitSink`]: one `Option<Hit>` per
+//! ray in ray order (the user's call, scattered from the chunk's
+//! registers to rows of the caller's list), or SoA columns. Packet APIs
+//! also return SoA hits (Embree's
 //! `rtcIntersect16` fills the caller's `RTCRayHit16` columns), so that is
 //! what [`HitSoA`] is: one column per field, each hit at the same position
 //! as its ray in the stream's SoA columns ([`RayStream::position`]; for an
 //! image, the tile layout of [`crate::packet::RaySoA`]). A whole chunk of a
 //! tile is then a contiguous run and stores with four vector stores.
 //!
-//! [`HitSoA::to_hits`] gives the per-ray `Option<Hit>` list, as the report's
-//! scoring needs it; like the transpose of the rays into SoA form before
-//! tracing, it is not part of a timed run.
+//! [`HitSoA::to_hits`] gives the per-ray `Option<Hit>` list of SoA columns;
+//! the report's kernel-only column leaves it, like the transpose of the
+//! rays into SoA form, out of the clock.
 
 use crate::packet::RayStream;
 use crate::ray::Hit;

@@ -25,8 +25,9 @@ pub const MAX_LANES: usize = 16;
 ///
 /// Packet kernels read their lanes from here with contiguous vector loads,
 /// the way Embree's packet API receives its rays already in SoA form. It is
-/// made once per ray list, before tracing; the report does that outside the
-/// timed runs, like loading the ray file.
+/// made once per ray list, before tracing (the report's kernel-only column
+/// makes it outside the clock). Rays held as a `&[Ray]` need none: see
+/// [`RayStream::of_rays`].
 ///
 /// For an image (rays in row-major order, `image_width` given) the columns
 /// are laid out tile by tile: bands of [`BAND_ROWS`] rows, each cut into
