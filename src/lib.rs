@@ -53,6 +53,8 @@ pub mod accel;
 pub mod bvh;
 #[cfg(feature = "embree")]
 pub mod embree;
+#[cfg(feature = "cli")]
+pub mod figure;
 pub mod geometry;
 pub mod grid;
 pub mod hits;

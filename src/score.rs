@@ -54,6 +54,24 @@ pub struct ErrorStats {
     pub both_hit: usize,
     pub t_err_max: f64,
     pub t_err_sum: f64,
+    /// The 99.9th percentile of the relative t error over rays that both
+    /// hit ([`quantile`], nearest rank): what all but one ray in a thousand
+    /// stay within, which a handful of rays cannot decide as they decide the
+    /// maximum.
+    pub t_err_p999: f64,
+}
+
+/// The `q`-quantile of `values` by nearest rank: the smallest value that at
+/// least `⌈q · n⌉` of the `n` values are at or below (0 for none). Reorders
+/// `values`. `q` is clamped to `[0, 1]`; NaNs sort above every number.
+pub fn quantile(values: &mut [f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let n = values.len();
+    let rank = ((q.clamp(0.0, 1.0) * n as f64).ceil() as usize).clamp(1, n);
+    let (_, kth, _) = values.select_nth_unstable_by(rank - 1, f64::total_cmp);
+    *kth
 }
 
 impl ErrorStats {
@@ -64,6 +82,7 @@ impl ErrorStats {
             rays: hits.len(),
             ..Default::default()
         };
+        let mut t_errs = Vec::with_capacity(hits.len());
         for (h, r) in hits.iter().zip(reference) {
             match classify(h.as_ref(), r.as_ref()) {
                 Agreement::BothMiss => {}
@@ -75,9 +94,11 @@ impl ErrorStats {
                     s.both_hit += 1;
                     s.t_err_max = s.t_err_max.max(t_err);
                     s.t_err_sum += t_err;
+                    t_errs.push(t_err);
                 }
             }
         }
+        s.t_err_p999 = quantile(&mut t_errs, 0.999);
         s
     }
 
@@ -98,5 +119,50 @@ impl ErrorStats {
         } else {
             self.t_err_sum / self.both_hit as f64
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hit(prim: u32, t: f32) -> Option<Hit> {
+        Some(Hit {
+            prim,
+            t,
+            u: 0.0,
+            v: 0.0,
+        })
+    }
+
+    #[test]
+    fn quantile_is_the_nearest_rank() {
+        let mut v: Vec<f64> = (1..=1000).rev().map(f64::from).collect();
+        assert_eq!(quantile(&mut v, 0.999), 999.0);
+        assert_eq!(quantile(&mut v, 1.0), 1000.0);
+        assert_eq!(quantile(&mut v, 0.0), 1.0);
+        assert_eq!(quantile(&mut v, 0.5), 500.0);
+        // 2001 values: rank ⌈0.999 · 2001⌉ = 1999.
+        let mut w: Vec<f64> = (1..=2001).map(f64::from).collect();
+        assert_eq!(quantile(&mut w, 0.999), 1999.0);
+        assert_eq!(quantile(&mut [], 0.999), 0.0);
+        assert_eq!(quantile(&mut [7.0], 0.999), 7.0);
+    }
+
+    #[test]
+    fn a_few_outliers_set_the_maximum_but_not_the_999th_percentile() {
+        // 2,000 rays within 1e-7 of the reference, 2 rays (0.1%) off by 0.5.
+        let n = 2002;
+        let reference: Vec<_> = (0..n)
+            .map(|i| Some(RefHit { prim: i as u32, t: 10.0, b1: 0.3, b2: 0.3 }))
+            .collect();
+        let hits: Vec<_> = (0..n)
+            .map(|i| hit(i as u32, if i < 2 { 15.0 } else { 10.000001 }))
+            .collect();
+        let s = ErrorStats::compare(&hits, &reference);
+        assert_eq!(s.both_hit, n);
+        assert!((s.t_err_max - 0.5).abs() < 1e-12);
+        assert!(s.t_err_p999 < 2e-7, "p99.9 {}", s.t_err_p999);
+        assert!(s.t_err_mean() > 4e-4, "mean {}", s.t_err_mean());
     }
 }

@@ -54,6 +54,9 @@ pub struct Row {
     pub wrong_triangle: f64,
     pub t_err_max: f64,
     pub t_err_mean: f64,
+    /// The 99.9th percentile of the relative t error
+    /// ([`crate::score::ErrorStats::t_err_p999`]).
+    pub t_err_p999: f64,
 }
 
 impl Row {
@@ -85,6 +88,7 @@ impl Row {
             wrong_triangle: m.errors.wrong_triangle_share(),
             t_err_max: m.errors.t_err_max,
             t_err_mean: m.errors.t_err_mean(),
+            t_err_p999: m.errors.t_err_p999,
         }
     }
 
@@ -127,6 +131,7 @@ impl Row {
             "hitmiss_disagree": num(self.hitmiss_disagree),
             "wrong_triangle": num(self.wrong_triangle),
             "t_err_max": num(self.t_err_max), "t_err_mean": num(self.t_err_mean),
+            "t_err_p999": num(self.t_err_p999),
         })
     }
 
@@ -160,6 +165,7 @@ impl Row {
             wrong_triangle: f("wrong_triangle"),
             t_err_max: f("t_err_max"),
             t_err_mean: f("t_err_mean"),
+            t_err_p999: f("t_err_p999"),
         })
     }
 }
@@ -447,7 +453,7 @@ pub fn table(rows: &[Row]) -> String {
             .unwrap_or(10)
             .max(11);
         out.push_str(&format!(
-            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>7} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
+            "{:<w$} {:>6} {:>3} {:>9} {:>9} {:>8} {:>15} {:>7} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8} {:>8}\n",
             "accelerator",
             "isa",
             "thr",
@@ -461,11 +467,12 @@ pub fn table(rows: &[Row]) -> String {
             "hit/miss",
             "wrong tri",
             "t err max",
+            "p99.9",
             "mean"
         ));
         for r in group {
             out.push_str(&format!(
-                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>7} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8}\n",
+                "{:<w$} {:>6} {:>3} {:>9.1} {:>9} {:>8.2} {:>15} {:>7} {:>7} {:>6} {:>9} {:>9} {:>8} {:>8} {:>8}\n",
                 r.accelerator,
                 r.isa,
                 match r.pool_start {
@@ -488,6 +495,7 @@ pub fn table(rows: &[Row]) -> String {
                 pct(r.hitmiss_disagree),
                 pct(r.wrong_triangle),
                 sci(r.t_err_max),
+                sci(r.t_err_p999),
                 sci(r.t_err_mean),
             ));
         }
@@ -580,6 +588,7 @@ mod tests {
             wrong_triangle: 1e-6,
             t_err_max: 2.5e-6,
             t_err_mean: 1.5e-8,
+            t_err_p999: 4.0e-7,
         }
     }
 
