@@ -56,6 +56,18 @@ pub trait Accelerator: Send + Sync {
         Vec::new()
     }
 
+    /// The work of tracing `stream` (an image of `image_width` when given)
+    /// for each ray, as this accelerator's fast path traces it, with
+    /// counters on ([`crate::work`]). `None` for accelerators that do not
+    /// count their work (the comparison rows).
+    fn work_per_ray(
+        &self,
+        _stream: &RayStream,
+        _image_width: Option<usize>,
+    ) -> Option<crate::work::RayWork> {
+        None
+    }
+
     /// Closest hits for rays that form a row-major image `width` pixels
     /// wide (primary rays), so packet accelerators can trace image tiles.
     /// Others trace the list as it is.
@@ -392,6 +404,23 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         rows
     }
 
+    fn work_per_ray(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+    ) -> Option<crate::work::RayWork> {
+        let mut c = crate::bvh::PacketCounters::per_ray(stream.len(), L::LANES);
+        let mut hits = vec![None; stream.len()];
+        self.bvh.trace_packets_counted::<L, O, N>(
+            stream,
+            &mut hits,
+            image_width,
+            self.options,
+            &mut c,
+        );
+        c.take_work()
+    }
+
     fn work(&self, stream: &RayStream, image_width: Option<usize>) -> Vec<(&'static str, String)> {
         let mut c = crate::bvh::PacketCounters::default();
         let mut hits = vec![None; stream.len()];
@@ -503,6 +532,18 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder> Accelerator for BvhAccelera
 
     fn stats(&self) -> Vec<(&'static str, String)> {
         bvh_stat_rows(&self.bvh)
+    }
+
+    fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<crate::work::RayWork> {
+        use crate::work::{RayWork, WorkBasis};
+        let mut work = RayWork::zeros(stream.len(), "box tests", WorkBasis::Ray, false);
+        for (k, r) in stream.rays.iter().enumerate() {
+            let mut c = crate::bvh::TraversalCounters::default();
+            self.bvh.closest_hit_counted::<O>(r, &mut c);
+            work.steps[k] = c.boxes as f32;
+            work.prims[k] = c.prims as f32;
+        }
+        Some(work)
     }
 
     fn work(&self, stream: &RayStream, _: Option<usize>) -> Vec<(&'static str, String)> {

@@ -438,10 +438,10 @@ mod tests {
                 .iter()
                 .map(|&i| stream.position(i as usize) as u32)
                 .collect();
-            let prim = u32x16::new(std::array::from_fn(|k| {
+            let prim = u32x16::from(std::array::from_fn(|k| {
                 if k % 4 == 1 { NO_HIT } else { 100 + k as u32 }
             }));
-            let t = f32x16::new(std::array::from_fn(|k| k as f32 + 0.5));
+            let t = f32x16::from(std::array::from_fn(|k| k as f32 + 0.5));
             let u = f32x16::splat(0.125);
             let v = f32x16::splat(0.375);
             let mut vector = HitSoA::new(rays.len());

@@ -73,6 +73,7 @@ pub mod scene;
 pub mod score;
 pub mod simd;
 pub mod stress;
+pub mod work;
 
 pub use isa::{RELEASE_PROFILE, build_profile, isa};
 

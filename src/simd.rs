@@ -161,7 +161,7 @@ fn halving_reduce<const N: usize>(
     let mut quarters = [f32x4::ZERO; 4];
     let mut n = N / 4;
     for (i, q) in quarters.iter_mut().enumerate().take(n) {
-        *q = f32x4::new([a[4 * i], a[4 * i + 1], a[4 * i + 2], a[4 * i + 3]]);
+        *q = f32x4::from([a[4 * i], a[4 * i + 1], a[4 * i + 2], a[4 * i + 3]]);
     }
     while n > 1 {
         n /= 2;
@@ -339,7 +339,7 @@ macro_rules! wide_lanes {
             }
             #[inline(always)]
             fn from_fn(f: impl FnMut(usize) -> f32) -> Self {
-                $f::new(std::array::from_fn(f))
+                $f::from(std::array::from_fn(f))
             }
             #[inline(always)]
             fn lane(self, i: usize) -> f32 {
@@ -399,7 +399,7 @@ macro_rules! wide_lanes {
             }
             #[inline(always)]
             fn mask_from_bits(bits: u32) -> Self {
-                $f::from_bits($u::new(std::array::from_fn(|i| {
+                $f::from_bits($u::from(std::array::from_fn(|i| {
                     if bits >> i & 1 != 0 { u32::MAX } else { 0 }
                 })))
             }
@@ -410,7 +410,7 @@ macro_rules! wide_lanes {
             #[inline(always)]
             fn load(v: &[f32]) -> Self {
                 let a: [f32; $n] = v[..$n].try_into().expect("enough lanes");
-                $f::new(a)
+                $f::from(a)
             }
             #[inline(always)]
             fn store(self, out: &mut [f32]) {
@@ -465,7 +465,7 @@ macro_rules! wide_lanes {
             #[inline(always)]
             fn ids_load(v: &[u32]) -> $u {
                 let lanes: [u32; $n] = v[..$n].try_into().expect("at least LANES ids");
-                $u::new(lanes)
+                $u::from(lanes)
             }
             #[inline(always)]
             fn ids_set_lane(ids: &mut $u, i: usize, v: u32) {
@@ -530,7 +530,7 @@ mod transpose {
     pub(super) fn f32x4(rows: [[f32; 8]; 4]) -> [f32x4; 8] {
         let half = |h: usize| {
             f32x4::transpose(std::array::from_fn(|k| {
-                f32x4::new(rows[k][4 * h..4 * h + 4].try_into().expect("4 values"))
+                f32x4::from(<[f32; 4]>::try_from(&rows[k][4 * h..4 * h + 4]).expect("4 values"))
             }))
         };
         let (a, b) = (half(0), half(1));
@@ -539,7 +539,7 @@ mod transpose {
 
     #[inline(always)]
     pub(super) fn f32x8(rows: [[f32; 8]; 8]) -> [f32x8; 8] {
-        f32x8::transpose(rows.map(f32x8::new))
+        f32x8::transpose(rows.map(f32x8::from))
     }
 
     #[inline(always)]
@@ -550,7 +550,7 @@ mod transpose {
             let mut lanes = [0.0f32; 16];
             lanes[..8].copy_from_slice(lo[c].as_array());
             lanes[8..].copy_from_slice(hi[c].as_array());
-            f32x16::new(lanes)
+            f32x16::from(lanes)
         })
     }
 }

@@ -30,6 +30,7 @@
 
 use super::Bvh;
 use super::build::MAX_DEPTH;
+use super::traverse::{NoCount, TraversalCounters};
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
 use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
@@ -37,6 +38,7 @@ use crate::packet::{BoxPlanes, MAX_LANES, PacketInfo, RayChunk, RayStream};
 use crate::ray::{Hit, Ray};
 use crate::scene::CameraBasis;
 use crate::simd::{Lanes, Mask, V3};
+use crate::work::{RayWork, WorkBasis};
 use glam::Vec3;
 
 /// How packets are traced, beyond their shape.
@@ -90,7 +92,7 @@ impl PacketOrder for ReversedSign {
 /// holds them (Benthin et al. 2012 count SIMD utilization this way). A lane
 /// that missed an ancestor's box still takes part in the arithmetic but
 /// cannot hit a box inside it, so it is idle.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct PacketCounters {
     /// Chunk-against-box tests, the live lanes in them, and the lanes that
     /// hit.
@@ -107,9 +109,59 @@ pub struct PacketCounters {
     /// Each chunk's live lanes as they were when each stack entry of the
     /// current packet was pushed (lane bits per chunk).
     live_stack: Vec<[u32; 32]>,
+    /// Work per lane, kept only when made by [`PacketCounters::per_ray`].
+    tally: Option<LaneTally>,
+}
+
+/// The current packet's work per lane and per chunk, and every traced
+/// ray's work.
+#[derive(Clone, Debug, PartialEq)]
+struct LaneTally {
+    lanes: usize,
+    /// Per lane of the packet (chunk-major): live box tests, primitive tests.
+    boxes: Vec<u32>,
+    prims: Vec<u32>,
+    /// Per chunk: box tests, and the live lanes in them.
+    chunk_tests: Vec<u32>,
+    chunk_live: Vec<u32>,
+    work: RayWork,
+}
+
+impl LaneTally {
+    /// Makes room for chunk `chunk`'s lanes.
+    fn reach(&mut self, chunk: usize) {
+        if self.chunk_tests.len() <= chunk {
+            self.chunk_tests.resize(chunk + 1, 0);
+            self.chunk_live.resize(chunk + 1, 0);
+            self.boxes.resize((chunk + 1) * self.lanes, 0);
+            self.prims.resize((chunk + 1) * self.lanes, 0);
+        }
+    }
 }
 
 impl PacketCounters {
+    /// Counters that also keep the work of each of `rays` rays traced in
+    /// `lanes`-wide chunks ([`crate::work`]; taken by
+    /// [`PacketCounters::take_work`]).
+    pub fn per_ray(rays: usize, lanes: usize) -> Self {
+        PacketCounters {
+            tally: Some(LaneTally {
+                lanes,
+                boxes: Vec::new(),
+                prims: Vec::new(),
+                chunk_tests: Vec::new(),
+                chunk_live: Vec::new(),
+                work: RayWork::zeros(rays, "box tests", WorkBasis::Lane, true),
+            }),
+            ..Default::default()
+        }
+    }
+
+    /// The work per ray kept since [`PacketCounters::per_ray`].
+    pub fn take_work(&mut self) -> Option<RayWork> {
+        self.tally.take().map(|t| t.work)
+    }
+
     /// Share of live lanes per box test, for `lanes`-wide chunks: the SIMD
     /// utilization of the box tests.
     pub fn box_utilization(&self, lanes: usize) -> f64 {
@@ -125,16 +177,35 @@ impl PacketCounters {
     }
 }
 
+/// Lane bits, lowest first.
+fn bits_of(mut mask: u32) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        (mask != 0).then(|| {
+            let i = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            i
+        })
+    })
+}
+
+/// What packet traversal reports to its counter. Lane sets are bit masks
+/// of one chunk's lanes; `chunk` is the chunk's place in the packet.
 pub(crate) trait PacketCounter {
     /// Whether the counts are kept (the live-lane bookkeeping is skipped
     /// otherwise).
     const COUNTS: bool = false;
     #[inline(always)]
-    fn box_test(&mut self, _live: u32, _hit: u32) {}
+    fn box_test(&mut self, _chunk: usize, _live: u32, _hit: u32) {}
     #[inline(always)]
-    fn prim_test(&mut self, _active: u32) {}
+    fn prim_test(&mut self, _chunk: usize, _active: u32) {}
+    /// One register test of lanes packed from several chunks: each entry is
+    /// a lane's `(chunk, lane)`.
     #[inline(always)]
-    fn scalar(&mut self, _lanes: u32) {}
+    fn packed_prim_test(&mut self, _lanes: &[(u8, u8)]) {}
+    /// Lane `lane` of chunk `chunk` finished a subtree on the scalar kernel
+    /// with the work `work`.
+    #[inline(always)]
+    fn scalar(&mut self, _chunk: usize, _lane: usize, _work: TraversalCounters) {}
     #[inline(always)]
     fn node(&mut self) {}
     /// Keeps the chunks' live lanes for the stack entry at `depth`.
@@ -143,6 +214,9 @@ pub(crate) trait PacketCounter {
     /// The chunks' live lanes kept for the stack entry at `depth`.
     #[inline(always)]
     fn pop_live(&mut self, _depth: usize, _live: &mut [u32]) {}
+    /// The packet whose lanes are the rays `ids` (chunk-major) is done.
+    #[inline(always)]
+    fn packet_done(&mut self, _ids: &[u32]) {}
 }
 
 pub(crate) struct NoPacketCount;
@@ -150,22 +224,47 @@ impl PacketCounter for NoPacketCount {}
 
 impl PacketCounter for PacketCounters {
     const COUNTS: bool = true;
-    #[inline(always)]
-    fn box_test(&mut self, live: u32, hit: u32) {
+    fn box_test(&mut self, chunk: usize, live: u32, hit: u32) {
         self.box_tests += 1;
-        self.box_live_lanes += live as u64;
-        self.box_lanes += hit as u64;
+        self.box_live_lanes += live.count_ones() as u64;
+        self.box_lanes += hit.count_ones() as u64;
+        if let Some(t) = &mut self.tally {
+            t.reach(chunk);
+            t.chunk_tests[chunk] += 1;
+            t.chunk_live[chunk] += live.count_ones();
+            for i in bits_of(live) {
+                t.boxes[chunk * t.lanes + i] += 1;
+            }
+        }
     }
-    #[inline(always)]
-    fn prim_test(&mut self, active: u32) {
+    fn prim_test(&mut self, chunk: usize, active: u32) {
         self.prim_tests += 1;
-        self.prim_lanes += active as u64;
+        self.prim_lanes += active.count_ones() as u64;
+        if let Some(t) = &mut self.tally {
+            t.reach(chunk);
+            for i in bits_of(active) {
+                t.prims[chunk * t.lanes + i] += 1;
+            }
+        }
     }
-    #[inline(always)]
-    fn scalar(&mut self, lanes: u32) {
-        self.scalar_lanes += lanes as u64;
+    fn packed_prim_test(&mut self, lanes: &[(u8, u8)]) {
+        self.prim_tests += 1;
+        self.prim_lanes += lanes.len() as u64;
+        if let Some(t) = &mut self.tally {
+            for &(c, i) in lanes {
+                t.reach(c as usize);
+                t.prims[c as usize * t.lanes + i as usize] += 1;
+            }
+        }
     }
-    #[inline(always)]
+    fn scalar(&mut self, chunk: usize, lane: usize, work: TraversalCounters) {
+        self.scalar_lanes += 1;
+        if let Some(t) = &mut self.tally {
+            t.reach(chunk);
+            t.boxes[chunk * t.lanes + lane] += work.boxes as u32;
+            t.prims[chunk * t.lanes + lane] += work.prims as u32;
+        }
+    }
     fn node(&mut self) {
         self.nodes += 1;
     }
@@ -177,6 +276,30 @@ impl PacketCounter for PacketCounters {
     }
     fn pop_live(&mut self, depth: usize, live: &mut [u32]) {
         live.copy_from_slice(&self.live_stack[depth][..live.len()]);
+    }
+    fn packet_done(&mut self, ids: &[u32]) {
+        let Some(t) = &mut self.tally else { return };
+        for (j, &ray) in ids.iter().enumerate() {
+            let c = j / t.lanes;
+            let ray = ray as usize;
+            let (tests, live) = (
+                t.chunk_tests.get(c).copied().unwrap_or(0),
+                t.chunk_live.get(c).copied().unwrap_or(0),
+            );
+            t.work.steps[ray] = t.boxes.get(j).copied().unwrap_or(0) as f32;
+            t.work.prims[ray] = t.prims.get(j).copied().unwrap_or(0) as f32;
+            if let Some(l) = &mut t.work.lanes {
+                l[ray] = if tests == 0 {
+                    0.0
+                } else {
+                    live as f32 / (tests as f32 * t.lanes as f32)
+                };
+            }
+        }
+        t.boxes.fill(0);
+        t.prims.fill(0);
+        t.chunk_tests.fill(0);
+        t.chunk_live.fill(0);
     }
 }
 
@@ -280,7 +403,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 let c = rest.trailing_zeros() as usize;
                 rest &= rest - 1;
                 let m = chunks[c].box_mask(&planes, info.finite_inv);
-                counter.box_test(live[c].count_ones(), m.bits().count_ones());
+                counter.box_test(c, live[c], m.bits());
                 if C::COUNTS {
                     live[c] &= m.bits();
                 }
@@ -314,7 +437,6 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     // Not at a leaf, whose few primitive tests cost the packet
                     // less than handing its lanes over.
                     let bits = masks[0].bits();
-                    counter.scalar(bits.count_ones());
                     let c = &mut chunks[0];
                     for i in (0..L::LANES).filter(|i| bits >> i & 1 != 0) {
                         let ray = lane_ray(c, i);
@@ -326,13 +448,14 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                             v: c.v.lane(i),
                         });
                         let pre = I::prepare(&ray);
-                        let found = self.walk::<O, ANY, _>(
-                            &ray,
-                            &pre,
-                            node,
-                            best,
-                            &mut super::traverse::NoCount,
-                        );
+                        let found = if C::COUNTS {
+                            let mut work = TraversalCounters::default();
+                            let found = self.walk::<O, ANY, _>(&ray, &pre, node, best, &mut work);
+                            counter.scalar(0, i, work);
+                            found
+                        } else {
+                            self.walk::<O, ANY, _>(&ray, &pre, node, best, &mut NoCount)
+                        };
                         if let Some(h) = found.filter(|h| Some(*h) != best) {
                             c.tmax.set_lane(i, h.t);
                             c.u.set_lane(i, h.u);
@@ -373,7 +496,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                         while rest != 0 {
                             let c = rest.trailing_zeros() as usize;
                             rest &= rest - 1;
-                            counter.prim_test(masks[c].bits().count_ones());
+                            counter.prim_test(c, masks[c].bits());
                             let ch = &mut chunks[c];
                             let h = I::intersect_lanes(
                                 &pre[c], prim, &ch.origin, &ch.dir, ch.tmin, ch.tmax,
@@ -604,7 +727,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             let columns = std::array::from_fn(|k| L::load(&scratch.prepared[k][..L::LANES]));
             let packed = I::prepare_packed(&o, &d, &columns);
             for k in prims.clone() {
-                counter.prim_test(n as u32);
+                counter.packed_prim_test(&scratch.source[..n]);
                 let h = I::intersect_lanes(&packed, &self.prims[k], &o, &d, tmin, tmax);
                 if h.mask.none() {
                     continue;
@@ -768,6 +891,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 opts,
                 counter,
             );
+            counter.packet_done(ids);
             done(&chunks, ids, positions);
         });
     }

@@ -95,6 +95,18 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Accelerator for GridAcceler
         self.grid.bytes()
     }
 
+    fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<crate::work::RayWork> {
+        use crate::work::{RayWork, WorkBasis};
+        let mut work = RayWork::zeros(stream.len(), "cells", WorkBasis::Ray, false);
+        for (k, r) in stream.rays.iter().enumerate() {
+            let mut c = GridCounters::default();
+            self.grid.closest_hit_counted(r, self.mailbox, &mut c);
+            work.steps[k] = c.cells as f32;
+            work.prims[k] = c.prims as f32;
+        }
+        Some(work)
+    }
+
     fn work(&self, stream: &RayStream, _: Option<usize>) -> Vec<(&'static str, String)> {
         let mut c = GridCounters::default();
         for r in stream.rays {
@@ -497,6 +509,18 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
             .to_string(),
         ));
         rows
+    }
+
+    fn work_per_ray(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+    ) -> Option<crate::work::RayWork> {
+        let mut hits = vec![None; stream.len()];
+        Some(
+            self.grid
+                .trace_packets_work::<W, N>(stream, &mut hits, image_width, self.walk),
+        )
     }
 
     fn work(&self, stream: &RayStream, image_width: Option<usize>) -> Vec<(&'static str, String)> {

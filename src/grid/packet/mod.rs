@@ -29,6 +29,7 @@ use crate::geometry::{PacketIntersector, PrimHit, Primitive};
 use crate::packet::{MAX_LANES, RayChunk, RayStream, group_rays};
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask};
+use crate::work::{RayWork, WorkBasis};
 use wide::{f32x4, f32x8, f32x16};
 
 /// Lane types the grid packet kernels run on: [`Lanes`] plus the fused
@@ -246,7 +247,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         walk: PacketWalk,
     ) {
         let mut c = NoPacketCount(NoCount);
-        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, &mut c)
+        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, &mut c, |_, _| {})
     }
 
     /// [`Grid::trace_packets`], also counting the work and SIMD utilization.
@@ -258,7 +259,51 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         walk: PacketWalk,
         counters: &mut GridPacketCounters,
     ) {
-        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, counters)
+        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, counters, |_, _| {})
+    }
+
+    /// [`Grid::trace_packets_counted`], also giving each ray its packet's
+    /// work: lane-cells and lane primitive tests (scalar nested walks
+    /// included) over the packet's rays, and the packet's step utilization
+    /// ([`crate::work`]).
+    pub fn trace_packets_work<W: GridLanes, const N: usize>(
+        &self,
+        rays: &RayStream,
+        hits: &mut [Option<Hit>],
+        image_width: Option<usize>,
+        walk: PacketWalk,
+    ) -> RayWork {
+        let mut work = RayWork::zeros(rays.len(), "cells", WorkBasis::PacketMean, true);
+        let mut before = GridPacketCounters::default();
+        let mut counters = GridPacketCounters::default();
+        self.trace_packets_impl::<W, N, _>(
+            rays,
+            hits,
+            image_width,
+            walk,
+            &mut counters,
+            |c: &GridPacketCounters, ids: &[u32]| {
+                let n = ids.len().max(1) as f32;
+                let cells = (c.lane_cells + c.scalar.cells) - (before.lane_cells + before.scalar.cells);
+                let prims = (c.prim_lanes + c.scalar.prims) - (before.prim_lanes + before.scalar.prims);
+                let steps = c.steps - before.steps;
+                let step_lanes = c.step_lanes - before.step_lanes;
+                let share = if steps == 0 {
+                    0.0
+                } else {
+                    step_lanes as f32 / (steps as f32 * W::LANES as f32)
+                };
+                for &r in ids {
+                    work.steps[r as usize] = cells as f32 / n;
+                    work.prims[r as usize] = prims as f32 / n;
+                    if let Some(l) = &mut work.lanes {
+                        l[r as usize] = share;
+                    }
+                }
+                before = *c;
+            },
+        );
+        work
     }
 
     fn trace_packets_impl<W: GridLanes, const N: usize, C: PacketCount>(
@@ -268,6 +313,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         image_width: Option<usize>,
         walk: PacketWalk,
         counter: &mut C,
+        mut after_packet: impl FnMut(&C, &[u32]),
     ) {
         let packets = group_rays(rays, N * W::LANES, image_width);
         for &(start, len) in &packets.groups {
@@ -306,6 +352,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             for (r, c) in chunks.iter().enumerate() {
                 self.store_lane_hits(c, found[r], rays.rays, lane_ids(r), hits);
             }
+            after_packet(counter, ids);
         }
     }
 

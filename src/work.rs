@@ -1,0 +1,72 @@
+//! Work per ray: what a traversal spent on each ray of a batch, the numbers
+//! behind cost images (`volley render --shade cost-*`).
+//!
+//! Each accelerator family counts in its own unit and states it in
+//! [`RayWork::steps_unit`] and [`RayWork::basis`]:
+//! - the scalar BVH: nodes its ray visited and primitives it tested;
+//! - BVH packets: per lane, the node boxes tested while the lane was live
+//!   (its ray had entered every box on the path, as the packet's active
+//!   mask holds it; see `bvh::PacketCounters`), the primitive tests its lane
+//!   took part in, and the utilization of its register (the share of live
+//!   lanes over the register's box tests), lanes handed to the scalar kernel
+//!   counting that kernel's nodes and primitives;
+//! - grids: cells visited and primitive tests; grid packets give each ray
+//!   its packet's lane-cells and lane primitive tests divided by the
+//!   packet's rays, and the packet's step utilization.
+
+/// How [`RayWork`]'s figures relate to one ray.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WorkBasis {
+    /// The ray's own traversal.
+    Ray,
+    /// The ray's lane in a packet traversal.
+    Lane,
+    /// The mean over the rays of the ray's packet.
+    PacketMean,
+}
+
+impl WorkBasis {
+    pub fn describe(self) -> &'static str {
+        match self {
+            WorkBasis::Ray => "per ray",
+            WorkBasis::Lane => "per lane of its packet",
+            WorkBasis::PacketMean => "per ray, mean over its packet",
+        }
+    }
+}
+
+/// Work per ray, in ray order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RayWork {
+    /// What [`RayWork::steps`] counts: `"nodes"` or `"cells"`.
+    pub steps_unit: &'static str,
+    pub basis: WorkBasis,
+    /// Traversal steps (nodes or cells visited) per ray.
+    pub steps: Vec<f32>,
+    /// Primitive tests per ray.
+    pub prims: Vec<f32>,
+    /// Packets only: the SIMD utilization (0 to 1) of the register each ray
+    /// was traced in.
+    pub lanes: Option<Vec<f32>>,
+}
+
+impl RayWork {
+    /// Zero work for `n` rays.
+    pub fn zeros(n: usize, steps_unit: &'static str, basis: WorkBasis, lanes: bool) -> Self {
+        RayWork {
+            steps_unit,
+            basis,
+            steps: vec![0.0; n],
+            prims: vec![0.0; n],
+            lanes: lanes.then(|| vec![0.0; n]),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+}
