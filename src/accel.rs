@@ -536,11 +536,11 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder> Accelerator for BvhAccelera
 
     fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<crate::work::RayWork> {
         use crate::work::{RayWork, WorkBasis};
-        let mut work = RayWork::zeros(stream.len(), "box tests", WorkBasis::Ray, false);
+        let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
         for (k, r) in stream.rays.iter().enumerate() {
             let mut c = crate::bvh::TraversalCounters::default();
             self.bvh.closest_hit_counted::<O>(r, &mut c);
-            work.steps[k] = c.boxes as f32;
+            work.steps[k] = c.nodes as f32;
             work.prims[k] = c.prims as f32;
         }
         Some(work)

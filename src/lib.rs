@@ -67,6 +67,8 @@ pub mod protocol;
 pub mod ray;
 pub mod reference;
 #[cfg(feature = "cli")]
+pub mod render;
+#[cfg(feature = "cli")]
 pub mod report;
 pub mod robustness;
 pub mod scene;

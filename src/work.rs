@@ -4,15 +4,19 @@
 //! Each accelerator family counts in its own unit and states it in
 //! [`RayWork::steps_unit`] and [`RayWork::basis`]:
 //! - the scalar BVH: nodes its ray visited and primitives it tested;
-//! - BVH packets: per lane, the node boxes tested while the lane was live
-//!   (its ray had entered every box on the path, as the packet's active
-//!   mask holds it; see `bvh::PacketCounters`), the primitive tests its lane
-//!   took part in, and the utilization of its register (the share of live
-//!   lanes over the register's box tests), lanes handed to the scalar kernel
-//!   counting that kernel's nodes and primitives;
+//! - BVH packets, per lane: a register does the arithmetic of all its
+//!   lanes, so a lane is charged every node its chunk visited and every
+//!   primitive test of a register it sat in (its chunk's, or a register
+//!   packed from several chunks' active lanes), plus the nodes and tests of
+//!   the scalar kernel when the hybrid fallback handed it over. Its lane
+//!   share is the share of the primitive tests of registers it sat in
+//!   where its lane was active (its ray had entered the leaf's box): the
+//!   SIMD utilization of the leaf tests as this ray saw it, which packing
+//!   active lanes into full registers raises. NaN where no register with
+//!   this lane tested a primitive;
 //! - grids: cells visited and primitive tests; grid packets give each ray
 //!   its packet's lane-cells and lane primitive tests divided by the
-//!   packet's rays, and the packet's step utilization.
+//!   packet's rays, and the packet's step utilization (NaN for no step).
 
 /// How [`RayWork`]'s figures relate to one ray.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -45,8 +49,8 @@ pub struct RayWork {
     pub steps: Vec<f32>,
     /// Primitive tests per ray.
     pub prims: Vec<f32>,
-    /// Packets only: the SIMD utilization (0 to 1) of the register each ray
-    /// was traced in.
+    /// Packets only: the lane share (0 to 1, NaN for none; see the module
+    /// docs) of each ray.
     pub lanes: Option<Vec<f32>>,
 }
 

@@ -61,22 +61,22 @@ fn every_accelerator_counts_work_for_each_ray() {
                 let expected_unit = if name.starts_with("grid-") {
                     "cells"
                 } else {
-                    "box tests"
+                    "nodes"
                 };
                 assert_eq!(work.steps_unit, expected_unit, "{name}");
-                let per_own_ray = work.basis != WorkBasis::PacketMean;
                 for (i, (r, hit)) in rays.iter().zip(&hits).enumerate() {
                     let (s, p) = (work.steps[i], work.prims[i]);
                     let what = format!("{name} ({width:?}) ray {i}");
                     assert!(s.is_finite() && s >= 0.0, "{what}: steps {s}");
                     assert!(p.is_finite() && p >= 0.0, "{what}: prims {p}");
                     if let Some(l) = &work.lanes {
-                        assert!((0.0..=1.0).contains(&l[i]), "{what}: lanes {}", l[i]);
+                        let ok = l[i].is_nan() || (0.0..=1.0).contains(&l[i]);
+                        assert!(ok, "{what}: lanes {}", l[i]);
                     }
-                    if !per_own_ray {
+                    if work.basis == WorkBasis::PacketMean {
                         continue;
                     }
-                    if r.validate().is_err() {
+                    if work.basis == WorkBasis::Ray && r.validate().is_err() {
                         assert_eq!((s, p), (0.0, 0.0), "{what}: invalid ray");
                     }
                     if hit.is_some() {
@@ -90,62 +90,79 @@ fn every_accelerator_counts_work_for_each_ray() {
     }
 }
 
-/// BVH packets: the lanes' live box tests and primitive tests add up to
-/// the counters' totals, the lanes' utilization is that of their register,
-/// and counting per ray leaves the hits and the totals as they are.
+/// BVH packets: a lane is charged its register's nodes and primitive
+/// tests (plus the scalar kernel's, where the hybrid fallback took it
+/// over), and counting per ray leaves the hits and the totals as they are.
 #[test]
 fn packet_lane_work_adds_up_to_the_packet_totals() {
     let tris = soup(400, 0.08, 21);
     let bvh = Bvh::<Triangle, Watertight>::build(&tris, BuildParams::default()).unwrap();
-    let rays: Vec<Ray> = random_rays(1000, 8)
+    // One direction octant (packets group rays by octant), so 126 whole
+    // packets of 8.
+    let rays: Vec<Ray> = random_rays(1008, 8)
         .into_iter()
-        .chain(invalid_rays())
+        .map(|r| Ray::new(r.origin, r.dir.abs(), r.tmin, r.tmax))
         .collect();
+    assert_eq!(rays.len() % 8, 0);
     let soa = RaySoA::new(&rays, None);
     let stream = RayStream::new(&rays, &soa);
-    for opts in [
-        PacketOptions {
-            hybrid_threshold: 0,
-            packed_leaves: false,
-        },
-        PacketOptions {
-            hybrid_threshold: 0,
-            packed_leaves: true,
-        },
-    ] {
+    let opts = |hybrid_threshold, packed_leaves| PacketOptions {
+        hybrid_threshold,
+        packed_leaves,
+    };
+    let sum = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>();
+
+    // One register per packet: each lane has its packet's nodes and tests.
+    let mut c = PacketCounters::per_ray(rays.len(), 8);
+    let mut hits = vec![None; rays.len()];
+    bvh.trace_packets_counted::<f32x8, SignOrdered, 1>(&stream, &mut hits, None, opts(0, false), &mut c);
+    let work = c.take_work().expect("kept per ray");
+    assert_eq!(work.basis, WorkBasis::Lane);
+    assert_eq!(sum(&work.steps), 8.0 * c.nodes as f64);
+    assert_eq!(sum(&work.prims), 8.0 * c.prim_tests as f64);
+    let lanes = work.lanes.as_ref().unwrap();
+    let tested: Vec<f32> = lanes.iter().copied().filter(|l| !l.is_nan()).collect();
+    let mean = sum(&tested) / tested.len() as f64;
+    // Every chunk has at least its root test, so the mean of the lane
+    // shares is near the utilization of all box tests, not equal (that
+    // weighs chunks by their tests).
+    assert!(mean > 0.0 && mean <= 1.0, "{mean}");
+
+    // Four registers, packed leaves or not: the same hits and totals as
+    // without the tally, every lane charged at least its chunk's root visit.
+    for packed in [false, true] {
         let mut plain = PacketCounters::default();
         let mut plain_hits = vec![None; rays.len()];
         bvh.trace_packets_counted::<f32x8, SignOrdered, 4>(
             &stream,
             &mut plain_hits,
             None,
-            opts,
+            opts(0, packed),
             &mut plain,
         );
         let mut c = PacketCounters::per_ray(rays.len(), 8);
         let mut hits = vec![None; rays.len()];
-        bvh.trace_packets_counted::<f32x8, SignOrdered, 4>(&stream, &mut hits, None, opts, &mut c);
+        bvh.trace_packets_counted::<f32x8, SignOrdered, 4>(&stream, &mut hits, None, opts(0, packed), &mut c);
         let work = c.take_work().expect("kept per ray");
-        assert_eq!(hits, plain_hits, "{opts:?}");
-        assert_eq!(c, plain, "{opts:?}: totals do not depend on the tally");
-        let steps: f64 = work.steps.iter().map(|&s| s as f64).sum();
-        let prims: f64 = work.prims.iter().map(|&p| p as f64).sum();
-        assert_eq!(steps, c.box_live_lanes as f64, "{opts:?}");
-        assert_eq!(prims, c.prim_lanes as f64, "{opts:?}");
-        assert_eq!(work.basis, WorkBasis::Lane);
+        assert_eq!(hits, plain_hits, "packed {packed}");
+        assert_eq!(c, plain, "packed {packed}: totals do not depend on the tally");
+        assert!(work.steps.iter().all(|&s| s >= 1.0), "packed {packed}");
+        // Packed registers charge only the lanes packed into them.
+        if packed {
+            assert!(sum(&work.prims) <= 8.0 * c.prim_tests as f64);
+            assert!(sum(&work.prims) >= c.prim_lanes as f64);
+        } else {
+            assert_eq!(sum(&work.prims), 8.0 * c.prim_tests as f64);
+        }
     }
-    // One register with the hybrid fallback: the lanes handed to the scalar
-    // kernel carry its box and primitive tests, so the lanes' figures are at
-    // least the packet's own.
-    let opts = PacketOptions {
-        hybrid_threshold: 4,
-        packed_leaves: false,
-    };
+
+    // The hybrid fallback: lanes handed to the scalar kernel carry its
+    // nodes and tests on top of their register's.
     let mut c = PacketCounters::per_ray(rays.len(), 8);
     let mut hits = vec![None; rays.len()];
-    bvh.trace_packets_counted::<f32x8, SignOrdered, 1>(&stream, &mut hits, None, opts, &mut c);
+    bvh.trace_packets_counted::<f32x8, SignOrdered, 1>(&stream, &mut hits, None, opts(4, false), &mut c);
     let work = c.take_work().expect("kept per ray");
     assert!(c.scalar_lanes > 0, "the fallback ran");
-    let prims: f64 = work.prims.iter().map(|&p| p as f64).sum();
-    assert!(prims > c.prim_lanes as f64, "{prims} vs {}", c.prim_lanes);
+    assert!(sum(&work.prims) > 8.0 * c.prim_tests as f64);
+    assert!(sum(&work.steps) > 8.0 * c.nodes as f64);
 }

@@ -78,6 +78,12 @@ enum Command {
         /// Ambient-occlusion samples per pixel.
         #[arg(long, default_value_t = 16)]
         ao_samples: u32,
+        /// Cost images: the value drawn in the top colour (give the same to
+        /// several images to compare them). Default: the image's 99.5th
+        /// percentile rounded up to 1, 2 or 5 times a power of ten (1 for
+        /// lanes).
+        #[arg(long)]
+        cost_max: Option<f64>,
         /// Print a JSON summary instead of text.
         #[arg(long)]
         json: bool,
@@ -200,6 +206,26 @@ enum Shading {
     Normals,
     /// Ambient occlusion with cosine-weighted any-hit rays.
     Ao,
+    /// Cost image: traversal steps per pixel's ray (node box tests of a BVH,
+    /// cells of a grid), as the accelerator's fast path traces the image.
+    CostSteps,
+    /// Cost image: primitive tests per pixel's ray.
+    CostPrims,
+    /// Cost image: SIMD utilization of the register that traced the
+    /// pixel's ray (packet accelerators).
+    CostLanes,
+}
+
+impl Shading {
+    fn cost(self) -> Option<volley::render::cost::CostKind> {
+        use volley::render::cost::CostKind;
+        match self {
+            Shading::Normals | Shading::Ao => None,
+            Shading::CostSteps => Some(CostKind::Steps),
+            Shading::CostPrims => Some(CostKind::Prims),
+            Shading::CostLanes => Some(CostKind::Lanes),
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -233,8 +259,12 @@ fn run(cli: Cli) -> Result<()> {
             width,
             height,
             ao_samples,
+            cost_max,
             json,
-        } => cmd_render(&scene, &accel, &out, shade, width, height, ao_samples, json),
+        } => match shade.cost() {
+            Some(kind) => cmd_render_cost(&scene, &accel, &out, kind, (width, height), cost_max, json),
+            None => cmd_render(&scene, &accel, &out, shade, width, height, ao_samples, json),
+        },
         Command::Export { scene, out } => cmd_export(&scene, &out),
         Command::Report {
             scene,
@@ -539,7 +569,10 @@ fn cmd_render(
                             n = -n;
                         }
                         match shade {
-                            Shading::Normals => (n * 0.5 + 0.5).to_array(),
+                            Shading::Normals
+                            | Shading::CostSteps
+                            | Shading::CostPrims
+                            | Shading::CostLanes => (n * 0.5 + 0.5).to_array(),
                             Shading::Ao => {
                                 let ao = ambient_occlusion(
                                     accel.as_ref(),
@@ -589,6 +622,71 @@ fn cmd_render(
             secs,
             accel.name(),
             rayon::current_num_threads(),
+            volley::isa()
+        );
+    }
+    Ok(())
+}
+
+/// A cost image ([`volley::render::cost`]): the work per pixel of the
+/// accelerator's fast path over the camera's image (tiles for packets), one
+/// thread, counters on.
+fn cmd_render_cost(
+    scene_name: &str,
+    accel_name: &str,
+    out: &std::path::Path,
+    kind: volley::render::cost::CostKind,
+    (width, height): (u32, u32),
+    cost_max: Option<f64>,
+    json: bool,
+) -> Result<()> {
+    use volley::render::cost::{self, CostSummary};
+    if width == 0 || height == 0 {
+        return Err("image width and height must be at least 1".into());
+    }
+    if let Some(m) = cost_max
+        && !(m.is_finite() && m > 0.0)
+    {
+        return Err(format!("--cost-max must be a positive number, not {m}").into());
+    }
+    let scene = load(scene_name)?;
+    let accel = build_accelerator(accel_name, &scene, BuildParams::default())?;
+    let rays = scene.camera.basis(width, height).rays();
+    let stream = volley::packet::RayStream::of_rays(&rays);
+    let work = accel.work_per_ray(&stream, Some(width as usize)).ok_or_else(|| {
+        format!(
+            "{} does not count its work: cost images need one of volley's accelerators",
+            accel.name()
+        )
+    })?;
+    let values = kind.values(&work)?;
+    let summary = CostSummary::of(values, kind, cost_max);
+    let what = kind.describe(&work);
+    let title = format!("{} on {}", accel.name(), scene.name);
+    cost::write_png(out, values, (width, height), &summary, &what, &title)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "scene": scene.name, "accelerator": accel.name(), "isa": volley::isa(),
+                "out": out.display().to_string(), "width": width, "height": height,
+                "shade": format!("{kind:?}").to_lowercase(), "counts": what,
+                "rays": values.len(), "sum": summary.sum, "mean": summary.mean,
+                "max": summary.max, "scale_max": summary.scale_max,
+                "above_scale": summary.above_scale, "no_value": summary.no_value,
+            })
+        );
+    } else {
+        println!(
+            "wrote {} ({}x{} and legend; {what}: mean {:.2}, max {}, scale 0-{}, {} pixels above; {}, isa {})",
+            out.display(),
+            width,
+            height,
+            summary.mean,
+            summary.max,
+            summary.scale_max,
+            summary.above_scale,
+            accel.name(),
             volley::isa()
         );
     }

@@ -114,27 +114,39 @@ pub struct PacketCounters {
 }
 
 /// The current packet's work per lane and per chunk, and every traced
-/// ray's work.
+/// ray's work. A register does the arithmetic of all its lanes, so a lane
+/// is charged every node its chunk visits and every primitive test of a
+/// register it sits in.
 #[derive(Clone, Debug, PartialEq)]
 struct LaneTally {
     lanes: usize,
-    /// Per lane of the packet (chunk-major): live box tests, primitive tests.
-    boxes: Vec<u32>,
-    prims: Vec<u32>,
-    /// Per chunk: box tests, and the live lanes in them.
-    chunk_tests: Vec<u32>,
-    chunk_live: Vec<u32>,
+    /// Per chunk: nodes visited and primitive tests.
+    chunk_nodes: Vec<u32>,
+    chunk_prims: Vec<u32>,
+    /// Per lane of the packet (chunk-major): its chunk's primitive tests in
+    /// which it was active; tests in registers packed from active lanes;
+    /// nodes and primitive tests of the scalar fallback.
+    active_prims: Vec<u32>,
+    packed_prims: Vec<u32>,
+    scalar_nodes: Vec<u32>,
+    scalar_prims: Vec<u32>,
     work: RayWork,
 }
 
 impl LaneTally {
     /// Makes room for chunk `chunk`'s lanes.
     fn reach(&mut self, chunk: usize) {
-        if self.chunk_tests.len() <= chunk {
-            self.chunk_tests.resize(chunk + 1, 0);
-            self.chunk_live.resize(chunk + 1, 0);
-            self.boxes.resize((chunk + 1) * self.lanes, 0);
-            self.prims.resize((chunk + 1) * self.lanes, 0);
+        if self.chunk_nodes.len() <= chunk {
+            self.chunk_nodes.resize(chunk + 1, 0);
+            self.chunk_prims.resize(chunk + 1, 0);
+            for v in [
+                &mut self.active_prims,
+                &mut self.packed_prims,
+                &mut self.scalar_nodes,
+                &mut self.scalar_prims,
+            ] {
+                v.resize((chunk + 1) * self.lanes, 0);
+            }
         }
     }
 }
@@ -147,11 +159,13 @@ impl PacketCounters {
         PacketCounters {
             tally: Some(LaneTally {
                 lanes,
-                boxes: Vec::new(),
-                prims: Vec::new(),
-                chunk_tests: Vec::new(),
-                chunk_live: Vec::new(),
-                work: RayWork::zeros(rays, "box tests", WorkBasis::Lane, true),
+                chunk_nodes: Vec::new(),
+                chunk_prims: Vec::new(),
+                active_prims: Vec::new(),
+                packed_prims: Vec::new(),
+                scalar_nodes: Vec::new(),
+                scalar_prims: Vec::new(),
+                work: RayWork::zeros(rays, "nodes", WorkBasis::Lane, true),
             }),
             ..Default::default()
         }
@@ -206,8 +220,9 @@ pub(crate) trait PacketCounter {
     /// with the work `work`.
     #[inline(always)]
     fn scalar(&mut self, _chunk: usize, _lane: usize, _work: TraversalCounters) {}
+    /// The packet enters a node with the chunks `active`.
     #[inline(always)]
-    fn node(&mut self) {}
+    fn node(&mut self, _active: u32) {}
     /// Keeps the chunks' live lanes for the stack entry at `depth`.
     #[inline(always)]
     fn push_live(&mut self, _depth: usize, _live: &[u32]) {}
@@ -224,26 +239,19 @@ impl PacketCounter for NoPacketCount {}
 
 impl PacketCounter for PacketCounters {
     const COUNTS: bool = true;
-    fn box_test(&mut self, chunk: usize, live: u32, hit: u32) {
+    fn box_test(&mut self, _chunk: usize, live: u32, hit: u32) {
         self.box_tests += 1;
         self.box_live_lanes += live.count_ones() as u64;
         self.box_lanes += hit.count_ones() as u64;
-        if let Some(t) = &mut self.tally {
-            t.reach(chunk);
-            t.chunk_tests[chunk] += 1;
-            t.chunk_live[chunk] += live.count_ones();
-            for i in bits_of(live) {
-                t.boxes[chunk * t.lanes + i] += 1;
-            }
-        }
     }
     fn prim_test(&mut self, chunk: usize, active: u32) {
         self.prim_tests += 1;
         self.prim_lanes += active.count_ones() as u64;
         if let Some(t) = &mut self.tally {
             t.reach(chunk);
+            t.chunk_prims[chunk] += 1;
             for i in bits_of(active) {
-                t.prims[chunk * t.lanes + i] += 1;
+                t.active_prims[chunk * t.lanes + i] += 1;
             }
         }
     }
@@ -253,7 +261,7 @@ impl PacketCounter for PacketCounters {
         if let Some(t) = &mut self.tally {
             for &(c, i) in lanes {
                 t.reach(c as usize);
-                t.prims[c as usize * t.lanes + i as usize] += 1;
+                t.packed_prims[c as usize * t.lanes + i as usize] += 1;
             }
         }
     }
@@ -261,12 +269,18 @@ impl PacketCounter for PacketCounters {
         self.scalar_lanes += 1;
         if let Some(t) = &mut self.tally {
             t.reach(chunk);
-            t.boxes[chunk * t.lanes + lane] += work.boxes as u32;
-            t.prims[chunk * t.lanes + lane] += work.prims as u32;
+            t.scalar_nodes[chunk * t.lanes + lane] += work.nodes as u32;
+            t.scalar_prims[chunk * t.lanes + lane] += work.prims as u32;
         }
     }
-    fn node(&mut self) {
+    fn node(&mut self, active: u32) {
         self.nodes += 1;
+        if let Some(t) = &mut self.tally {
+            for c in bits_of(active) {
+                t.reach(c);
+                t.chunk_nodes[c] += 1;
+            }
+        }
     }
     fn push_live(&mut self, depth: usize, live: &[u32]) {
         if self.live_stack.len() <= depth {
@@ -282,24 +296,29 @@ impl PacketCounter for PacketCounters {
         for (j, &ray) in ids.iter().enumerate() {
             let c = j / t.lanes;
             let ray = ray as usize;
-            let (tests, live) = (
-                t.chunk_tests.get(c).copied().unwrap_or(0),
-                t.chunk_live.get(c).copied().unwrap_or(0),
-            );
-            t.work.steps[ray] = t.boxes.get(j).copied().unwrap_or(0) as f32;
-            t.work.prims[ray] = t.prims.get(j).copied().unwrap_or(0) as f32;
+            t.reach(c);
+            let (packed, chunk_prims) = (t.packed_prims[j], t.chunk_prims[c]);
+            t.work.steps[ray] = (t.chunk_nodes[c] + t.scalar_nodes[j]) as f32;
+            t.work.prims[ray] = (chunk_prims + packed + t.scalar_prims[j]) as f32;
             if let Some(l) = &mut t.work.lanes {
-                l[ray] = if tests == 0 {
-                    0.0
-                } else {
-                    live as f32 / (tests as f32 * t.lanes as f32)
+                // No primitive test in a register with this lane: no share.
+                l[ray] = match chunk_prims + packed {
+                    0 => f32::NAN,
+                    tests => (t.active_prims[j] + packed) as f32 / tests as f32,
                 };
             }
         }
-        t.boxes.fill(0);
-        t.prims.fill(0);
-        t.chunk_tests.fill(0);
-        t.chunk_live.fill(0);
+        for v in [&mut t.chunk_nodes, &mut t.chunk_prims] {
+            v.fill(0);
+        }
+        for v in [
+            &mut t.active_prims,
+            &mut t.packed_prims,
+            &mut t.scalar_nodes,
+            &mut t.scalar_prims,
+        ] {
+            v.fill(0);
+        }
     }
 }
 
@@ -378,7 +397,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         let mut node = 0usize;
         loop {
             let nd = &nodes[node];
-            counter.node();
+            counter.node(active);
             // Start fetching what comes after the box tests: a leaf's
             // primitives, or an interior node's children (the left one is
             // the next node, the right one anywhere).

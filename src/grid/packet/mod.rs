@@ -289,7 +289,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 let steps = c.steps - before.steps;
                 let step_lanes = c.step_lanes - before.step_lanes;
                 let share = if steps == 0 {
-                    0.0
+                    f32::NAN
                 } else {
                     step_lanes as f32 / (steps as f32 * W::LANES as f32)
                 };
