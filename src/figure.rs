@@ -20,8 +20,9 @@ pub fn register_font() -> Result<(), String> {
                 (FontStyle::Normal, dejavu::sans::regular()),
                 (FontStyle::Bold, dejavu::sans::bold()),
             ] {
-                plotters::style::register_font(FONT, style, bytes)
-                    .map_err(|_| format!("the embedded font ({}) is not a valid font", style.as_str()))?;
+                plotters::style::register_font(FONT, style, bytes).map_err(|_| {
+                    format!("the embedded font ({}) is not a valid font", style.as_str())
+                })?;
             }
             Ok(())
         })

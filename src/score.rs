@@ -154,7 +154,14 @@ mod tests {
         // 2,000 rays within 1e-7 of the reference, 2 rays (0.1%) off by 0.5.
         let n = 2002;
         let reference: Vec<_> = (0..n)
-            .map(|i| Some(RefHit { prim: i as u32, t: 10.0, b1: 0.3, b2: 0.3 }))
+            .map(|i| {
+                Some(RefHit {
+                    prim: i as u32,
+                    t: 10.0,
+                    b1: 0.3,
+                    b2: 0.3,
+                })
+            })
             .collect();
         let hits: Vec<_> = (0..n)
             .map(|i| hit(i as u32, if i < 2 { 15.0 } else { 10.000001 }))

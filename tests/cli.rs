@@ -70,6 +70,26 @@ fn errors_exit_non_zero_with_one_line() {
         ],
         vec!["report", "--scene", "flake", "--side-by-side", "0"],
         vec!["report", "--stress", "--side-by-side", "4"],
+        vec![
+            "render",
+            "--scene",
+            "flake",
+            "--shade",
+            "cost-lanes",
+            "--out",
+            "never-written.png",
+        ],
+        vec![
+            "render",
+            "--scene",
+            "flake",
+            "--shade",
+            "cost-steps",
+            "--cost-max",
+            "0",
+            "--out",
+            "never-written.png",
+        ],
     ] {
         let out = volley(&args);
         assert!(!out.status.success(), "{args:?} should fail");
@@ -78,10 +98,12 @@ fn errors_exit_non_zero_with_one_line() {
         assert_eq!(lines.len(), 1, "{args:?}: {err}");
         assert!(lines[0].starts_with("volley: error: "), "{args:?}: {err}");
         // The reason names the option at fault.
-        if let Some(flag) = args
-            .iter()
-            .find(|a| a.starts_with("--ramp") || a.starts_with("--leaf") || a.starts_with("--side"))
-        {
+        if let Some(flag) = args.iter().find(|a| {
+            a.starts_with("--ramp")
+                || a.starts_with("--leaf")
+                || a.starts_with("--side")
+                || a.starts_with("--cost")
+        }) {
             assert!(lines[0].contains(flag), "{args:?}: {err}");
         }
     }
@@ -173,4 +195,43 @@ fn stats_leaf_size_bounds_the_leaves() {
             );
         }
     }
+}
+
+/// A cost image: the PNG is the image with its legend strip below, and
+/// `--json` gives totals that agree with the image size.
+#[test]
+fn cost_images_write_a_png_and_json_totals() {
+    let out_path = scratch("cost.png");
+    let out = volley(&[
+        "render",
+        "--scene",
+        "flake",
+        "--accel",
+        "bvh2-sah-sign-packet64x8-wt",
+        "--shade",
+        "cost-prims",
+        "--width",
+        "96",
+        "--height",
+        "64",
+        "--json",
+        "--out",
+        out_path.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["rays"].as_u64(), Some(96 * 64), "{v}");
+    let (sum, mean) = (v["sum"].as_f64().unwrap(), v["mean"].as_f64().unwrap());
+    assert!(
+        sum > 0.0 && (sum / (96.0 * 64.0) - mean).abs() < 1e-9,
+        "{v}"
+    );
+    assert!(v["scale_max"].as_f64().unwrap() >= 1.0, "{v}");
+    let img = image::open(&out_path).expect("a PNG").to_rgb8();
+    assert_eq!(img.width(), 96);
+    assert!(img.height() > 64, "a legend below the image");
 }

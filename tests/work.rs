@@ -82,7 +82,10 @@ fn every_accelerator_counts_work_for_each_ray() {
                     if hit.is_some() {
                         // It tested at least the primitive it hit, in a box
                         // or cell that held it.
-                        assert!(p >= 1.0 && s >= 1.0, "{what}: hit with {s} steps, {p} prims");
+                        assert!(
+                            p >= 1.0 && s >= 1.0,
+                            "{what}: hit with {s} steps, {p} prims"
+                        );
                     }
                 }
             }
@@ -115,7 +118,13 @@ fn packet_lane_work_adds_up_to_the_packet_totals() {
     // One register per packet: each lane has its packet's nodes and tests.
     let mut c = PacketCounters::per_ray(rays.len(), 8);
     let mut hits = vec![None; rays.len()];
-    bvh.trace_packets_counted::<f32x8, SignOrdered, 1>(&stream, &mut hits, None, opts(0, false), &mut c);
+    bvh.trace_packets_counted::<f32x8, SignOrdered, 1>(
+        &stream,
+        &mut hits,
+        None,
+        opts(0, false),
+        &mut c,
+    );
     let work = c.take_work().expect("kept per ray");
     assert_eq!(work.basis, WorkBasis::Lane);
     assert_eq!(sum(&work.steps), 8.0 * c.nodes as f64);
@@ -142,10 +151,19 @@ fn packet_lane_work_adds_up_to_the_packet_totals() {
         );
         let mut c = PacketCounters::per_ray(rays.len(), 8);
         let mut hits = vec![None; rays.len()];
-        bvh.trace_packets_counted::<f32x8, SignOrdered, 4>(&stream, &mut hits, None, opts(0, packed), &mut c);
+        bvh.trace_packets_counted::<f32x8, SignOrdered, 4>(
+            &stream,
+            &mut hits,
+            None,
+            opts(0, packed),
+            &mut c,
+        );
         let work = c.take_work().expect("kept per ray");
         assert_eq!(hits, plain_hits, "packed {packed}");
-        assert_eq!(c, plain, "packed {packed}: totals do not depend on the tally");
+        assert_eq!(
+            c, plain,
+            "packed {packed}: totals do not depend on the tally"
+        );
         assert!(work.steps.iter().all(|&s| s >= 1.0), "packed {packed}");
         // Packed registers charge only the lanes packed into them.
         if packed {
@@ -160,7 +178,13 @@ fn packet_lane_work_adds_up_to_the_packet_totals() {
     // nodes and tests on top of their register's.
     let mut c = PacketCounters::per_ray(rays.len(), 8);
     let mut hits = vec![None; rays.len()];
-    bvh.trace_packets_counted::<f32x8, SignOrdered, 1>(&stream, &mut hits, None, opts(4, false), &mut c);
+    bvh.trace_packets_counted::<f32x8, SignOrdered, 1>(
+        &stream,
+        &mut hits,
+        None,
+        opts(4, false),
+        &mut c,
+    );
     let work = c.take_work().expect("kept per ray");
     assert!(c.scalar_lanes > 0, "the fallback ran");
     assert!(sum(&work.prims) > 8.0 * c.prim_tests as f64);

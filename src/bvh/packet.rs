@@ -30,8 +30,8 @@
 
 use super::Bvh;
 use super::build::MAX_DEPTH;
-use super::traverse::{NoCount, TraversalCounters};
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
+use super::traverse::{NoCount, TraversalCounters};
 use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
 use crate::packet::{BoxPlanes, MAX_LANES, PacketInfo, RayChunk, RayStream};

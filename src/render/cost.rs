@@ -14,8 +14,8 @@ use crate::figure::{FONT, register_font};
 use crate::score::quantile;
 use crate::work::RayWork;
 use plotters::prelude::*;
-use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::colors::colormaps::ViridisRGB;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 /// What a cost image shows.
@@ -36,8 +36,9 @@ impl CostKind {
         match self {
             CostKind::Steps => format!("{} {}", work.steps_unit, work.basis.describe()),
             CostKind::Prims => format!("primitive tests {}", work.basis.describe()),
-            CostKind::Lanes => "share of its registers' primitive tests the ray's lane was active in"
-                .to_string(),
+            CostKind::Lanes => {
+                "share of its registers' primitive tests the ray's lane was active in".to_string()
+            }
         }
     }
 
@@ -73,7 +74,11 @@ pub struct CostSummary {
 impl CostSummary {
     /// The summary of `values` on the scale `max`, or the default scale.
     pub fn of(values: &[f32], kind: CostKind, max: Option<f64>) -> Self {
-        let sum: f64 = values.iter().filter(|v| !v.is_nan()).map(|&v| v as f64).sum();
+        let sum: f64 = values
+            .iter()
+            .filter(|v| !v.is_nan())
+            .map(|&v| v as f64)
+            .sum();
         let no_value = values.iter().filter(|v| v.is_nan()).count();
         let largest = values.iter().fold(0.0f64, |m, &v| m.max(v as f64));
         let scale_max = match (kind, max) {
@@ -194,7 +199,11 @@ fn draw_legend<DB: DrawingBackend>(
     } else {
         String::new()
     };
-    let line = format!("{what}: mean {:.2}, max {}{above}{grey}", s.mean, tick(s.max));
+    let line = format!(
+        "{what}: mean {:.2}, max {}{above}{grey}",
+        s.mean,
+        tick(s.max)
+    );
     area.draw_text(&format!("{title}  ·  {line}"), &text, (8, 4))?;
     let (x0, x1) = (8i32, width as i32 - 8);
     let (y0, y1) = (size as i32 + 10, size as i32 + 24);

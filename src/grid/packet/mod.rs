@@ -284,8 +284,10 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             &mut counters,
             |c: &GridPacketCounters, ids: &[u32]| {
                 let n = ids.len().max(1) as f32;
-                let cells = (c.lane_cells + c.scalar.cells) - (before.lane_cells + before.scalar.cells);
-                let prims = (c.prim_lanes + c.scalar.prims) - (before.prim_lanes + before.scalar.prims);
+                let cells =
+                    (c.lane_cells + c.scalar.cells) - (before.lane_cells + before.scalar.cells);
+                let prims =
+                    (c.prim_lanes + c.scalar.prims) - (before.prim_lanes + before.scalar.prims);
                 let steps = c.steps - before.steps;
                 let step_lanes = c.step_lanes - before.step_lanes;
                 let share = if steps == 0 {
