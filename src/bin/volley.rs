@@ -262,7 +262,9 @@ fn run(cli: Cli) -> Result<()> {
             cost_max,
             json,
         } => match shade.cost() {
-            Some(kind) => cmd_render_cost(&scene, &accel, &out, kind, (width, height), cost_max, json),
+            Some(kind) => {
+                cmd_render_cost(&scene, &accel, &out, kind, (width, height), cost_max, json)
+            }
             None => cmd_render(&scene, &accel, &out, shade, width, height, ao_samples, json),
         },
         Command::Export { scene, out } => cmd_export(&scene, &out),
@@ -653,12 +655,14 @@ fn cmd_render_cost(
     let accel = build_accelerator(accel_name, &scene, BuildParams::default())?;
     let rays = scene.camera.basis(width, height).rays();
     let stream = volley::packet::RayStream::of_rays(&rays);
-    let work = accel.work_per_ray(&stream, Some(width as usize)).ok_or_else(|| {
-        format!(
-            "{} does not count its work: cost images need one of volley's accelerators",
-            accel.name()
-        )
-    })?;
+    let work = accel
+        .work_per_ray(&stream, Some(width as usize))
+        .ok_or_else(|| {
+            format!(
+                "{} does not count its work: cost images need one of volley's accelerators",
+                accel.name()
+            )
+        })?;
     let values = kind.values(&work)?;
     let summary = CostSummary::of(values, kind, cost_max);
     let what = kind.describe(&work);
@@ -957,8 +961,9 @@ fn cmd_report(
         eprintln!("wrote {} rows to {}", rows.len(), path.display());
     }
     if let Some(path) = plot {
-        report::plot::write(&rows, path)?;
-        eprintln!("wrote {}", path.display());
+        for written in report::plot::write(&rows, path)? {
+            eprintln!("wrote {}", written.display());
+        }
     }
     Ok(())
 }

@@ -43,7 +43,7 @@ impl CostKind {
     }
 
     /// The per-ray values of `work` this image shows, or why there are none.
-    pub fn values<'a>(self, work: &'a RayWork) -> Result<&'a [f32], String> {
+    pub fn values(self, work: &RayWork) -> Result<&[f32], String> {
         match self {
             CostKind::Steps => Ok(&work.steps),
             CostKind::Prims => Ok(&work.prims),
@@ -206,7 +206,7 @@ fn draw_legend<DB: DrawingBackend>(
     );
     area.draw_text(&format!("{title}  ·  {line}"), &text, (8, 4))?;
     let (x0, x1) = (8i32, width as i32 - 8);
-    let (y0, y1) = (size as i32 + 10, size as i32 + 24);
+    let (y0, y1) = (size + 10, size + 24);
     let steps = (x1 - x0).max(1);
     for k in 0..steps {
         let v = s.scale_max * k as f64 / steps as f64;

@@ -1,1241 +1,325 @@
-//! Error against throughput, one point per accelerator.
+//! The report's figures, drawn by `plotters` in the embedded DejaVu font
+//! ([`crate::figure`]) as SVG or PNG, two panels to a row. From `dir/stem.ext`:
 //!
-//! The figure has one panel per distinct `(scene, rays)` pair of the report,
-//! in order of first appearance, two panels to a row. In a panel every
-//! accelerator is one filled circle: x is the median throughput in Mrays/s
-//! (linear, from 0) with a whisker from the minimum to the maximum, y is the
-//! maximum relative t error on a log10 axis. Errors at or below `1e-12`
-//! (including exact zeros) are drawn on the bottom decade, labelled `≤1e-12`.
-//! A point's label is its accelerator name, followed by the share of rays with
-//! a hit/miss disagreement or a wrong triangle when that share is not zero.
-//! Colour tells the accelerator family (scalar BVH, packet BVH, grid, obvhs).
+//! 1. `dir/stem.ext`, a panel per `(scene, rays, threads)`: each row a circle
+//!    at x = median Mrays/s (whisker min–max), y = the 99.9th percentile of
+//!    the relative t error on a log axis (whisker mean–max; at most [`FLOOR`]
+//!    and non-finite on the `≤1e-12` tick), labelled with the accelerator and
+//!    the share of rays with a hit/miss disagreement or wrong triangle.
+//! 2. `dir/stem-throughput.ext`, a panel per `(scene, rays)`: bars for the
+//!    fastest one-thread volley (not obvhs or Embree), obvhs and Embree row.
+//! 3. `dir/stem-scaling.ext`, only for accelerators run on several thread
+//!    counts: median Mrays/s over threads, a panel per `(scene, rays)`.
 //!
-//! The same figure is written as SVG ([`svg`]) or rasterized to PNG ([`png`])
-//! with a small built-in bitmap font, so no font library is needed. Both come
-//! from one list of shapes, so they agree on the layout.
+//! Colour tells the accelerator family, named in a strip on top. Rows with a
+//! non-finite median are left out; no rows give "no rows" and figure 1 only.
 
 use super::Row;
-use std::fmt::Write as _;
-use std::path::Path;
+use crate::figure::{FONT, register_font};
+use plotters::coord::{Shift, types::RangedCoordf64};
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
 
-/// Width of one panel, in SVG user units.
-const PANEL_W: f64 = 600.0;
-/// Height of one panel, in SVG user units.
-const PANEL_H: f64 = 420.0;
-/// Height of the figure header that holds the legend.
-const HEADER_H: f64 = 48.0;
-/// Panels per row of the grid.
-const COLS: usize = 2;
-/// Margins between a panel's edge and its plot area.
-const PLOT_L: f64 = 78.0;
-const PLOT_R: f64 = 24.0;
-const PLOT_T: f64 = 40.0;
-const PLOT_B: f64 = 56.0;
-/// Space kept inside the plot area above the top and below the bottom decade.
-const INNER_PAD: f64 = 18.0;
-/// Errors at or below this are drawn on the bottom of the log axis.
-const LOG_FLOOR: f64 = 1e-12;
-/// The bottom decade of the log axis, `log10(LOG_FLOOR)`.
-const FLOOR_DECADE: i32 = -12;
-/// Pixels per SVG user unit in the PNG.
-const PNG_SCALE: u32 = 2;
-/// Width of one character of a 10-unit font, used to place labels.
-const CHAR_W: f64 = 6.0;
-/// Marker radius.
-const POINT_R: f64 = 4.0;
-/// The largest PNG this module writes, in pixels.
-const MAX_PIXELS: u64 = 256 << 20;
+/// Errors at or below this are drawn at this value, on the log axis's floor.
+pub const FLOOR: f64 = 1e-12;
+/// Size of one panel in pixels (SVG user units), and the top strip's height.
+const PANEL: (u32, u32) = (720, 500);
+const HEADER: u32 = 44;
+/// Family names and Okabe–Ito colours, indexed by [`family`].
+const FAMILIES: [(&str, RGBColor); 5] = [
+    ("scalar BVH", RGBColor(0, 114, 178)),
+    ("packet BVH", RGBColor(213, 94, 0)),
+    ("grid", RGBColor(0, 158, 115)),
+    ("obvhs", RGBColor(204, 121, 167)),
+    ("Embree", RGBColor(230, 159, 0)),
+];
+/// File-name suffixes and notes beside the legend, by figure.
+const SUFFIXES: [&str; 3] = ["", "-throughput", "-scaling"];
+const NOTES: [&str; 3] = [
+    "label: accelerator (rays with a hit/miss disagreement or wrong triangle)",
+    "one thread: the fastest volley, obvhs and Embree row",
+    "median Mrays/s over thread count, one line per accelerator",
+];
 
-type Rgb = [u8; 3];
-
-const WHITE: Rgb = [255, 255, 255];
-const BLACK: Rgb = [0, 0, 0];
-const TEXT: Rgb = [34, 34, 34];
-const AXIS: Rgb = [68, 68, 68];
-const GRID: Rgb = [225, 225, 225];
-const MUTED: Rgb = [110, 110, 110];
-
-/// Horizontal alignment of a text relative to its anchor point.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Anchor {
-    Start,
-    Middle,
-    End,
+/// An accelerator's family, by its name: an index into [`FAMILIES`].
+fn family(name: &str) -> usize {
+    let prefix = ["grid-", "obvhs-", "embree-"].map(|p| name.starts_with(p));
+    let packet = name.contains("packet") as usize;
+    prefix.iter().position(|&b| b).map_or(packet, |i| i + 2)
 }
 
-/// One drawing primitive, in SVG user units (y down, text at its baseline).
-#[derive(Clone, Debug)]
-enum Shape {
-    Rect {
-        x: f64,
-        y: f64,
-        w: f64,
-        h: f64,
-        fill: Option<Rgb>,
-        stroke: Option<Rgb>,
-    },
-    Line {
-        x1: f64,
-        y1: f64,
-        x2: f64,
-        y2: f64,
-        color: Rgb,
-        width: f64,
-    },
-    Circle {
-        cx: f64,
-        cy: f64,
-        r: f64,
-        fill: Rgb,
-        stroke: Rgb,
-        /// Tooltip in the SVG.
-        title: String,
-    },
-    Text {
-        x: f64,
-        y: f64,
-        text: String,
-        size: f64,
-        anchor: Anchor,
-        color: Rgb,
-        bold: bool,
-        /// Rotated a quarter turn counter-clockwise (reads bottom to top).
-        vertical: bool,
-    },
+fn color(r: &Row) -> RGBColor {
+    FAMILIES[family(&r.accelerator)].1
 }
 
-/// A laid-out figure.
-struct Figure {
-    width: f64,
-    height: f64,
-    shapes: Vec<Shape>,
+fn font(size: u32) -> TextStyle<'static> {
+    (FONT, size).into_font().color(&RGBColor(34, 34, 34))
 }
 
-impl Figure {
-    fn text(&mut self, x: f64, y: f64, text: impl Into<String>, size: f64, anchor: Anchor) {
-        self.shapes.push(Shape::Text {
-            x,
-            y,
-            text: text.into(),
-            size,
-            anchor,
-            color: TEXT,
-            bold: false,
-            vertical: false,
-        });
+type Res<T = ()> = Result<T, String>;
+type Area<DB> = DrawingArea<DB, Shift>;
+/// A figure's panels: each a title and its rows.
+type Panels<'a> = Vec<(String, Vec<&'a Row>)>;
+
+/// Plotters' errors (and others) as this module's `String` errors.
+fn msg<T, E: std::fmt::Display>(result: Result<T, E>) -> Res<T> {
+    result.map_err(|e| e.to_string())
+}
+
+/// Writes the figures (see the module doc) and returns the paths written.
+pub fn write(rows: &[Row], path: &Path) -> Res<Vec<PathBuf>> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    if ext != "svg" && ext != "png" {
+        let p = path.display();
+        return Err(format!("{p}: cannot draw \"{ext}\"; use .svg or .png"));
     }
-
-    fn line(&mut self, x1: f64, y1: f64, x2: f64, y2: f64, color: Rgb, width: f64) {
-        self.shapes.push(Shape::Line {
-            x1,
-            y1,
-            x2,
-            y2,
-            color,
-            width,
-        });
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+    let mut written = Vec::new();
+    for (fig, panels) in figures(rows) {
+        let out = path.with_file_name(format!("{stem}{}.{ext}", SUFFIXES[fig]));
+        let fail = |e| format!("cannot write the figure {}: {e}", out.display());
+        let bytes = render(fig, &panels, ext == "png").map_err(fail)?;
+        std::fs::write(&out, bytes).map_err(|e| fail(e.to_string()))?;
+        written.push(out);
     }
+    Ok(written)
 }
 
-/// Accelerator families, told apart by colour.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Family {
-    Scalar,
-    Packet,
-    Grid,
-    Obvhs,
+/// The error-against-throughput figure (figure 1) as SVG text.
+pub fn svg(rows: &[Row]) -> Res<String> {
+    let panels = figures(rows).swap_remove(0).1;
+    msg(String::from_utf8(render(0, &panels, false)?))
 }
 
-impl Family {
-    const ALL: [Family; 4] = [Family::Scalar, Family::Packet, Family::Grid, Family::Obvhs];
-
-    fn of(name: &str) -> Self {
-        if name.starts_with("obvhs-") {
-            Family::Obvhs
-        } else if name.starts_with("grid-") {
-            Family::Grid
-        } else if name.contains("packet") {
-            Family::Packet
-        } else {
-            Family::Scalar
-        }
+/// Figure `fig` (0, 1 or 2) of `panels` as SVG or PNG bytes.
+fn render(fig: usize, panels: &Panels, png: bool) -> Res<Vec<u8>> {
+    register_font()?;
+    let n = panels.len().max(1) as u32;
+    let (w, h) = (PANEL.0 * n.min(2), HEADER + PANEL.1 * n.div_ceil(2));
+    if !png {
+        let mut svg = String::new();
+        draw(SVGBackend::with_string(&mut svg, (w, h)), fig, panels)?;
+        return Ok(svg.into_bytes());
     }
-
-    /// Okabe–Ito colours, distinguishable with the common colour-vision
-    /// deficiencies.
-    fn color(self) -> Rgb {
-        match self {
-            Family::Scalar => [0, 114, 178],
-            Family::Packet => [213, 94, 0],
-            Family::Grid => [0, 158, 115],
-            Family::Obvhs => [204, 121, 167],
-        }
-    }
-
-    fn label(self) -> &'static str {
-        match self {
-            Family::Scalar => "scalar BVH",
-            Family::Packet => "packet BVH",
-            Family::Grid => "grid",
-            Family::Obvhs => "obvhs",
-        }
-    }
+    let mut buf = vec![255; w as usize * h as usize * 3];
+    draw(BitMapBackend::with_buffer(&mut buf, (w, h)), fig, panels)?;
+    let img = image::RgbImage::from_raw(w, h, buf).ok_or("bad buffer")?;
+    let mut png = std::io::Cursor::new(Vec::new());
+    msg(img.write_to(&mut png, image::ImageFormat::Png))?;
+    Ok(png.into_inner())
 }
 
-/// The figure as a self-contained SVG document.
-///
-/// One panel per distinct `(scene, rays)` pair in order of first appearance,
-/// two panels to a row, one legend for the figure. Rows whose median
-/// throughput is not finite are left out; every other row is exactly one
-/// `<circle>`. An empty `rows` gives a small SVG that says "no rows".
-pub fn svg(rows: &[Row]) -> String {
-    render_svg(&layout(rows))
-}
-
-/// The figure of [`svg`] rasterized to a PNG file at `path`, at two pixels
-/// per SVG unit, with a built-in bitmap font.
-///
-/// The file is PNG whatever the extension of `path`. The error names the path.
-pub fn png(rows: &[Row], path: &Path) -> Result<(), String> {
-    let img = rasterize(&layout(rows))?;
-    img.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|e| format!("cannot write plot {}: {e}", path.display()))
-}
-
-/// Writes the figure to `path` as SVG or PNG, chosen by the extension
-/// (`.svg` or `.png`, case-insensitive). Any other extension is an error that
-/// names it.
-pub fn write(rows: &[Row], path: &Path) -> Result<(), String> {
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase());
-    match ext.as_deref() {
-        Some("svg") => std::fs::write(path, svg(rows))
-            .map_err(|e| format!("cannot write plot {}: {e}", path.display())),
-        Some("png") => png(rows, path),
-        Some(other) => Err(format!(
-            "unsupported plot extension '.{other}' in {} (use .svg or .png)",
-            path.display()
-        )),
-        None => Err(format!(
-            "plot path {} has no extension (use .svg or .png)",
-            path.display()
-        )),
-    }
-}
-
-// ---------------------------------------------------------------------------
-// Layout
-
-/// Width and height of the figure for `panels` panels, in SVG units.
-fn figure_size(panels: usize) -> (f64, f64) {
-    if panels == 0 {
-        return (400.0, 100.0);
-    }
-    let cols = panels.min(COLS);
-    let grid_rows = panels.div_ceil(COLS);
-    (cols as f64 * PANEL_W, HEADER_H + grid_rows as f64 * PANEL_H)
-}
-
-/// Rows grouped by `(scene, rays)`, in order of first appearance.
-fn panels(rows: &[Row]) -> Vec<Vec<&Row>> {
-    let mut keys: Vec<(&str, &str)> = Vec::new();
-    let mut groups: Vec<Vec<&Row>> = Vec::new();
-    for row in rows {
-        let key = (row.scene.as_str(), row.rays.as_str());
-        match keys.iter().position(|k| *k == key) {
-            Some(i) => groups[i].push(row),
-            None => {
-                keys.push(key);
-                groups.push(vec![row]);
-            }
-        }
-    }
-    groups
-}
-
-fn layout(rows: &[Row]) -> Figure {
-    let groups = panels(rows);
-    let (width, height) = figure_size(groups.len());
-    let mut fig = Figure {
-        width,
-        height,
-        shapes: vec![Shape::Rect {
-            x: 0.0,
-            y: 0.0,
-            w: width,
-            h: height,
-            fill: Some(WHITE),
-            stroke: None,
-        }],
-    };
-    if groups.is_empty() {
-        fig.text(
-            width / 2.0,
-            height / 2.0 + 5.0,
-            "no rows",
-            14.0,
-            Anchor::Middle,
-        );
-        return fig;
-    }
-    legend(&mut fig, rows);
-    for (i, group) in groups.iter().enumerate() {
-        let ox = (i % COLS) as f64 * PANEL_W;
-        let oy = HEADER_H + (i / COLS) as f64 * PANEL_H;
-        panel(&mut fig, group, ox, oy);
-    }
-    fig
-}
-
-fn legend(fig: &mut Figure, rows: &[Row]) {
-    let mut x = 14.0;
-    for family in Family::ALL {
-        if !rows.iter().any(|r| Family::of(&r.accelerator) == family) {
-            continue;
-        }
-        fig.shapes.push(Shape::Rect {
-            x,
-            y: 10.0,
-            w: 11.0,
-            h: 11.0,
-            fill: Some(family.color()),
-            stroke: None,
-        });
-        fig.text(x + 16.0, 20.0, family.label(), 12.0, Anchor::Start);
-        x += 16.0 + text_width(family.label(), 12.0) + 22.0;
-    }
-    fig.shapes.push(Shape::Text {
-        x: 14.0,
-        y: 39.0,
-        text: "(x%) after a name: share of rays with a hit/miss disagreement or a wrong triangle"
-            .to_string(),
-        size: 11.0,
-        anchor: Anchor::Start,
-        color: MUTED,
-        bold: false,
-        vertical: false,
-    });
-}
-
-/// Where a point's y comes from.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum YValue {
-    /// A finite error, already clamped below at [`LOG_FLOOR`].
-    Finite(f64),
-    /// NaN or infinite: drawn at the top of the axis and said so in the label.
-    Pinned,
-}
-
-struct Point<'a> {
-    row: &'a Row,
-    median: f64,
-    whisker: Option<(f64, f64)>,
-    y: YValue,
-}
-
-impl<'a> Point<'a> {
-    /// `None` when the median throughput is not finite.
-    fn new(row: &'a Row) -> Option<Self> {
-        if !row.mrays_median.is_finite() {
-            return None;
-        }
-        let median = row.mrays_median.max(0.0);
-        let lo = finite_or(row.mrays_min, median).max(0.0);
-        let hi = finite_or(row.mrays_max, median).max(0.0);
-        let (lo, hi) = (lo.min(hi).min(median), hi.max(lo).max(median));
-        let whisker = (hi > lo).then_some((lo, hi));
-        let y = if row.t_err_max.is_finite() {
-            YValue::Finite(row.t_err_max.max(LOG_FLOOR))
-        } else {
-            YValue::Pinned
-        };
-        Some(Point {
-            row,
-            median,
-            whisker,
-            y,
-        })
-    }
-
-    fn label(&self) -> String {
-        let mut s = self.row.accelerator.clone();
-        let share = self.row.hitmiss_disagree + self.row.wrong_triangle;
-        if share.is_finite() && share > 0.0 {
-            let _ = write!(s, " ({})", percent(share));
-        } else if share.is_nan() {
-            s.push_str(" (?%)");
-        }
-        if !self.row.t_err_max.is_finite() {
-            let _ = write!(s, " t err {}", self.row.t_err_max);
-        }
-        s
-    }
-
-    fn tooltip(&self) -> String {
-        let r = self.row;
-        format!(
-            "{}: {} Mrays/s (min {}, max {}), max t error {:e}, mean t error {:e}, \
-             hit/miss {}, wrong triangle {}",
-            r.accelerator,
-            r.mrays_median,
-            r.mrays_min,
-            r.mrays_max,
-            r.t_err_max,
-            r.t_err_mean,
-            percent(r.hitmiss_disagree),
-            percent(r.wrong_triangle)
-        )
-    }
-}
-
-fn finite_or(v: f64, fallback: f64) -> f64 {
-    if v.is_finite() { v } else { fallback }
-}
-
-/// A share of rays as a percentage with a sensible number of digits.
-fn percent(share: f64) -> String {
-    let p = share * 100.0;
-    if !p.is_finite() {
-        format!("{p}%")
-    } else if p == 0.0 {
-        "0%".to_string()
-    } else if p.abs() >= 10.0 {
-        format!("{p:.0}%")
-    } else if p.abs() >= 0.1 {
-        format!("{p:.2}%")
-    } else if p.abs() >= 0.001 {
-        format!("{p:.4}%")
-    } else {
-        format!("{p:.0e}%")
-    }
-}
-
-/// A nice axis maximum strictly above `max` and its tick step (five or so
-/// ticks). Non-positive or non-finite maxima give the axis `0..1`.
-fn nice_axis(max: f64) -> (f64, f64) {
-    let max = if max.is_finite() && max > 0.0 {
-        max
-    } else {
-        1.0 / 1.05
-    };
-    let mut target = max * 1.05;
-    if !target.is_finite() {
-        target = max;
-    }
-    let raw = target / 5.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|s| *s >= raw * (1.0 - 1e-12))
-        .unwrap_or(10.0 * mag);
-    let n = (target / step).ceil().max(1.0);
-    let top = n * step;
-    if top.is_finite() && top > max {
-        (top, step)
-    } else {
-        (target, target / 5.0)
-    }
-}
-
-/// `v` formatted with as many decimals as the tick step needs.
-fn tick_label(v: f64, step: f64) -> String {
-    let decimals = (0..=9)
-        .find(|d| {
-            let p = 10f64.powi(*d);
-            ((step * p).round() - step * p).abs() < 1e-6 * (step * p).max(1.0)
-        })
-        .unwrap_or(9) as usize;
-    format!("{v:.decimals$}")
-}
-
-/// The decade range `(lo, hi)`, `lo < hi`, that holds every finite error.
-fn decades(points: &[Point]) -> (i32, i32) {
-    let mut min = f64::INFINITY;
-    let mut max = f64::NEG_INFINITY;
-    for p in points {
-        if let YValue::Finite(v) = p.y {
-            min = min.min(v);
-            max = max.max(v);
-        }
-    }
-    if !(min <= max) {
-        return (FLOOR_DECADE, 0);
-    }
-    // The small slack keeps exact powers of ten on their own decade.
-    let lo = (min.log10() + 1e-9).floor().clamp(-400.0, 400.0) as i32;
-    let hi = (max.log10() - 1e-9).ceil().clamp(-400.0, 400.0) as i32;
-    let lo = lo.max(FLOOR_DECADE);
-    (lo, hi.max(lo + 1))
-}
-
-/// The y of error `v` on a log axis over decades `lo..hi` drawn between
-/// `top` and `bottom` (y grows downwards, so larger errors are higher up).
-/// Values are clamped to the axis; NaN maps to the top.
-fn log_y(v: f64, lo: i32, hi: i32, top: f64, bottom: f64) -> f64 {
-    let (lo, hi) = (lo as f64, (hi.max(lo + 1)) as f64);
-    let l = if v > 0.0 {
-        v.log10()
-    } else {
-        f64::NEG_INFINITY
-    };
-    let l = if v.is_nan() { hi } else { l.clamp(lo, hi) };
-    let inner_top = top + INNER_PAD;
-    let inner_bottom = bottom - INNER_PAD;
-    inner_bottom - (l - lo) / (hi - lo) * (inner_bottom - inner_top)
-}
-
-/// The x of throughput `v` on a linear axis `0..max` drawn between `left`
-/// and `right`.
-fn lin_x(v: f64, max: f64, left: f64, right: f64) -> f64 {
-    let f = if max > 0.0 {
-        (v / max).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let f = if f.is_nan() { 0.0 } else { f };
-    left + f * (right - left)
-}
-
-fn decade_label(d: i32, lo: i32) -> String {
-    match d {
-        _ if d == lo && lo == FLOOR_DECADE => format!("\u{2264}1e{FLOOR_DECADE}"),
-        0 => "1".to_string(),
-        1 => "10".to_string(),
-        _ => format!("1e{d}"),
-    }
-}
-
-/// The distinct values of `f` over `rows`, in order, joined with `/`.
-fn distinct(rows: &[&Row], f: impl Fn(&Row) -> String) -> String {
-    let mut seen: Vec<String> = Vec::new();
-    for r in rows {
-        let v = f(r);
-        if !seen.contains(&v) {
-            seen.push(v);
-        }
-    }
-    seen.join("/")
-}
-
-fn panel_title(rows: &[&Row]) -> String {
-    let first = rows[0];
-    let isa = distinct(rows, |r| r.isa.clone());
-    let threads = distinct(rows, |r| r.threads.to_string());
-    let unit = if threads == "1" { "thread" } else { "threads" };
-    format!(
-        "{} \u{2014} {} ({isa}, {threads} {unit})",
-        first.scene, first.rays
-    )
-}
-
-/// Estimated width of `s` in a font of `size` units.
-fn text_width(s: &str, size: f64) -> f64 {
-    s.chars().count() as f64 * CHAR_W * size / 10.0
-}
-
-/// `s` shortened with "..." to at most `max` characters.
-fn truncate(s: &str, max: usize) -> String {
-    if s.chars().count() <= max {
-        s.to_string()
-    } else {
-        let mut t: String = s.chars().take(max.saturating_sub(3)).collect();
-        t.push_str("...");
-        t
-    }
-}
-
-fn panel(fig: &mut Figure, rows: &[&Row], ox: f64, oy: f64) {
-    let left = ox + PLOT_L;
-    let right = ox + PANEL_W - PLOT_R;
-    let top = oy + PLOT_T;
-    let bottom = oy + PANEL_H - PLOT_B;
-
-    let title_size = 14.0;
-    let max_chars = ((PANEL_W - 16.0) / (CHAR_W * 1.5 * title_size / 10.0)) as usize;
-    fig.shapes.push(Shape::Text {
-        x: ox + PANEL_W / 2.0,
-        y: oy + 24.0,
-        text: truncate(&panel_title(rows), max_chars),
-        size: title_size,
-        anchor: Anchor::Middle,
-        color: BLACK,
-        bold: true,
-        vertical: false,
-    });
-
-    let points: Vec<Point> = rows.iter().filter_map(|r| Point::new(r)).collect();
-    let x_data_max = points
-        .iter()
-        .map(|p| p.whisker.map_or(p.median, |(_, hi)| hi).max(p.median))
-        .fold(0.0, f64::max);
-    let (x_max, x_step) = nice_axis(x_data_max);
-    let (lo, hi) = decades(&points);
-    let x_of = |v: f64| lin_x(v, x_max, left, right);
-    let y_of = |p: &Point| match p.y {
-        YValue::Finite(v) => log_y(v, lo, hi, top, bottom),
-        YValue::Pinned => top + INNER_PAD,
-    };
-
-    // Grid and ticks.
-    let n_x = (x_max / x_step).round().clamp(1.0, 50.0) as usize;
-    for k in 0..=n_x {
-        let v = k as f64 * x_step;
-        let x = x_of(v);
-        if k > 0 {
-            fig.line(x, top, x, bottom, GRID, 1.0);
-        }
-        fig.line(x, bottom, x, bottom + 4.0, AXIS, 1.0);
-        fig.text(
-            x,
-            bottom + 17.0,
-            tick_label(v, x_step),
-            10.0,
-            Anchor::Middle,
-        );
-    }
-    let stride = ((hi - lo) as usize).div_ceil(12).max(1);
-    for d in lo..=hi {
-        let y = log_y(10f64.powi(d), lo, hi, top, bottom);
-        fig.line(left, y, right, y, GRID, 1.0);
-        if ((d - lo) as usize).is_multiple_of(stride) || d == hi {
-            fig.line(left - 4.0, y, left, y, AXIS, 1.0);
-            fig.text(left - 7.0, y + 3.5, decade_label(d, lo), 10.0, Anchor::End);
-        }
-    }
-    fig.shapes.push(Shape::Rect {
-        x: left,
-        y: top,
-        w: right - left,
-        h: bottom - top,
-        fill: None,
-        stroke: Some(AXIS),
-    });
-
-    // Axis titles.
-    fig.text(
-        (left + right) / 2.0,
-        bottom + 40.0,
-        "Mrays/s (median, min\u{2013}max)",
-        12.0,
-        Anchor::Middle,
-    );
-    fig.shapes.push(Shape::Text {
-        x: ox + 18.0,
-        y: (top + bottom) / 2.0,
-        text: "max relative t error".to_string(),
-        size: 12.0,
-        anchor: Anchor::Middle,
-        color: TEXT,
-        bold: false,
-        vertical: true,
-    });
-
-    if points.is_empty() {
-        fig.text(
-            (left + right) / 2.0,
-            (top + bottom) / 2.0,
-            "no finite throughput",
-            12.0,
-            Anchor::Middle,
-        );
-        return;
-    }
-
-    // Whiskers under the markers, labels over them.
-    for p in &points {
-        if let Some((lo_x, hi_x)) = p.whisker {
-            let color = Family::of(&p.row.accelerator).color();
-            let (x1, x2, y) = (x_of(lo_x), x_of(hi_x), y_of(p));
-            fig.line(x1, y, x2, y, color, 1.5);
-            fig.line(x1, y - 4.0, x1, y + 4.0, color, 1.5);
-            fig.line(x2, y - 4.0, x2, y + 4.0, color, 1.5);
-        }
-    }
-    for p in &points {
-        fig.shapes.push(Shape::Circle {
-            cx: x_of(p.median),
-            cy: y_of(p),
-            r: POINT_R,
-            fill: Family::of(&p.row.accelerator).color(),
-            stroke: WHITE,
-            title: p.tooltip(),
-        });
-    }
-    // Labels alternate above and below their markers, in order along the
-    // axes; a label that would print over an earlier one or over a marker
-    // moves to the other side or further out.
-    let mut order: Vec<usize> = (0..points.len()).collect();
-    order.sort_by(|&a, &b| {
-        let (pa, pb) = (&points[a], &points[b]);
-        (y_of(pa), x_of(pa.median))
-            .partial_cmp(&(y_of(pb), x_of(pb.median)))
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    let area = Bounds {
-        x0: left + 1.0,
-        y0: top + 1.0,
-        x1: right - 1.0,
-        y1: bottom - 1.0,
-    };
-    let mut taken: Vec<Bounds> = points
-        .iter()
-        .map(|p| {
-            let (x, y) = (x_of(p.median), y_of(p));
-            let r = POINT_R + 1.0;
-            Bounds {
-                x0: x - r,
-                y0: y - r,
-                x1: x + r,
-                y1: y + r,
-            }
-        })
-        .collect();
-    for (i, &k) in order.iter().enumerate() {
-        let p = &points[k];
-        let (x, y) = (x_of(p.median), y_of(p));
-        let text = p.label();
-        let (tx, ty, anchor, bounds) = place_label(x, y, &text, i % 2 == 1, &area, &taken);
-        taken.push(bounds);
-        if (ty - y).abs() > 14.0 {
-            // Moved out: a leader line from the marker to the label's edge.
-            let (ly, my) = if ty > y {
-                (bounds.y0, y + POINT_R)
-            } else {
-                (bounds.y1, y - POINT_R)
-            };
-            fig.line(x, my, tx, ly, MUTED, 0.5);
-        }
-        fig.text(tx, ty, text, 10.0, anchor);
-    }
-}
-
-/// An axis-aligned box in SVG units.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Bounds {
-    x0: f64,
-    y0: f64,
-    x1: f64,
-    y1: f64,
-}
-
-impl Bounds {
-    fn overlaps(&self, o: &Bounds) -> bool {
-        self.x0 < o.x1 && o.x0 < self.x1 && self.y0 < o.y1 && o.y0 < self.y1
-    }
-
-    fn inside(&self, o: &Bounds) -> bool {
-        self.x0 >= o.x0 && self.x1 <= o.x1 && self.y0 >= o.y0 && self.y1 <= o.y1
-    }
-}
-
-/// Where the label of the marker at `(x, y)` goes: the first of a few
-/// positions (beside the marker above or below, `below_first` choosing which
-/// is tried first, then right or left of it, then further out) that stays in
-/// `area` and clears `taken`. Returns the anchor point, the alignment and the
-/// box the label covers.
-fn place_label(
-    x: f64,
-    y: f64,
-    text: &str,
-    below_first: bool,
-    area: &Bounds,
-    taken: &[Bounds],
-) -> (f64, f64, Anchor, Bounds) {
-    let w = text_width(text, 10.0);
-    let candidate = |right_side: bool, below: bool, k: f64| {
-        let ty = if below {
-            y + 13.0 + 11.0 * k
-        } else {
-            y - 6.0 - 11.0 * k
-        };
-        let (tx, anchor, x0) = if right_side {
-            (x + 6.0, Anchor::Start, x + 6.0)
-        } else {
-            (x - 6.0, Anchor::End, x - 6.0 - w)
-        };
-        let bounds = Bounds {
-            x0,
-            y0: ty - 8.0,
-            x1: x0 + w,
-            y1: ty + 2.5,
-        };
-        (tx, ty, anchor, bounds)
-    };
-    let mut first = None;
-    for k in 0..5 {
-        for right_side in [true, false] {
-            for below in [below_first, !below_first] {
-                let c = candidate(right_side, below, k as f64);
-                if !c.3.inside(area) {
-                    continue;
-                }
-                if !taken.iter().any(|t| t.overlaps(&c.3)) {
-                    return c;
-                }
-                first.get_or_insert(c);
-            }
-        }
-    }
-    // Nowhere free: the nearest position inside the plot, else beside the
-    // marker whatever it covers.
-    first.unwrap_or_else(|| candidate(x + 6.0 + w <= area.x1, y - 14.0 < area.y0, 0.0))
-}
-
-// ---------------------------------------------------------------------------
-// SVG
-
-fn escape(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            // Characters XML 1.0 does not allow at all.
-            c if (c as u32) < 0x20 && !matches!(c, '\t' | '\n' | '\r') => out.push('?'),
-            c => out.push(c),
+/// Rows with a finite median, grouped by `key` in order of first appearance.
+fn groups<'a, K: PartialEq>(rows: &[&'a Row], key: fn(&Row) -> K) -> Vec<(K, Vec<&'a Row>)> {
+    let mut out: Vec<(K, Vec<&Row>)> = Vec::new();
+    for &r in rows.iter().filter(|r| r.mrays_median.is_finite()) {
+        match out.iter_mut().find(|(k, _)| *k == key(r)) {
+            Some((_, g)) => g.push(r),
+            None => out.push((key(r), vec![r])),
         }
     }
     out
 }
 
-fn hex(c: Rgb) -> String {
-    format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2])
+/// The figures to draw: figure 1 always, the others when they have panels.
+fn figures(rows: &[Row]) -> Vec<(usize, Panels<'_>)> {
+    let rows: Vec<&Row> = rows.iter().collect();
+    let slot = |r: &Row| family(&r.accelerator).max(2) - 2;
+    let key = |r: &Row| (r.scene.clone(), r.rays.clone(), r.threads);
+    let panels = groups(&rows, key).into_iter();
+    let panels = panels.map(|((s, r, t), g)| (format!("{s} / {r} (threads: {t})"), g));
+    let mut figs = vec![(0, panels.collect())];
+    let (mut bars, mut scaling) = (Vec::new(), Vec::new());
+    for ((scene, rays), g) in groups(&rows, |r| (r.scene.clone(), r.rays.clone())) {
+        let name = format!("{scene} / {rays}");
+        let mut one: Vec<&Row> = g.iter().copied().filter(|r| r.threads == 1).collect();
+        one.sort_by(|a, b| b.mrays_median.total_cmp(&a.mrays_median));
+        one.sort_by_key(|r| slot(r));
+        let best = groups(&one, slot).into_iter().map(|(_, s)| s[0]);
+        bars.push((name.clone(), best.collect()));
+        let mut lines = groups(&g, |r| r.accelerator.clone());
+        lines.retain(|(_, l)| l.iter().any(|r| r.threads != l[0].threads));
+        scaling.push((name, lines.into_iter().flat_map(|l| l.1).collect()));
+    }
+    for (fig, mut panels) in [(1, bars), (2, scaling)] {
+        panels.retain(|p: &(String, Vec<&Row>)| !p.1.is_empty());
+        figs.extend((!panels.is_empty()).then_some((fig, panels)));
+    }
+    figs
 }
 
-fn paint(c: Option<Rgb>) -> String {
-    c.map_or_else(|| "none".to_string(), hex)
+fn draw<DB: DrawingBackend>(backend: DB, fig: usize, panels: &Panels) -> Res {
+    let root = backend.into_drawing_area();
+    msg(root.fill(&WHITE))?;
+    let (head, body) = root.split_vertically(HEADER);
+    let (n, all) = (panels.len(), panels.iter().flat_map(|p| &p.1));
+    let fams = all.map(|r| family(&r.accelerator)).collect();
+    legend(&head, fams, if n == 0 { "no rows" } else { NOTES[fig] })?;
+    let cells = body.split_evenly((n.div_ceil(2).max(1), n.clamp(1, 2)));
+    let panel = [error_panel, bar_panel, scaling_panel][fig];
+    for (cell, (title, rows)) in cells.iter().zip(panels) {
+        panel(cell, title, rows)?;
+    }
+    msg(root.present())
 }
 
-fn render_svg(fig: &Figure) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="DejaVu Sans, Helvetica, Arial, sans-serif">"#,
-        w = fig.width,
-        h = fig.height
-    );
-    for shape in &fig.shapes {
-        match shape {
-            Shape::Rect {
-                x,
-                y,
-                w,
-                h,
-                fill,
-                stroke,
-            } => {
-                let _ = writeln!(
-                    s,
-                    r#"<rect x="{x:.1}" y="{y:.1}" width="{w:.1}" height="{h:.1}" fill="{}" stroke="{}"/>"#,
-                    paint(*fill),
-                    paint(*stroke)
-                );
-            }
-            Shape::Line {
-                x1,
-                y1,
-                x2,
-                y2,
-                color,
-                width,
-            } => {
-                let _ = writeln!(
-                    s,
-                    r#"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="{}" stroke-width="{width}"/>"#,
-                    hex(*color)
-                );
-            }
-            Shape::Circle {
-                cx,
-                cy,
-                r,
-                fill,
-                stroke,
-                title,
-            } => {
-                let _ = writeln!(
-                    s,
-                    r#"<circle cx="{cx:.1}" cy="{cy:.1}" r="{r}" fill="{}" stroke="{}" stroke-width="1"><title>{}</title></circle>"#,
-                    hex(*fill),
-                    hex(*stroke),
-                    escape(title)
-                );
-            }
-            Shape::Text {
-                x,
-                y,
-                text,
-                size,
-                anchor,
-                color,
-                bold,
-                vertical,
-            } => {
-                let anchor = match anchor {
-                    Anchor::Start => "start",
-                    Anchor::Middle => "middle",
-                    Anchor::End => "end",
-                };
-                let weight = if *bold { r#" font-weight="bold""# } else { "" };
-                let rotate = if *vertical {
-                    format!(r#" transform="rotate(-90 {x:.1} {y:.1})""#)
-                } else {
-                    String::new()
-                };
-                let _ = writeln!(
-                    s,
-                    r#"<text x="{x:.1}" y="{y:.1}" font-size="{size}" fill="{}" text-anchor="{anchor}"{weight}{rotate}>{}</text>"#,
-                    hex(*color),
-                    escape(text)
-                );
-            }
-        }
+/// Colour swatches (squares, so that circles are only points) with the names
+/// of the families present, then a note.
+fn legend<DB: DrawingBackend>(area: &Area<DB>, fams: Vec<usize>, note: &str) -> Res {
+    let (style, mut x) = (font(14), 16);
+    let present = FAMILIES.iter().enumerate().filter(|f| fams.contains(&f.0));
+    for (_, &(name, c)) in present {
+        let swatch = Rectangle::new([(x, 16), (x + 12, 28)], c.filled());
+        msg(area.draw(&swatch))?;
+        msg(area.draw_text(name, &style, (x + 18, 15)))?;
+        x += 36 + msg(area.estimate_text_size(name, &style))?.0 as i32;
     }
-    s.push_str("</svg>\n");
-    s
+    let grey = font(13).color(&RGBColor(90, 90, 90));
+    msg(area.draw_text(note, &grey, (x + 12, 16)))
 }
 
-// ---------------------------------------------------------------------------
-// PNG
-
-/// Pixel size of the PNG for `rows`.
-#[cfg(test)]
-fn png_size(rows: &[Row]) -> (u32, u32) {
-    let (w, h) = figure_size(panels(rows).len());
-    (w as u32 * PNG_SCALE, h as u32 * PNG_SCALE)
+/// A panel's chart with its mesh drawn: axis captions `desc`, y tick labels
+/// `fmt`, and at most `n` ticks on each axis.
+fn chart<'a, DB: DrawingBackend>(
+    area: &'a Area<DB>,
+    title: &str,
+    (x, y): (std::ops::Range<f64>, std::ops::Range<f64>),
+    (desc, n): ([&str; 2], [usize; 2]),
+    fmt: &dyn Fn(&f64) -> String,
+) -> Res<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let mut b = ChartBuilder::on(area);
+    b.caption(title, font(17)).margin(12).x_label_area_size(44);
+    let mut chart = msg(b.y_label_area_size(72).build_cartesian_2d(x, y))?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(desc[0]).y_desc(desc[1]);
+    mesh.x_labels(n[0]).y_labels(n[1]);
+    mesh.x_label_formatter(&num).y_label_formatter(fmt);
+    mesh.label_style(font(12)).axis_desc_style(font(13));
+    msg(mesh.light_line_style(TRANSPARENT).draw())?;
+    Ok(chart)
 }
 
-struct Canvas {
-    img: image::RgbImage,
+/// Tick labels of a linear axis.
+fn num(v: &f64) -> String {
+    format!("{}", (v * 1e6).round() / 1e6)
 }
 
-impl Canvas {
-    fn put(&mut self, x: i64, y: i64, c: Rgb) {
-        if x >= 0 && y >= 0 && x < self.img.width() as i64 && y < self.img.height() as i64 {
-            self.img.put_pixel(x as u32, y as u32, image::Rgb(c));
-        }
-    }
-
-    fn fill_rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: Rgb) {
-        let (w, h) = (self.img.width() as i64, self.img.height() as i64);
-        for y in y0.max(0)..y1.min(h) {
-            for x in x0.max(0)..x1.min(w) {
-                self.img.put_pixel(x as u32, y as u32, image::Rgb(c));
-            }
-        }
-    }
-
-    /// A Bresenham line drawn with a square brush `width` pixels wide.
-    fn line(&mut self, (x0, y0): (i64, i64), (x1, y1): (i64, i64), c: Rgb, width: i64) {
-        let lo = -(width - 1) / 2;
-        let hi = lo + width;
-        let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
-        let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
-        let (mut x, mut y, mut err) = (x0, y0, dx + dy);
-        loop {
-            self.fill_rect(x + lo, y + lo, x + hi, y + hi, c);
-            if x == x1 && y == y1 {
-                break;
-            }
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-            }
-        }
-    }
-
-    fn disc(&mut self, cx: f64, cy: f64, r: f64, c: Rgb) {
-        let (x0, x1) = ((cx - r).floor() as i64, (cx + r).ceil() as i64);
-        let (y0, y1) = ((cy - r).floor() as i64, (cy + r).ceil() as i64);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
-                if dx * dx + dy * dy <= r * r {
-                    self.put(x, y, c);
-                }
-            }
-        }
-    }
-
-    /// Text with its baseline at `y`, in glyph cells of `6·scale` pixels.
-    #[allow(clippy::too_many_arguments)]
-    fn text(
-        &mut self,
-        x: i64,
-        y: i64,
-        text: &str,
-        scale: i64,
-        anchor: Anchor,
-        c: Rgb,
-        bold: bool,
-        vertical: bool,
-    ) {
-        let glyphs: Vec<[u8; 9]> = text.chars().flat_map(glyphs).collect();
-        let width = (glyphs.len() as i64 * 6 - 1).max(0) * scale;
-        let start = match anchor {
-            Anchor::Start => 0,
-            Anchor::Middle => -width / 2,
-            Anchor::End => -width,
+/// Figure 1's panel. The y axis is linear in `log10` of the error, ticked at
+/// the decades. A label goes where, of the spots left and right of its point
+/// and up to 20 lines above or below, it stays inside the plot and overlaps
+/// the fewest markers and earlier labels, with a thin line to its point.
+fn error_panel<DB: DrawingBackend>(area: &Area<DB>, title: &str, rows: &[&Row]) -> Res {
+    let or = |v: f64, d: f64| if v.is_finite() { v } else { d };
+    let log = |v: f64| or(v, 0.0).max(FLOOR).log10();
+    let xmax = rows.iter().map(|r| or(r.mrays_max, r.mrays_median));
+    let x = 0.0..xmax.fold(1e-9, f64::max) * 1.1;
+    let three = |r: &&Row| [r.t_err_mean, r.t_err_p999, r.t_err_max];
+    let errs = || rows.iter().flat_map(three).map(log);
+    let lo = errs().fold(0.0, f64::min).floor();
+    let hi = errs().fold(lo, f64::max).ceil().max(lo + 2.0);
+    let x_desc = "Mrays/s (median, whisker min–max)";
+    let y_desc = "relative t error (point: p99.9, bar: mean–max; ≤1e-12 at floor)";
+    let tick = |v: &f64| format!("1e{v}").replace("1e-12", "≤1e-12");
+    let ticks = [10, (hi - lo) as usize + 1];
+    let ranges = (x, lo - 0.25..hi + 0.25);
+    let mut chart = chart(area, title, ranges, ([x_desc, y_desc], ticks), &tick)?;
+    let (style, mut spots, grey) = (font(11), Vec::new(), RGBColor(160, 160, 160));
+    for r in rows {
+        let (x, y, c) = (r.mrays_median, log(r.t_err_p999), color(r));
+        let xs = vec![(or(r.mrays_min, x), y), (or(r.mrays_max, x), y)];
+        let ys = vec![(x, log(r.t_err_mean)), (x, log(r.t_err_max))];
+        msg(chart.draw_series([xs, ys].map(|w| PathElement::new(w, c))))?;
+        msg(chart.draw_series([Circle::new((x, y), 4, c.filled())]))?;
+        let label = match (r.hitmiss_disagree + r.wrong_triangle) * 100.0 {
+            0.0 => r.accelerator.clone(),
+            p @ 0.01.. => format!("{} ({p:.2}% wrong)", r.accelerator),
+            p => format!("{} ({p:.1e}% wrong)", r.accelerator),
         };
-        for (i, rows) in glyphs.iter().enumerate() {
-            for (row, bits) in rows.iter().enumerate() {
-                for col in 0..5 {
-                    if bits & (0b10000 >> col) == 0 {
-                        continue;
-                    }
-                    // Along the text and down from the baseline, in pixels.
-                    let u = start + (i as i64 * 6 + col) * scale;
-                    let v = (row as i64 - 7) * scale;
-                    let extra = if bold { 1 } else { 0 };
-                    for du in 0..scale + extra {
-                        for dv in 0..scale {
-                            if vertical {
-                                self.put(x + v + dv, y - u - du, c);
-                            } else {
-                                self.put(x + u + du, y + v + dv, c);
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        let (w, h) = msg(area.estimate_text_size(&label, &style))?;
+        let pixel = chart.backend_coord(&(x, y));
+        spots.push(((x, y), pixel, (w as i32, h as i32), label));
     }
+    let (bx, by) = chart.plotting_area().get_pixel_range();
+    let mark = |(_, (x, y), ..): &(_, (i32, i32), _, _)| [x - 5, y - 5, x + 5, y + 5];
+    let mut taken: Vec<[i32; 4]> = spots.iter().map(mark).collect();
+    let hit = |a: &[i32; 4], b: &[i32; 4]| a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3];
+    let out = |r: [i32; 4]| r[0] < bx.start || r[2] > bx.end || r[1] < by.start || r[3] > by.end;
+    for (at, (x, y), (w, h), label) in spots {
+        let rect = |(dx, dy): (i32, i32)| [x + dx, y + dy, x + dx + w, y + dy + h];
+        let overlaps = |r: [i32; 4]| taken.iter().filter(|t| hit(t, &r)).count();
+        let cost = |o| overlaps(rect(o)) + 99 * out(rect(o)) as usize;
+        let (l, m) = (-w - 7, -h / 2);
+        let dys = (0..41).map(|i: i32| m + (i + 1) / 2 * h * (1 - 2 * (i % 2)));
+        let spots = dys.flat_map(|dy| [(7, dy), (l, dy)]);
+        let best = spots.min_by_key(|&o| cost(o)).unwrap_or((7, m));
+        taken.push(rect(best));
+        let ex = best.0 + if best.0 > 0 { 0 } else { w };
+        let leader = PathElement::new(vec![(0, 0), (ex, best.1 + h / 2)], grey);
+        let text = Text::new(label, best, &style);
+        msg(chart.draw_series([EmptyElement::at(at) + leader + text]))?;
+    }
+    Ok(())
 }
 
-fn rasterize(fig: &Figure) -> Result<image::RgbImage, String> {
-    let s = PNG_SCALE as f64;
-    let (w, h) = (
-        (fig.width * s).round() as u32,
-        (fig.height * s).round() as u32,
-    );
-    if w as u64 * h as u64 > MAX_PIXELS {
-        return Err(format!("plot of {w}x{h} pixels is too large for a PNG"));
+/// Figure 2's panel: volley's, obvhs's and Embree's bar in this order, each
+/// named upwards from its foot in dark text, which reads on it and above it.
+fn bar_panel<DB: DrawingBackend>(area: &Area<DB>, title: &str, rows: &[&Row]) -> Res {
+    let top = rows.iter().map(|r| r.mrays_median).fold(1e-9, f64::max);
+    let axes = (["", "Mrays/s (median)"], [0, 10]);
+    let ranges = (-0.5..rows.len().max(2) as f64 - 0.5, 0.0..top * 1.1);
+    let mut chart = chart(area, title, ranges, axes, &num)?;
+    let style = font(13).transform(FontTransform::Rotate270);
+    for (i, r) in rows.iter().enumerate() {
+        let (x, v, c) = (i as f64, r.mrays_median, color(r));
+        let shape = [(x - 0.3, 0.0), (x + 0.3, v)];
+        let bar = Rectangle::new(shape, c.mix(0.4).filled());
+        let edge = Rectangle::new(shape, c.stroke_width(2));
+        msg(chart.draw_series([bar, edge]))?;
+        let text = Text::new(format!("{v:.1}  {}", r.accelerator), (-7, -8), &style);
+        msg(chart.draw_series([EmptyElement::at((x, 0.0)) + text]))?;
     }
-    let mut canvas = Canvas {
-        img: image::RgbImage::from_pixel(w, h, image::Rgb(WHITE)),
-    };
-    let px = |v: f64| (v * s).round() as i64;
-    for shape in &fig.shapes {
-        match *shape {
-            Shape::Rect {
-                x,
-                y,
-                w,
-                h,
-                fill,
-                stroke,
-            } => {
-                let (x0, y0, x1, y1) = (px(x), px(y), px(x + w), px(y + h));
-                if let Some(c) = fill {
-                    canvas.fill_rect(x0, y0, x1, y1, c);
-                }
-                if let Some(c) = stroke {
-                    let t = PNG_SCALE as i64;
-                    canvas.fill_rect(x0, y0, x1, y0 + t, c);
-                    canvas.fill_rect(x0, y1 - t, x1, y1, c);
-                    canvas.fill_rect(x0, y0, x0 + t, y1, c);
-                    canvas.fill_rect(x1 - t, y0, x1, y1, c);
-                }
-            }
-            Shape::Line {
-                x1,
-                y1,
-                x2,
-                y2,
-                color,
-                width,
-            } => {
-                let width = ((width * s).round() as i64).max(1);
-                canvas.line((px(x1), px(y1)), (px(x2), px(y2)), color, width);
-            }
-            Shape::Circle {
-                cx,
-                cy,
-                r,
-                fill,
-                stroke,
-                ..
-            } => {
-                canvas.disc(cx * s, cy * s, (r + 0.75) * s, stroke);
-                canvas.disc(cx * s, cy * s, r * s, fill);
-            }
-            Shape::Text {
-                x,
-                y,
-                ref text,
-                size,
-                anchor,
-                color,
-                bold,
-                vertical,
-            } => {
-                let scale = ((size * s / 10.0).round() as i64).max(1);
-                canvas.text(px(x), px(y), text, scale, anchor, color, bold, vertical);
-            }
-        }
-    }
-    Ok(canvas.img)
+    Ok(())
 }
 
-// ---------------------------------------------------------------------------
-// Bitmap font
-
-/// The glyphs that draw `c`: usually one, several for characters spelled out
-/// (`≤` as a single glyph, `…` as three dots).
-fn glyphs(c: char) -> Vec<[u8; 9]> {
-    match c {
-        '\u{2026}' => vec![glyph('.'); 3],
-        '\u{2013}' | '\u{2014}' | '\u{2212}' => vec![glyph('\u{2014}')],
-        '\t' => vec![glyph(' ')],
-        _ => vec![glyph(c)],
+/// Figure 3's panel: a line's colour is its family's, paler for every second
+/// and third line.
+fn scaling_panel<DB: DrawingBackend>(area: &Area<DB>, title: &str, rows: &[&Row]) -> Res {
+    let tmax = rows.iter().map(|r| r.threads).max().unwrap_or(1) as f64;
+    let top = rows.iter().map(|r| r.mrays_median).fold(1e-9, f64::max);
+    let desc = ["threads", "Mrays/s (median)"];
+    let ranges = (0.5..tmax + 0.5, 0.0..top * 1.15);
+    let axes = (desc, [(tmax as usize).min(10), 10]);
+    let mut chart = chart(area, title, ranges, axes, &num)?;
+    let lines = groups(rows, |r| r.accelerator.clone());
+    for (k, (name, mut rs)) in lines.into_iter().enumerate() {
+        rs.sort_by_key(|r| r.threads);
+        let c = color(rs[0]).mix(1.0 - 0.3 * (k % 3) as f64).stroke_width(2);
+        let ps = rs.iter().map(|r| (r.threads as f64, r.mrays_median));
+        let key = move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c);
+        let line = LineSeries::new(ps, c).point_size(3);
+        msg(chart.draw_series(line))?.label(name).legend(key);
     }
-}
-
-/// The 5×9 bitmap of `c`: rows top to bottom, bit 4 the leftmost column. Rows
-/// 0–6 hold capitals and digits (the baseline is under row 6), rows 7–8 the
-/// descenders. Characters without a glyph draw as a hollow box.
-fn glyph(c: char) -> [u8; 9] {
-    let pattern = glyph_pattern(c).unwrap_or("#####|#...#|#...#|#...#|#...#|#...#|#####");
-    let mut rows = [0u8; 9];
-    for (row, line) in rows.iter_mut().zip(pattern.split('|')) {
-        *row = line
-            .bytes()
-            .fold(0, |acc, b| (acc << 1) | u8::from(b == b'#'));
-    }
-    rows
-}
-
-/// Glyph rows as `#`/`.` patterns separated by `|`; 7 rows, or up to 9
-/// with descenders.
-fn glyph_pattern(c: char) -> Option<&'static str> {
-    Some(match c {
-        ' ' => ".....|.....|.....|.....|.....|.....|.....",
-        '0' => ".###.|#...#|#..##|#.#.#|##..#|#...#|.###.",
-        '1' => "..#..|.##..|..#..|..#..|..#..|..#..|.###.",
-        '2' => ".###.|#...#|....#|...#.|..#..|.#...|#####",
-        '3' => "#####|...#.|..#..|...#.|....#|#...#|.###.",
-        '4' => "...#.|..##.|.#.#.|#..#.|#####|...#.|...#.",
-        '5' => "#####|#....|####.|....#|....#|#...#|.###.",
-        '6' => "..##.|.#...|#....|####.|#...#|#...#|.###.",
-        '7' => "#####|....#|...#.|..#..|.#...|.#...|.#...",
-        '8' => ".###.|#...#|#...#|.###.|#...#|#...#|.###.",
-        '9' => ".###.|#...#|#...#|.####|....#|...#.|.##..",
-        'a' => ".....|.....|.###.|....#|.####|#...#|.####",
-        'b' => "#....|#....|#.##.|##..#|#...#|#...#|####.",
-        'c' => ".....|.....|.###.|#....|#....|#...#|.###.",
-        'd' => "....#|....#|.##.#|#..##|#...#|#...#|.####",
-        'e' => ".....|.....|.###.|#...#|#####|#....|.###.",
-        'f' => "..##.|.#..#|.#...|###..|.#...|.#...|.#...",
-        'g' => ".....|.....|.####|#...#|#...#|#...#|.####|....#|.###.",
-        'h' => "#....|#....|#.##.|##..#|#...#|#...#|#...#",
-        'i' => "..#..|.....|.##..|..#..|..#..|..#..|.###.",
-        'j' => "...#.|.....|..##.|...#.|...#.|...#.|...#.|#..#.|.##..",
-        'k' => "#....|#....|#..#.|#.#..|##...|#.#..|#..#.",
-        'l' => ".##..|..#..|..#..|..#..|..#..|..#..|.###.",
-        'm' => ".....|.....|##.#.|#.#.#|#.#.#|#.#.#|#.#.#",
-        'n' => ".....|.....|#.##.|##..#|#...#|#...#|#...#",
-        'o' => ".....|.....|.###.|#...#|#...#|#...#|.###.",
-        'p' => ".....|.....|####.|#...#|#...#|#...#|####.|#....|#....",
-        'q' => ".....|.....|.####|#...#|#...#|#...#|.####|....#|....#",
-        'r' => ".....|.....|#.##.|##..#|#....|#....|#....",
-        's' => ".....|.....|.####|#....|.###.|....#|####.",
-        't' => ".#...|.#...|###..|.#...|.#...|.#..#|..##.",
-        'u' => ".....|.....|#...#|#...#|#...#|#..##|.##.#",
-        'v' => ".....|.....|#...#|#...#|.#.#.|.#.#.|..#..",
-        'w' => ".....|.....|#...#|#...#|#.#.#|#.#.#|.#.#.",
-        'x' => ".....|.....|#...#|.#.#.|..#..|.#.#.|#...#",
-        'y' => ".....|.....|#...#|#...#|#...#|#...#|.####|....#|.###.",
-        'z' => ".....|.....|#####|...#.|..#..|.#...|#####",
-        'A' => ".###.|#...#|#...#|#####|#...#|#...#|#...#",
-        'B' => "####.|#...#|#...#|####.|#...#|#...#|####.",
-        'C' => ".###.|#...#|#....|#....|#....|#...#|.###.",
-        'D' => "###..|#..#.|#...#|#...#|#...#|#..#.|###..",
-        'E' => "#####|#....|#....|####.|#....|#....|#####",
-        'F' => "#####|#....|#....|####.|#....|#....|#....",
-        'G' => ".###.|#...#|#....|#.###|#...#|#...#|.####",
-        'H' => "#...#|#...#|#...#|#####|#...#|#...#|#...#",
-        'I' => ".###.|..#..|..#..|..#..|..#..|..#..|.###.",
-        'J' => "..###|...#.|...#.|...#.|...#.|#..#.|.##..",
-        'K' => "#...#|#..#.|#.#..|##...|#.#..|#..#.|#...#",
-        'L' => "#....|#....|#....|#....|#....|#....|#####",
-        'M' => "#...#|##.##|#.#.#|#.#.#|#...#|#...#|#...#",
-        'N' => "#...#|#...#|##..#|#.#.#|#..##|#...#|#...#",
-        'O' => ".###.|#...#|#...#|#...#|#...#|#...#|.###.",
-        'P' => "####.|#...#|#...#|####.|#....|#....|#....",
-        'Q' => ".###.|#...#|#...#|#...#|#.#.#|#..#.|.##.#",
-        'R' => "####.|#...#|#...#|####.|#.#..|#..#.|#...#",
-        'S' => ".####|#....|#....|.###.|....#|....#|####.",
-        'T' => "#####|..#..|..#..|..#..|..#..|..#..|..#..",
-        'U' => "#...#|#...#|#...#|#...#|#...#|#...#|.###.",
-        'V' => "#...#|#...#|#...#|#...#|#...#|.#.#.|..#..",
-        'W' => "#...#|#...#|#...#|#.#.#|#.#.#|#.#.#|.#.#.",
-        'X' => "#...#|#...#|.#.#.|..#..|.#.#.|#...#|#...#",
-        'Y' => "#...#|#...#|.#.#.|..#..|..#..|..#..|..#..",
-        'Z' => "#####|....#|...#.|..#..|.#...|#....|#####",
-        '-' => ".....|.....|.....|.###.|.....|.....|.....",
-        '\u{2014}' => ".....|.....|.....|#####|.....|.....|.....",
-        '_' => ".....|.....|.....|.....|.....|.....|.....|#####",
-        '.' => ".....|.....|.....|.....|.....|.##..|.##..",
-        ',' => ".....|.....|.....|.....|.....|.##..|..#..|.#...",
-        ':' => ".....|.##..|.##..|.....|.##..|.##..|.....",
-        ';' => ".....|.##..|.##..|.....|.##..|.##..|..#..|.#...",
-        '/' => "....#|....#|...#.|..#..|.#...|#....|#....",
-        '\\' => "#....|#....|.#...|..#..|...#.|....#|....#",
-        '(' => "...#.|..#..|.#...|.#...|.#...|..#..|...#.",
-        ')' => ".#...|..#..|...#.|...#.|...#.|..#..|.#...",
-        '[' => ".###.|.#...|.#...|.#...|.#...|.#...|.###.",
-        ']' => ".###.|...#.|...#.|...#.|...#.|...#.|.###.",
-        '+' => ".....|..#..|..#..|#####|..#..|..#..|.....",
-        '=' => ".....|.....|#####|.....|#####|.....|.....",
-        '<' => "...#.|..#..|.#...|#....|.#...|..#..|...#.",
-        '>' => ".#...|..#..|...#.|....#|...#.|..#..|.#...",
-        '\u{2264}' => "...##|.##..|#....|.##..|...##|.....|#####",
-        '\u{2265}' => "##...|..##.|....#|..##.|##...|.....|#####",
-        '%' => "##...|##..#|...#.|..#..|.#...|#..##|...##",
-        '*' => ".....|..#..|#.#.#|.###.|#.#.#|..#..|.....",
-        '#' => ".#.#.|.#.#.|#####|.#.#.|#####|.#.#.|.#.#.",
-        '!' => "..#..|..#..|..#..|..#..|..#..|.....|..#..",
-        '?' => ".###.|#...#|....#|...#.|..#..|.....|..#..",
-        '|' => "..#..|..#..|..#..|..#..|..#..|..#..|..#..",
-        '\'' => "..#..|..#..|.#...|.....|.....|.....|.....",
-        '"' => ".#.#.|.#.#.|.....|.....|.....|.....|.....",
-        '&' => ".##..|#..#.|#.#..|.#...|#.#.#|#..#.|.##.#",
-        '@' => ".###.|#...#|#.###|#.#.#|#.###|#....|.####",
-        '^' => "..#..|.#.#.|#...#|.....|.....|.....|.....",
-        '~' => ".....|.....|.#...|#.#.#|...#.|.....|.....",
-        '\u{00b7}' => ".....|.....|.....|..#..|.....|.....|.....",
-        '\u{00d7}' => ".....|#...#|.#.#.|..#..|.#.#.|#...#|.....",
-        '\u{03bc}' => ".....|.....|#...#|#...#|#...#|##.##|#.#.#|#....|#....",
-        _ => return None,
-    })
+    let mut key = chart.configure_series_labels();
+    key.label_font(font(12)).background_style(WHITE.mix(0.85));
+    msg(key.position(SeriesLabelPosition::UpperLeft).draw())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn row(scene: &str, rays: &str, accelerator: &str, median: f64, t_err_max: f64) -> Row {
+    fn row(accelerator: &str, threads: usize, median: f64, t_err: f64) -> Row {
         Row {
-            scene: scene.to_string(),
-            rays: rays.to_string(),
-            accelerator: accelerator.to_string(),
-            isa: "avx2".to_string(),
-            threads: 8,
-            pool_start: Some(crate::measure::PoolStart::Hot),
-            ramp_up_ms: 5.0,
-            count: 1 << 20,
-            build_ms: 12.5,
-            bytes: 1 << 20,
+            scene: "bunny".into(),
+            rays: "primary".into(),
+            accelerator: accelerator.into(),
+            isa: "avx2".into(),
+            threads,
+            pool_start: None,
+            ramp_up_ms: 0.0,
+            count: 1000,
+            build_ms: 1.0,
+            bytes: 1000,
             mrays_median: median,
             mrays_min: median * 0.9,
             mrays_max: median * 1.1,
@@ -1244,316 +328,70 @@ mod tests {
             scaling: None,
             hitmiss_disagree: 0.0,
             wrong_triangle: 0.0,
-            t_err_max,
-            t_err_mean: t_err_max / 10.0,
+            t_err_max: t_err * 10.0,
+            t_err_mean: t_err / 10.0,
+            t_err_p999: t_err,
         }
     }
 
-    fn sample_rows() -> Vec<Row> {
-        let mut rows = Vec::new();
-        for (scene, rays, speed) in [
-            ("sponza", "primary", 1.0),
-            ("sponza", "bounce", 0.45),
-            ("bunny", "primary", 1.6),
-        ] {
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-sah-sign-scalar-wt",
-                31.0 * speed,
-                0.0,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-sah-left-scalar-wt",
-                27.5 * speed,
-                0.0,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-sah-dist-scalar-wt",
-                29.0 * speed,
-                0.0,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-mid-left-scalar-wt",
-                21.0 * speed,
-                0.0,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-mid-sign-scalar-mt",
-                22.0 * speed,
-                3.2e-7,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-sah-sign-scalar-mt",
-                30.0 * speed,
-                2.9e-7,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-sah-rsign-scalar-mt",
-                26.0 * speed,
-                3.5e-7,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-sah-dist-packet4-wt",
-                52.0 * speed,
-                0.0,
-            ));
-            rows.push(row(
-                scene,
-                rays,
-                "bvh2-sah-sign-packet8-wt",
-                74.0 * speed,
-                1.1e-7,
-            ));
-            let mut grid = row(scene, rays, "grid-dda-wt", 18.0 * speed, 6e-8);
-            grid.hitmiss_disagree = 2e-5;
-            grid.wrong_triangle = 1e-5;
-            rows.push(grid);
-            let mut obvhs = row(scene, rays, "obvhs-cwbvh", 95.0 * speed, 2.4e-6);
-            obvhs.wrong_triangle = 0.0012;
-            rows.push(obvhs);
-        }
+    /// Five families on bunny/primary (one row without error, one with a NaN
+    /// median), and obvhs on bunny/bounce.
+    fn rows() -> Vec<Row> {
+        let mut rows = vec![row("bvh2-sah-sign-scalar-wt", 1, 40.0, 0.0)];
+        rows.push(row("bvh2-sah-sign-packet8-wt", 1, 30.0, 1e-7));
+        rows.push(row("grid-dda-wt", 1, 20.0, 5e-8));
+        rows.push(row("obvhs-bvh2-fast", 1, 95.0, 3e-6));
+        rows.push(row("embree-bvh4", 1, 120.0, 4e-7));
+        rows.push(row("nan-median", 1, f64::NAN, 1e-7));
+        rows.push(row("obvhs-cwbvh", 1, 90.0, 2e-6));
+        (rows[2].wrong_triangle, rows[6].rays) = (1e-5, "bounce".into());
         rows
     }
 
-    fn temp(name: &str) -> std::path::PathBuf {
-        std::env::temp_dir().join(format!("volley-plot-{}-{name}", std::process::id()))
-    }
-
     #[test]
-    fn svg_is_well_formed_with_one_circle_per_finite_row() {
-        let mut rows = sample_rows();
-        rows.push(row("sponza", "primary", "odd<&>\"'name", 5.0, 1e-3));
-        let mut bad = row("sponza", "primary", "nan-speed", f64::NAN, 1e-3);
-        bad.mrays_min = f64::NAN;
-        rows.push(bad);
-        rows.push(row("sponza", "primary", "inf-speed", f64::INFINITY, 1e-3));
-        let s = svg(&rows);
-        assert!(s.starts_with("<svg"));
-        assert!(s.trim_end().ends_with("</svg>"));
-        let finite = rows.iter().filter(|r| r.mrays_median.is_finite()).count();
-        assert_eq!(s.matches("<circle").count(), finite);
-        assert_eq!(s.matches("<circle").count(), s.matches("</circle>").count());
-        assert_eq!(s.matches("<text").count(), s.matches("</text>").count());
-        for r in rows.iter().filter(|r| r.mrays_median.is_finite()) {
-            assert!(s.contains(&escape(&r.accelerator)), "{}", r.accelerator);
+    fn svg_has_a_marker_and_a_label_per_finite_row_and_bad_paths_are_errors() {
+        let rows = rows();
+        let out = svg(&rows).unwrap();
+        assert_eq!(out.matches("<circle").count(), rows.len() - 1, "{out}");
+        for r in rows.iter().filter(|r| r.accelerator != "nan-median") {
+            assert_eq!(out.matches(&r.accelerator).count(), 1, "{}", r.accelerator);
         }
-        assert!(s.contains("odd&lt;&amp;&gt;&quot;&apos;name"));
-        assert!(!s.contains("odd<"));
-        assert!(s.contains("sponza \u{2014} primary (avx2, 8 threads)"));
-        assert!(s.contains("Mrays/s (median, min\u{2013}max)"));
-        assert!(s.contains("max relative t error"));
-        assert!(s.contains("\u{2264}1e-12"));
-        // Three panels, in order of first appearance.
-        let a = s.find("sponza \u{2014} primary").unwrap();
-        let b = s.find("sponza \u{2014} bounce").unwrap();
-        let c = s.find("bunny \u{2014} primary").unwrap();
-        assert!(a < b && b < c);
-        // Shares are printed only when not zero.
-        assert!(s.contains("obvhs-cwbvh (0.12%)"));
-        assert!(s.contains("grid-dda-wt (0.0030%)"));
-        assert!(!s.contains("bvh2-sah-sign-scalar-wt ("));
-    }
-
-    #[test]
-    fn families_are_told_apart() {
-        assert_eq!(Family::of("obvhs-cwbvh"), Family::Obvhs);
-        assert_eq!(Family::of("grid-dda-wt"), Family::Grid);
-        assert_eq!(Family::of("bvh2-sah-sign-packet8-wt"), Family::Packet);
-        assert_eq!(Family::of("bvh2-sah-sign-scalar-wt"), Family::Scalar);
-        let colors: Vec<Rgb> = Family::ALL.iter().map(|f| f.color()).collect();
-        for (i, a) in colors.iter().enumerate() {
-            assert!(colors[i + 1..].iter().all(|b| a != b));
+        let texts = ["1.0e-3% wrong", "\n≤1e-12\n", "\n1e-6\n", "bounce (threads"];
+        for text in texts.into_iter().chain(FAMILIES.map(|f| f.0)) {
+            assert!(out.contains(text), "{text}");
         }
+        assert!(!out.contains("nan-median") && svg(&[]).unwrap().contains("no rows"));
+        let err = |p: &str| write(&rows, Path::new(p)).unwrap_err();
+        assert!(err("f.txt").starts_with("f.txt: cannot draw \"txt\";"));
+        assert_eq!(err("fig"), "fig: cannot draw \"\"; use .svg or .png");
+        let e = err("/no/f.png");
+        assert!(e.starts_with("cannot write the figure /no/f.png: "), "{e}");
+        assert_eq!(["grid-nested-packet8", "bvh2-packet8"].map(family), [2, 1]);
     }
 
     #[test]
-    fn log_scale_is_monotone_and_clamped() {
-        let (lo, hi, top, bottom) = (-12, -2, 40.0, 360.0);
-        let mut prev = f64::INFINITY;
-        let mut v = 1e-15;
-        while v < 1.0 {
-            let y = log_y(v, lo, hi, top, bottom);
-            assert!(y <= prev, "not monotone at {v}");
-            assert!((top..=bottom).contains(&y));
-            prev = y;
-            v *= 1.37;
+    fn png_and_sibling_figures_are_written() {
+        let dir = std::env::temp_dir().join(format!("volley-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (fig, bars) = (dir.join("fig.png"), dir.join("fig-throughput.png"));
+        assert_eq!(write(&rows(), &fig).unwrap(), [fig.clone(), bars.clone()]);
+        for img in [&fig, &bars].map(|p| image::open(p).unwrap()) {
+            assert_eq!((img.width(), img.height()), (2 * PANEL.0, HEADER + PANEL.1));
         }
-        // Larger errors are strictly higher up inside the axis range.
-        assert!(log_y(1e-6, lo, hi, top, bottom) < log_y(1e-7, lo, hi, top, bottom));
-        // At and below the floor: the bottom decade.
-        let floor = log_y(1e-12, lo, hi, top, bottom);
-        assert_eq!(log_y(0.0, lo, hi, top, bottom), floor);
-        assert_eq!(log_y(-1.0, lo, hi, top, bottom), floor);
-        assert_eq!(log_y(1e-300, lo, hi, top, bottom), floor);
-        assert_eq!(floor, bottom - INNER_PAD);
-        assert_eq!(log_y(1e-2, lo, hi, top, bottom), top + INNER_PAD);
-        assert!(log_y(f64::NAN, lo, hi, top, bottom).is_finite());
-        // Degenerate decade range.
-        assert!(log_y(1e-5, -5, -5, top, bottom).is_finite());
-    }
-
-    #[test]
-    fn decade_range_holds_the_data() {
-        let rows = [
-            row("s", "r", "a", 1.0, 0.0),
-            row("s", "r", "b", 1.0, 3e-7),
-            row("s", "r", "c", 1.0, 1e-3),
-        ];
-        let points: Vec<Point> = rows.iter().filter_map(Point::new).collect();
-        assert_eq!(decades(&points), (-12, -3));
-        let one = [row("s", "r", "a", 1.0, 1e-6)];
-        let points: Vec<Point> = one.iter().filter_map(Point::new).collect();
-        assert_eq!(decades(&points), (-6, -5));
-        assert_eq!(decades(&[]), (FLOOR_DECADE, 0));
-    }
-
-    #[test]
-    fn nice_axis_is_above_the_data() {
-        for max in [
-            0.3, 1.0, 7.3, 9.99, 10.0, 31.0, 99.0, 104.5, 1234.0, 1e-9, 3e300,
-        ] {
-            let (top, step) = nice_axis(max);
-            assert!(top > max, "{max} -> {top}");
-            assert!(top <= max * 2.5, "{max} -> {top}");
-            let n = top / step;
-            assert!((n - n.round()).abs() < 1e-6 && (1.0..=12.0).contains(&n));
+        assert!(!dir.join("fig-scaling.png").exists());
+        let mut rows = rows();
+        rows.push(row("bvh2-sah-sign-packet8-wt", 4, 250.0, 1e-7));
+        let written = write(&rows, &dir.join("fig.svg")).unwrap();
+        assert_eq!(written.last(), Some(&dir.join("fig-scaling.svg")));
+        let read = |name| std::fs::read_to_string(dir.join(name)).unwrap();
+        let scaling = read("fig-scaling.svg");
+        assert!(scaling.contains("sign-packet8-wt") && !scaling.contains("grid-dda-wt"));
+        let bars = read("fig-throughput.svg");
+        for name in ["scalar-wt", "bvh2-fast", "120.0  embree-bvh4", "cwbvh"] {
+            assert_eq!(bars.matches(name).count(), 1, "{name}");
         }
-        assert_eq!(nice_axis(0.0), (1.0, 0.2));
-        assert_eq!(nice_axis(f64::NAN), (1.0, 0.2));
-        assert_eq!(tick_label(2.5, 2.5), "2.5");
-        assert_eq!(tick_label(40.0, 20.0), "40");
-        assert_eq!(tick_label(0.4, 0.2), "0.4");
-    }
-
-    #[test]
-    fn png_has_the_expected_size() {
-        let rows = sample_rows();
-        let path = temp("size.png");
-        png(&rows, &path).unwrap();
-        let img = image::open(&path).unwrap();
-        let _ = std::fs::remove_file(&path);
-        // Three panels: two grid rows of two columns.
-        assert_eq!(
-            png_size(&rows),
-            (2400, ((HEADER_H + 2.0 * PANEL_H) * 2.0) as u32)
-        );
-        assert_eq!((img.width(), img.height()), png_size(&rows));
-        // Something other than the background was drawn.
-        let rgb = img.to_rgb8();
-        assert!(rgb.pixels().any(|p| p.0 == Family::Obvhs.color()));
-        assert!(rgb.pixels().any(|p| p.0 == TEXT));
-    }
-
-    #[test]
-    fn write_chooses_by_extension() {
-        let rows = sample_rows();
-        let svg_path = temp("ext.SVG");
-        write(&rows, &svg_path).unwrap();
-        let text = std::fs::read_to_string(&svg_path).unwrap();
-        let _ = std::fs::remove_file(&svg_path);
-        assert!(text.starts_with("<svg"));
-        let png_path = temp("ext.Png");
-        write(&rows, &png_path).unwrap();
-        let bytes = std::fs::read(&png_path).unwrap();
-        let _ = std::fs::remove_file(&png_path);
-        assert_eq!(&bytes[..4], b"\x89PNG");
-
-        let err = write(&rows, &temp("ext.jpg")).unwrap_err();
-        assert!(err.contains(".jpg"), "{err}");
-        let err = write(&rows, &temp("noext")).unwrap_err();
-        assert!(err.contains("no extension"), "{err}");
-        let dir = temp("missing-dir").join("plot.png");
-        let err = png(&rows, &dir).unwrap_err();
-        assert!(err.contains(&dir.display().to_string()), "{err}");
-    }
-
-    #[test]
-    fn empty_rows_say_so() {
-        let s = svg(&[]);
-        assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>"));
-        assert!(s.contains("no rows"));
-        assert!(!s.contains("<circle"));
-        let path = temp("empty.png");
-        png(&[], &path).unwrap();
-        let img = image::open(&path).unwrap();
-        let _ = std::fs::remove_file(&path);
-        assert_eq!((img.width(), img.height()), png_size(&[]));
-    }
-
-    #[test]
-    fn nan_and_infinite_rows_do_not_panic() {
-        let mut rows = Vec::new();
-        for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.0, -3.0, 1e308] {
-            let mut r = row("s", "r", "weird", v, v);
-            r.mrays_min = v;
-            r.mrays_max = f64::NAN;
-            r.hitmiss_disagree = v;
-            r.wrong_triangle = v;
-            r.t_err_mean = v;
-            rows.push(r);
-            let mut r = row("s", "only-nan-errors", "bvh2-sah-sign-scalar-wt", 10.0, v);
-            r.hitmiss_disagree = f64::NAN;
-            rows.push(r);
-        }
-        rows.push(row("t", "all-skipped", "x", f64::NAN, 0.0));
-        let s = svg(&rows);
-        let finite = rows.iter().filter(|r| r.mrays_median.is_finite()).count();
-        assert_eq!(s.matches("<circle").count(), finite);
-        assert!(!s.contains("NaN\""), "no NaN coordinates");
-        assert!(s.contains("no finite throughput"));
-        let path = temp("nan.png");
-        png(&rows, &path).unwrap();
-        let _ = std::fs::remove_file(&path);
-    }
-
-    #[test]
-    fn font_covers_the_fixed_texts() {
-        let texts = [
-            "Mrays/s (median, min\u{2013}max)",
-            "max relative t error",
-            "\u{2264}1e-12",
-            "no rows",
-            "no finite throughput",
-            "scalar BVH packet BVH grid obvhs",
-            "abcdefghijklmnopqrstuvwxyz ABCDEFGHIJKLMNOPQRSTUVWXYZ 0123456789",
-            "-.,:/()+%_<>=[]",
-        ];
-        for t in texts {
-            for c in t.chars() {
-                assert!(glyph_pattern(c).is_some() || c == '\u{2013}', "{c:?}");
-            }
-        }
-        for c in (' '..='~').filter(|c| glyph_pattern(*c).is_some()) {
-            let p = glyph_pattern(c).unwrap();
-            let lines: Vec<&str> = p.split('|').collect();
-            assert!((7..=9).contains(&lines.len()), "{c:?}");
-            assert!(lines.iter().all(|l| l.len() == 5), "{c:?}");
-        }
-    }
-
-    /// Writes a sample figure to the temp dir for eyeballing:
-    /// `cargo test --release --lib report::plot -- --ignored`.
-    #[test]
-    #[ignore]
-    fn write_sample() {
-        let rows = sample_rows();
-        let dir = std::env::temp_dir();
-        write(&rows, &dir.join("plot-sample.png")).unwrap();
-        write(&rows, &dir.join("plot-sample.svg")).unwrap();
+        assert!(!bars.contains("grid-dda-wt") && !bars.contains("packet8"));
+        assert_eq!(write(&[], &fig).unwrap(), [fig]);
+        std::fs::remove_dir_all(dir).unwrap();
     }
 }
