@@ -6,6 +6,7 @@ mod common;
 use common::*;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
+use volley::accel::spec::{AccelSpec, ObvhsPreset, ObvhsSpec, ObvhsTree};
 use volley::bvh::{BuildParams, Builder, Bvh};
 use volley::geometry::{Triangle, Watertight};
 
@@ -32,11 +33,12 @@ fn build(c: &mut Criterion) {
             );
         }
         // obvhs through the report's adapter (includes converting the triangles).
-        for preset in volley::obvhs_compare::PRESETS {
-            for kind in ["bvh2", "cwbvh"] {
-                let name = format!("obvhs-{kind}-{preset}");
+        for &preset in ObvhsPreset::ALL {
+            for &tree in ObvhsTree::ALL {
+                let spec = ObvhsSpec { tree, preset };
+                let name = AccelSpec::Obvhs(spec).to_string();
                 group.bench_function(BenchmarkId::from_parameter(&name), |b| {
-                    b.iter(|| volley::obvhs_compare::Obvhs::build(&name, black_box(tris)).unwrap())
+                    b.iter(|| volley::obvhs_compare::Obvhs::build(spec, black_box(tris)))
                 });
             }
         }

@@ -149,7 +149,12 @@ fn user_path(c: &mut Criterion) {
                 b.iter(|| direct.trace(black_box(rays), &mut hits))
             });
             for name in user_path_accelerators() {
-                let accel = volley::report::build_named(name, &scene).unwrap();
+                let accel = volley::accel::build_accelerator(
+                    name,
+                    &scene,
+                    volley::bvh::BuildParams::default(),
+                )
+                .unwrap();
                 let mut hits = vec![None; rays.len()];
                 group.bench_function(BenchmarkId::from_parameter(name), |b| {
                     b.iter(|| match width {
@@ -179,7 +184,12 @@ fn traverse(c: &mut Criterion) {
             group.throughput(Throughput::Elements(rays.len() as u64));
             group.sample_size(10);
             for name in ACCELERATORS {
-                let accel = volley::report::build_named(name, &scene).unwrap();
+                let accel = volley::accel::build_accelerator(
+                    name,
+                    &scene,
+                    volley::bvh::BuildParams::default(),
+                )
+                .unwrap();
                 let mut hits = HitSoA::new(rays.len());
                 group.bench_function(BenchmarkId::from_parameter(name), |b| {
                     b.iter(|| {

@@ -47,6 +47,7 @@
 //!   list builds an empty scene that every ray misses.
 
 use crate::accel::Accelerator;
+use crate::accel::spec::{AccelSpec, EmbreeCall as Call, EmbreeQuality, EmbreeSpec};
 use crate::geometry::Triangle;
 use crate::hits::HitColumns;
 use crate::packet::RayStream;
@@ -59,28 +60,8 @@ use std::sync::atomic::{AtomicIsize, Ordering};
 use std::time::Instant;
 
 /// Embree's build qualities by stable name (`RTCBuildQuality`).
-pub const QUALITIES: [&str; 2] = ["medium", "high"];
-
-/// The ray query calls by stable name: `rtcIntersect1`, `rtcIntersect8`,
-/// `rtcIntersect16` and `rtcIntersect1M`.
-pub const CALLS: [&str; 4] = ["1", "8", "16", "1m"];
-
 /// Rays per `rtcIntersect1M` call, in a reused stack buffer.
 pub const STREAM_BLOCK: usize = 256;
-
-/// Every Embree accelerator name: `embree-{quality}[-robust]-{call}`, with
-/// `robust` for the robust scene flag (`RTC_SCENE_FLAG_ROBUST`).
-pub fn names() -> Vec<String> {
-    let mut v = Vec::new();
-    for q in QUALITIES {
-        for robust in ["", "-robust"] {
-            for c in CALLS {
-                v.push(format!("embree-{q}{robust}-{c}"));
-            }
-        }
-    }
-    v
-}
 
 /// Hand-written bindings of the part of the Embree 3.13.5 API used here.
 mod ffi {
@@ -410,26 +391,8 @@ mod ffi {
     }
 }
 
-/// Which ray query call traces the rays.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Call {
-    One,
-    Packet8,
-    Packet16,
-    Stream,
-}
-
 impl Call {
-    fn parse(s: &str) -> Option<Call> {
-        Some(match s {
-            "1" => Call::One,
-            "8" => Call::Packet8,
-            "16" => Call::Packet16,
-            "1m" => Call::Stream,
-            _ => return None,
-        })
-    }
-
+    /// The Embree function of the call.
     fn function(self) -> &'static str {
         match self {
             Call::One => "rtcIntersect1",
@@ -473,7 +436,7 @@ pub struct Embree {
     /// Null until created (so that `Drop` can clean up a failed build).
     scene: ffi::RTCScene,
     call: Call,
-    quality: &'static str,
+    quality: EmbreeQuality,
     robust: bool,
     prims: usize,
     build_ms: f64,
@@ -625,30 +588,16 @@ fn lane_hit<const N: usize>(p: &ffi::RTCRayHitNt<N>, k: usize) -> Option<Hit> {
 }
 
 impl Embree {
-    /// Builds `embree-{quality}[-robust]-{call}` over `tris`; `None` for
-    /// another name, an error when Embree reports one (with its
-    /// `rtcGetDeviceError` code). The build time covers the scene, the
+    /// Builds `embree-{quality}[-robust]-{call}` over `tris`; an error when
+    /// Embree reports one (with its `rtcGetDeviceError` code). The build time covers the scene, the
     /// geometry (its buffers filled from `tris`) and the commit, not the
     /// device.
-    pub fn build(name: &str, tris: &[Triangle]) -> Option<Result<Embree, String>> {
-        let rest = name.strip_prefix("embree-")?;
-        let (quality, rest) = rest.split_once('-')?;
-        let quality = *QUALITIES.iter().find(|&&q| q == quality)?;
-        let (robust, call) = match rest.strip_prefix("robust-") {
-            Some(c) => (true, c),
-            None => (false, rest),
-        };
-        let call = Call::parse(call)?;
-        Some(Self::build_with(name, quality, robust, call, tris))
-    }
-
-    fn build_with(
-        name: &str,
-        quality: &'static str,
-        robust: bool,
-        call: Call,
-        tris: &[Triangle],
-    ) -> Result<Embree, String> {
+    pub fn build(spec: EmbreeSpec, tris: &[Triangle]) -> Result<Embree, String> {
+        let EmbreeSpec {
+            quality,
+            robust,
+            call,
+        } = spec;
         // SAFETY: a null configuration string selects the default settings
         // (rtcNewDevice(3)).
         let device = unsafe { ffi::rtcNewDevice(ptr::null()) };
@@ -659,7 +608,7 @@ impl Embree {
         let memory = Arc::new(Memory::default());
         // From here on, `Drop` releases what was made.
         let mut e = Embree {
-            name: name.to_string(),
+            name: AccelSpec::Embree(spec).to_string(),
             device,
             scene: ptr::null_mut(),
             call,
@@ -688,8 +637,8 @@ impl Embree {
         check(device, "rtcSetDeviceMemoryMonitorFunction")?;
 
         let build_quality = match quality {
-            "high" => ffi::RTC_BUILD_QUALITY_HIGH,
-            _ => ffi::RTC_BUILD_QUALITY_MEDIUM,
+            EmbreeQuality::High => ffi::RTC_BUILD_QUALITY_HIGH,
+            EmbreeQuality::Medium => ffi::RTC_BUILD_QUALITY_MEDIUM,
         };
         let flags = if robust {
             ffi::RTC_SCENE_FLAG_ROBUST

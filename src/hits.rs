@@ -21,7 +21,7 @@ use crate::ray::Hit;
 use crate::simd::Lanes;
 
 /// The primitive id of a position with no hit.
-pub const NO_HIT: u32 = u32::MAX;
+pub use crate::ray::NO_HIT;
 
 /// Closest hits by SoA position (see the module docs). `t`, `u` and `v` mean
 /// something only where `prim` is not [`NO_HIT`].
@@ -157,12 +157,7 @@ fn lane_arrays<L: Lanes>(prim: L::Ids, t: L, u: L, v: L) -> LaneArrays {
 
 #[inline(always)]
 fn hit_at(prim: &[u32], t: &[f32], u: &[f32], v: &[f32], pos: usize) -> Option<Hit> {
-    (prim[pos] != NO_HIT).then(|| Hit {
-        prim: prim[pos],
-        t: t[pos],
-        u: u[pos],
-        v: v[pos],
-    })
+    Hit::from_parts(prim[pos], t[pos], u[pos], v[pos])
 }
 
 /// A writable view of hit columns (all of a [`HitSoA`] or a range of it),
@@ -343,12 +338,7 @@ impl HitSink for [Option<Hit>] {
     fn store_lanes<L: Lanes>(&mut self, ids: &[u32], _: &[u32], prim: L::Ids, t: L, u: L, v: L) {
         let (p, tt, uu, vv) = lane_arrays::<L>(prim, t, u, v);
         let mut put = |k: usize| {
-            self[ids[k] as usize] = (p[k] != NO_HIT).then_some(Hit {
-                prim: p[k],
-                t: tt[k],
-                u: uu[k],
-                v: vv[k],
-            });
+            self[ids[k] as usize] = Hit::from_parts(p[k], tt[k], uu[k], vv[k]);
         };
         // A whole chunk of an image tile holds columns of 4 pixels
         // (`crate::packet::for_each_tile`): store it row by row, so that

@@ -59,6 +59,7 @@ pub mod geometry;
 pub mod grid;
 pub mod hits;
 mod isa;
+pub mod list;
 pub mod measure;
 #[cfg(feature = "compare")]
 pub mod obvhs_compare;

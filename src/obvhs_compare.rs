@@ -9,36 +9,23 @@
 //! original id is recovered for scoring.
 
 use crate::accel::Accelerator;
+use crate::accel::spec::{AccelSpec, ObvhsPreset, ObvhsSpec, ObvhsTree};
 use crate::geometry::Triangle;
 use crate::ray::{Hit, Ray};
 use glam::Vec3A;
 use obvhs::{BvhBuildParams, bvh2::Bvh2, cwbvh::CwBvh, ray::RayHit};
 use std::time::{Duration, Instant};
 
-/// obvhs's build presets by stable name, fastest build first.
-pub const PRESETS: [&str; 6] = ["fastest", "veryfast", "fast", "medium", "slow", "veryslow"];
-
-fn preset(name: &str) -> Option<BvhBuildParams> {
-    Some(match name {
-        "fastest" => BvhBuildParams::fastest_build(),
-        "veryfast" => BvhBuildParams::very_fast_build(),
-        "fast" => BvhBuildParams::fast_build(),
-        "medium" => BvhBuildParams::medium_build(),
-        "slow" => BvhBuildParams::slow_build(),
-        "veryslow" => BvhBuildParams::very_slow_build(),
-        _ => return None,
-    })
-}
-
-/// Every obvhs accelerator name: `obvhs-bvh2-{preset}` and `obvhs-cwbvh-{preset}`.
-pub fn names() -> Vec<String> {
-    let mut v = Vec::new();
-    for kind in ["bvh2", "cwbvh"] {
-        for p in PRESETS {
-            v.push(format!("obvhs-{kind}-{p}"));
-        }
+/// obvhs's build parameters of a preset.
+fn preset(preset: ObvhsPreset) -> BvhBuildParams {
+    match preset {
+        ObvhsPreset::Fastest => BvhBuildParams::fastest_build(),
+        ObvhsPreset::VeryFast => BvhBuildParams::very_fast_build(),
+        ObvhsPreset::Fast => BvhBuildParams::fast_build(),
+        ObvhsPreset::Medium => BvhBuildParams::medium_build(),
+        ObvhsPreset::Slow => BvhBuildParams::slow_build(),
+        ObvhsPreset::VerySlow => BvhBuildParams::very_slow_build(),
     }
-    v
 }
 
 enum Tree {
@@ -66,37 +53,34 @@ fn to_obvhs(t: &Triangle) -> obvhs::triangle::Triangle {
 }
 
 impl Obvhs {
-    /// Builds `obvhs-{bvh2|cwbvh}-{preset}`; `None` for another name.
-    /// The build time includes the conversion to obvhs's triangle type.
-    pub fn build(name: &str, tris: &[Triangle]) -> Option<Self> {
-        let rest = name.strip_prefix("obvhs-")?;
-        let (kind, preset_name) = rest.split_once('-')?;
-        let params = preset(preset_name)?;
+    /// Builds `obvhs-{bvh2|cwbvh}-{preset}`. The build time includes the
+    /// conversion to obvhs's triangle type.
+    pub fn build(spec: ObvhsSpec, tris: &[Triangle]) -> Self {
+        let params = preset(spec.preset);
         let start = Instant::now();
         let input: Vec<_> = tris.iter().map(to_obvhs).collect();
         let mut d = Duration::default();
-        let (tree, order) = match kind {
-            "bvh2" => {
+        let (tree, order) = match spec.tree {
+            ObvhsTree::Bvh2 => {
                 let b = obvhs::bvh2::builder::build_bvh2_from_tris(&input, params, &mut d);
                 let order = b.primitive_indices.clone();
                 (Tree::Bvh2(b), order)
             }
-            "cwbvh" => {
+            ObvhsTree::Cwbvh => {
                 let b = obvhs::cwbvh::builder::build_cwbvh_from_tris(&input, params, &mut d);
                 let order = b.primitive_indices.clone();
                 (Tree::CwBvh(b), order)
             }
-            _ => return None,
         };
         let reordered = order.iter().map(|&i| input[i as usize]).collect();
         let build_ms = start.elapsed().as_secs_f64() * 1e3;
-        Some(Obvhs {
-            name: name.to_string(),
+        Obvhs {
+            name: AccelSpec::Obvhs(spec).to_string(),
             tree,
             tris: reordered,
             ids: order,
             build_ms,
-        })
+        }
     }
 
     #[inline]

@@ -13,7 +13,7 @@
 //! arithmetic rejection of Wald, Boulos and Shirley 2007 ("Ray tracing
 //! deformable scenes using dynamic bounding volume hierarchies", ACM TOG).
 
-use crate::ray::Ray;
+use crate::ray::{NO_HIT, Ray};
 use crate::scene::CameraBasis;
 use crate::simd::{Lanes, Mask, V3};
 
@@ -286,7 +286,7 @@ pub struct RayChunk<L: Lanes> {
     pub valid: L::Mask,
     /// Sign bit of `inv_dir` per axis.
     pub neg: [L::Mask; 3],
-    /// Closest primitive so far (`u32::MAX`: none).
+    /// Closest primitive so far ([`NO_HIT`]: none).
     pub prim: L::Ids,
     /// Its position in the accelerator's primitive order.
     pub slot: L::Ids,
@@ -390,7 +390,7 @@ impl<L: Lanes> RayChunk<L> {
                 inv_dir.y.sign_negative(),
                 inv_dir.z.sign_negative(),
             ],
-            prim: L::ids_splat(u32::MAX),
+            prim: L::ids_splat(NO_HIT),
             slot: L::ids_splat(u32::MAX),
             u: L::splat(0.0),
             v: L::splat(0.0),

@@ -7,6 +7,8 @@
 //! component of `-0.0` (reciprocal `-inf`) counts as negative, consistently
 //! with the slab bounds it selects.
 
+use crate::geometry::PrimHit;
+use crate::simd::Lanes;
 use glam::Vec3;
 
 /// A ray `origin + t * dir` for `tmin < t <= tmax` (tmin exclusive, tmax
@@ -144,13 +146,57 @@ pub struct Hit {
     pub v: f32,
 }
 
+/// The primitive id that stands for "no hit" in lanes and hit columns.
+pub const NO_HIT: u32 = u32::MAX;
+
 impl Hit {
     /// Whether `self` should replace `best` under the protocol's rule:
-    /// smaller t wins, and on an exact tie the lower primitive id.
+    /// smaller t wins, and on an exact tie the lower primitive id
+    /// ([`closer_lanes`] on one lane).
     #[inline]
     pub fn closer_than(&self, best: &Hit) -> bool {
-        self.t < best.t || (self.t == best.t && self.prim < best.prim)
+        closer_lanes::<f32>(self.t, self.prim, best.t, best.prim)
     }
+
+    /// The hit a lane or a hit column holds: `None` where `prim` is
+    /// [`NO_HIT`].
+    #[inline(always)]
+    pub fn from_parts(prim: u32, t: f32, u: f32, v: f32) -> Option<Hit> {
+        (prim != NO_HIT).then_some(Hit { prim, t, u, v })
+    }
+
+    /// The hit with its `t`, `u`, `v` replaced by `f` of them (a test's
+    /// last refinement, as [`crate::geometry::PacketIntersector::finalize`]).
+    #[inline(always)]
+    pub fn refined(self, f: impl FnOnce(PrimHit) -> PrimHit) -> Hit {
+        let h = f(PrimHit {
+            t: self.t,
+            u: self.u,
+            v: self.v,
+        });
+        Hit {
+            prim: self.prim,
+            t: h.t,
+            u: h.u,
+            v: h.v,
+        }
+    }
+
+    /// Lane `i` of lane registers of hits ([`Hit::from_parts`]).
+    #[inline(always)]
+    pub fn from_lane<L: Lanes>(prim: L::Ids, t: L, u: L, v: L, i: usize) -> Option<Hit> {
+        Hit::from_parts(L::ids_lane(prim, i), t.lane(i), u.lane(i), v.lane(i))
+    }
+}
+
+/// The protocol's closest-hit rule, lane by lane: the lanes where a hit at
+/// `t` of primitive `id` replaces the closest so far (`best_t`,
+/// `best_prim`): smaller t wins, and on an exact tie the lower id. Every
+/// kernel, scalar and SIMD, decides by it, which makes the closest hit
+/// independent of the order primitives are tested in.
+#[inline(always)]
+pub fn closer_lanes<L: Lanes>(t: L, id: L::Ids, best_t: L, best_prim: L::Ids) -> L::Mask {
+    t.lt(best_t) | (t.eq(best_t) & L::ids_lt(id, best_prim))
 }
 
 #[cfg(test)]

@@ -355,8 +355,8 @@ pub const WATERTIGHT: [&str; 7] = [
 /// (not with the reference: Möller–Trumbore is not watertight).
 pub const MOLLER_TRUMBORE: [&str; 4] = [
     "bvh2-sah-sign-scalar-mt",
-    "bvh2-mid-left-packet8-mt",
-    "bvh2-sah-sign-packet64x4-mt",
+    "bvh2-mid-sign-packet4-mt",
+    "bvh2-sah-sign-packet256x8-mt",
     "grid-exact-brick-nested-scalar-mt",
 ];
 

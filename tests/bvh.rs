@@ -6,6 +6,7 @@ mod common;
 use common::*;
 use glam::Vec3;
 use volley::aabb::Aabb;
+use volley::accel::{PrimKind, Test};
 use volley::bvh::{
     BuildParams, Builder, Bvh, ChildOrder, DistanceOrdered, LeftFirst, MAX_DEPTH, ReversedSign,
     SignOrdered,
@@ -172,7 +173,7 @@ fn bad_geometry_is_an_error_naming_the_primitive() {
 #[derive(Clone, Copy, Debug)]
 struct Nothing;
 impl Primitive for Nothing {
-    const KIND: &'static str = "nothing";
+    const PRIM: PrimKind = PrimKind::Triangle;
     fn bounds(&self) -> Aabb {
         Aabb::from_point(Vec3::ZERO)
     }
@@ -183,7 +184,7 @@ impl Primitive for Nothing {
 #[derive(Clone, Copy, Debug, Default)]
 struct NeverHits;
 impl Intersector<Nothing> for NeverHits {
-    const NAME: &'static str = "never";
+    const TEST: Test = Test::Watertight;
     type Prepared = ();
     fn prepare(_: &Ray) {}
     fn intersect(_: &(), _: &Nothing, _: &Ray, _: f32) -> Option<volley::geometry::PrimHit> {
@@ -333,14 +334,16 @@ fn invalid_rays_never_hit() {
 #[test]
 fn an_unknown_accelerator_name_suggests_the_closest_valid_ones() {
     let scene = volley::scene::load_scene(volley::scene::DEFAULT_SCENE).unwrap();
-    let err = match volley::report::build_named("bvh2-sah-sign-packet265x16-wt", &scene) {
-        Err(e) => e.to_string(),
-        Ok(_) => panic!("a misspelt name must not build"),
-    };
+    let params = BuildParams::default();
+    let err =
+        match volley::accel::build_accelerator("bvh2-sah-sign-packet265x16-wt", &scene, params) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("a misspelt name must not build"),
+        };
     assert_eq!(
         err,
         "unknown accelerator 'bvh2-sah-sign-packet265x16-wt'; closest valid names: \
-         bvh2-sah-sign-packet256x16-wt, bvh2-sah-sign-packet256x16-mt, bvh2-sah-sign-packet256x16p-wt \
+         bvh2-sah-sign-packet256x16-wt, bvh2-sah-sign-packet256x16p-wt, bvh2-sah-sign-packet256x16-mt \
          (`volley report --list` prints all)"
     );
 }

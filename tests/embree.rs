@@ -7,7 +7,9 @@
 
 use glam::Vec3;
 use volley::accel::Accelerator;
-use volley::embree::{self, Embree};
+use volley::accel::spec::{EmbreeCall, EmbreeQuality};
+use volley::accel::{AccelSpec, Family, PrimKind, registry};
+use volley::embree::Embree;
 use volley::geometry::Triangle;
 use volley::hits::HitSoA;
 use volley::packet::{RaySoA, RayStream};
@@ -214,27 +216,34 @@ fn assert_matches(what: &str, i: usize, ray: &Ray, hit: Option<Hit>, r: Option<R
     }
 }
 
+/// Every Embree name in the registry.
+fn names() -> Vec<String> {
+    registry()
+        .specs(PrimKind::Triangle)
+        .filter(|s| s.family() == Family::Embree)
+        .map(|s| s.to_string())
+        .collect()
+}
+
 fn build(name: &str, tris: &[Triangle]) -> Embree {
-    match Embree::build(name, tris) {
-        Some(Ok(e)) => e,
-        Some(Err(e)) => panic!("{name}: {e}"),
-        None => panic!("{name} is not an Embree name"),
-    }
+    let Some(AccelSpec::Embree(spec)) = AccelSpec::parse_full(name) else {
+        panic!("{name} is not an Embree name")
+    };
+    Embree::build(spec, tris).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 #[test]
 fn names_are_the_sixteen_combinations_and_parse() {
-    let names = embree::names();
+    let names = names();
     assert_eq!(names.len(), 16);
     let unique: std::collections::HashSet<_> = names.iter().collect();
     assert_eq!(unique.len(), 16);
-    for q in embree::QUALITIES {
-        for c in embree::CALLS {
+    for q in EmbreeQuality::ALL {
+        for c in EmbreeCall::ALL {
             assert!(names.contains(&format!("embree-{q}-{c}")));
             assert!(names.contains(&format!("embree-{q}-robust-{c}")));
         }
     }
-    let tri = [Triangle::new(Vec3::ZERO, Vec3::X, Vec3::Y)];
     for bad in [
         "embree-low-1",
         "embree-medium-4",
@@ -246,7 +255,11 @@ fn names_are_the_sixteen_combinations_and_parse() {
         "obvhs-bvh2-fast",
         "bvh2-sah-sign-scalar-wt",
     ] {
-        assert!(Embree::build(bad, &tri).is_none(), "{bad} parsed");
+        let spec = AccelSpec::parse_full(bad);
+        assert!(
+            spec.is_none_or(|s| s.family() != Family::Embree),
+            "{bad} parsed"
+        );
     }
 }
 
@@ -264,7 +277,7 @@ fn every_name_agrees_with_the_reference() {
         rays.len()
     );
     let bad = invalid_rays();
-    for name in embree::names() {
+    for name in names() {
         let e = build(&name, &tris);
         assert_eq!(e.name(), name);
         assert!(e.bytes() > tris.len() * 36, "{name}: {} bytes", e.bytes());
@@ -334,7 +347,7 @@ fn image_tiles_agree_with_single_rays_and_the_reference() {
         sky > 50 && n_clean - sky > 400,
         "{sky} sky pixels of {n_clean}"
     );
-    for name in embree::names() {
+    for name in names() {
         let e = build(&name, &tris);
         let mut tiled = vec![None; rays.len()];
         e.trace_image(&rays, w, &mut tiled);
@@ -406,7 +419,7 @@ fn empty_scene_and_non_finite_triangles() {
             Vec3::new(-1.0, 1.0, -1.0),
         ),
     ];
-    for name in embree::names() {
+    for name in names() {
         let empty = build(&name, &[]);
         let mut hits = vec![
             Some(Hit {
@@ -486,7 +499,7 @@ fn rays_beyond_embree_limits_do_not_abort() {
     let behind = Ray::new(Vec3::new(0.1, 0.2, 1.0), Vec3::Z, -2.0, 2.0);
     let mut rays = vec![ahead, behind];
     rays.extend(untraceable);
-    for name in embree::names() {
+    for name in names() {
         let e = build(&name, &tris);
         let mut listed = vec![None; rays.len()];
         e.trace(&rays, &mut listed);

@@ -17,7 +17,7 @@ use common::*;
 use glam::{DVec3, Vec3};
 use std::time::Instant;
 use volley::aabb::Aabb;
-use volley::accel::{Accelerator, build_accelerator};
+use volley::accel::{Accelerator, Family, PrimKind, build_accelerator, parse_accelerator};
 use volley::bvh::{BuildParams, Bvh, SignOrdered};
 use volley::geometry::{
     GeometryError, Intersector, MollerTrumbore, Primitive, Sphere, SphereIntersector, Triangle,
@@ -25,8 +25,7 @@ use volley::geometry::{
 };
 use volley::grid::{
     Bricked, CellLayout, CellOverlap, FillStrategy, Grid, GridAccelerator, GridCounters,
-    GridHeader, GridParams, Insertion, Linear, build_grid_accelerator, grid_accelerator_names,
-    parse_grid_name,
+    GridHeader, GridParams, Insertion, Linear,
 };
 use volley::protocol;
 use volley::ray::{Hit, Ray};
@@ -1002,28 +1001,26 @@ fn invalid_and_extreme_rays_miss_or_terminate() {
 // ---------------------------------------------------------------------------
 // Names
 
+/// Every grid name this build constructs builds, over a triangle and a
+/// sphere scene, into the accelerator it names, with the stats rows
+/// `volley stats` prints; names of the wrong kind or outside the grammar
+/// are refused.
 #[test]
-fn names_parse_and_build() {
-    let tri_names = grid_accelerator_names("tri");
-    assert_eq!(tri_names.len(), 2 * 2 * 2 * 2 * 13);
+fn grid_names_parse_and_build() {
+    let grids = |kind| volley_names(kind, |s| s.family() == Family::Grid);
+    let tri_names = grids(PrimKind::Triangle);
     assert!(tri_names.contains(&"grid-exact-brick-nested-scalar-wt".to_string()));
     assert!(tri_names.contains(&"grid-bbox-linear-flat-scalar-mt-mbox".to_string()));
-    let sphere_names = grid_accelerator_names("sphere");
-    assert_eq!(sphere_names.len(), 8 * 13);
-    for n in &tri_names {
-        assert_eq!(&parse_grid_name(n, "tri").unwrap().name(), n);
-        assert!(parse_grid_name(n, "sphere").is_none());
-    }
     for bad in [
-        "bvh2-sah-sign-scalar-wt",
-        "grid-exact-brick-nested-scalar",
         "grid-exact-brick-nested-scalar-sphere",
         "grid-fuzzy-brick-nested-scalar-wt",
         "grid-exact-brick-nested-scalar-wt-mbox-mbox",
+        "grid-exact-brick-nested-packet16-wt-mbox",
+        "grid-exact-brick-nested-cgt32x16-wt",
         "grid",
         "",
     ] {
-        assert!(parse_grid_name(bad, "tri").is_none(), "{bad}");
+        assert!(parse_accelerator(bad, PrimKind::Triangle).is_err(), "{bad}");
     }
     let tris = soup(300, 0.05, 91);
     let scene = Scene {
@@ -1031,10 +1028,8 @@ fn names_parse_and_build() {
         geometry: volley::scene::Geometry::Triangles(tris),
         camera: volley::scene::auto_camera(&Aabb::new(Vec3::ZERO, Vec3::ONE)),
     };
-    assert!(build_grid_accelerator("bvh2-sah-sign-scalar-wt", &scene).is_none());
-    assert!(build_grid_accelerator("grid-exact-brick-flat-scalar-sphere", &scene).is_none());
     for n in &tri_names {
-        let a = build_grid_accelerator(n, &scene).unwrap().unwrap();
+        let a = build_accelerator(n, &scene, BuildParams::default()).unwrap();
         assert_eq!(a.name(), n);
         assert!(a.bytes() > 0);
         let stats = a.stats();
@@ -1057,11 +1052,9 @@ fn names_parse_and_build() {
         geometry: volley::scene::Geometry::Spheres(scene::sphere_flake(1)),
         camera: scene.camera,
     };
-    for n in &sphere_names {
-        assert_eq!(
-            build_grid_accelerator(n, &spheres).unwrap().unwrap().name(),
-            n
-        );
+    for n in &grids(PrimKind::Sphere) {
+        let a = build_accelerator(n, &spheres, BuildParams::default()).unwrap();
+        assert_eq!(a.name(), n);
     }
 }
 

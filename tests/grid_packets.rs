@@ -11,14 +11,15 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use volley::accel::build_accelerator;
+use volley::accel::spec::Layout;
+use volley::accel::{AccelSpec, GridTraversal, PrimKind, Test, build_accelerator};
 use volley::bvh::BuildParams;
 use volley::geometry::{
     MollerTrumbore, PacketIntersector, Sphere, SphereIntersector, Triangle, Watertight,
 };
 use volley::grid::{
     Bricked, CellLayout, CellOverlap, Grid, GridCounters, GridPacketCounters, GridParams,
-    Insertion, Linear, PacketWalk, grid_accelerator_names, parse_grid_name,
+    Insertion, Linear, PacketWalk,
 };
 use volley::packet::{RaySoA, RayStream};
 use volley::protocol;
@@ -236,11 +237,13 @@ fn packet_names_trace_report_work_and_ignore_thread_count() {
     let rays = scene.camera.basis(w as u32, h as u32).rays();
     let soa = RaySoA::new(&rays, Some(w));
     let stream = RayStream::new(&rays, &soa);
-    let names: Vec<String> = grid_accelerator_names("tri")
-        .into_iter()
-        .filter(|n| n.starts_with("grid-exact-brick-nested-") && n.ends_with("-wt"))
-        .filter(|n| !n.contains("-scalar-"))
-        .collect();
+    // Every packet traversal of the bricked nested grid this build has.
+    let names = volley_names(PrimKind::Triangle, |s| {
+        let AccelSpec::Grid(g) = s else { return false };
+        let shape = (g.insertion, g.layout, g.nested, g.test);
+        shape == (Insertion::Exact, Layout::Brick, true, Test::Watertight)
+            && g.traversal != GridTraversal::Scalar
+    });
     assert_eq!(names.len(), 11, "{names:?}");
     let scalar = build_accelerator(
         "grid-exact-brick-nested-scalar-wt",
@@ -251,9 +254,6 @@ fn packet_names_trace_report_work_and_ignore_thread_count() {
     let mut expect = vec![None; rays.len()];
     scalar.trace(&rays, &mut expect);
     for name in &names {
-        let spec = parse_grid_name(name, "tri").unwrap();
-        assert_eq!(&spec.name(), name);
-        assert!(parse_grid_name(&format!("{name}-mbox"), "tri").is_none());
         let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
         assert_eq!(a.name(), name);
         let mut one = vec![None; rays.len()];

@@ -8,7 +8,7 @@
 mod common;
 
 use common::*;
-use volley::accel::{Accelerator, accelerator_names, build_accelerator};
+use volley::accel::{Accelerator, PrimKind, build_accelerator};
 use volley::bvh::BuildParams;
 use volley::hits::HitSoA;
 use volley::packet::{RaySoA, RayStream};
@@ -16,12 +16,9 @@ use volley::ray::Ray;
 use volley::scene;
 
 /// The accelerators to sweep: the sign order of every BVH traversal shape
-/// and test, and every grid.
-fn names(kind: &str) -> Vec<String> {
-    accelerator_names(kind)
-        .into_iter()
-        .filter(|n| !n.starts_with("bvh2-") || n.starts_with("bvh2-sah-sign-"))
-        .collect()
+/// and test, every grid, and the list.
+fn names(kind: PrimKind) -> Vec<String> {
+    volley_names(kind, one_of_each_kernel)
 }
 
 fn check(a: &dyn Accelerator, rays: &[Ray], image_width: Option<usize>, pool: &rayon::ThreadPool) {

@@ -9,7 +9,11 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use volley::accel::{Accelerator, BvhAccelerator, accelerator_names, build_accelerator};
+use volley::accel::spec::Order;
+use volley::accel::{
+    AccelSpec, Accelerator, BvhAccelerator, BvhSpec, BvhTraversal, PrimKind, build_accelerator,
+    registry,
+};
 use volley::bvh::{BuildParams, Builder, PacketOptions, SignOrdered};
 use volley::geometry::{Triangle, Watertight};
 use volley::hits::HitSoA;
@@ -44,37 +48,61 @@ fn assert_same(what: &str, rays: &[Ray], scalar: &[Option<Hit>], packet: &[Optio
 }
 
 /// The packet accelerators to sweep: every shape and test with the sign
-/// order, the static orders on one single-register and one large shape, and
-/// hybrid thresholds at 4 and 8 lanes (named, not in the shape list).
-fn packet_names(kind: &str) -> Vec<String> {
-    let mut names: Vec<String> = accelerator_names(kind)
-        .into_iter()
-        .filter(|n| n.starts_with("bvh2-sah-") && n.contains("-packet"))
-        .filter(|n| {
-            n.contains("-sign-") || n.contains("-packet16-") || n.contains("-packet256x16-")
+/// order, the static orders on one single-register and one large shape
+/// (those this build constructs), and hybrid thresholds at 4 and 8 lanes
+/// (named, not listed).
+fn packet_specs(kind: PrimKind) -> Vec<BvhSpec> {
+    let sixteen = |t: BvhTraversal| {
+        matches!(
+            t,
+            BvhTraversal::Packet {
+                lanes: 16,
+                threshold: None
+            } | BvhTraversal::LargePacket {
+                rays: 256,
+                lanes: 16,
+                packed: false
+            }
+        )
+    };
+    let mut specs: Vec<BvhSpec> = registry()
+        .specs(kind)
+        .filter_map(|s| match s {
+            AccelSpec::Bvh(b)
+                if b.builder == Builder::Sah && b.traversal != BvhTraversal::Scalar =>
+            {
+                Some(b)
+            }
+            _ => None,
         })
+        .filter(|b| b.order == Order::Sign || sixteen(b.traversal))
         .collect();
-    let test = names[0].rsplit('-').next().unwrap().to_string();
-    for shape in ["packet4h2", "packet8h2", "packet8h4", "packet8h8"] {
-        names.push(format!("bvh2-sah-sign-{shape}-{test}"));
+    for (lanes, t) in [(4, 2), (8, 2), (8, 4), (8, 8)] {
+        specs.push(BvhSpec {
+            builder: Builder::Sah,
+            order: Order::Sign,
+            traversal: BvhTraversal::Packet {
+                lanes,
+                threshold: Some(t),
+            },
+            test: kind.default_test(),
+        });
     }
-    names
-}
-
-/// The scalar accelerator on the same tree as the packet accelerator `name`
-/// (`bvh2-{builder}-{order}-{shape}-{test}`).
-fn scalar_counterpart(name: &str) -> String {
-    let mut parts: Vec<&str> = name.split('-').collect();
-    parts[3] = "scalar";
-    parts.join("-")
+    specs
 }
 
 /// Every packet accelerator on a scene equals its scalar counterpart, on
 /// each ray set (`image_width: Some` for an image).
 fn check_scene(scene: &Scene, sets: &[(Vec<Ray>, Option<usize>)]) {
-    for name in packet_names(scene.kind()) {
+    for spec in packet_specs(scene.kind()) {
+        let name = AccelSpec::Bvh(spec).to_string();
         let packet = build_accelerator(&name, scene, BuildParams::default()).unwrap();
-        let scalar_name = scalar_counterpart(&name);
+        // The scalar accelerator on the same tree.
+        let scalar_name = AccelSpec::Bvh(BvhSpec {
+            traversal: BvhTraversal::Scalar,
+            ..spec
+        })
+        .to_string();
         let scalar = build_accelerator(&scalar_name, scene, BuildParams::default()).unwrap();
         for (rays, image_width) in sets {
             let soa = RaySoA::new(rays, *image_width);
@@ -351,14 +379,11 @@ fn camera_rays_made_in_registers_trace_as_the_stored_rays() {
         .unwrap();
     for scene_name in ["flake", "flake-spheres"] {
         let scene = scene::load_scene(scene_name).unwrap();
-        let test = if scene.triangles().is_some() {
-            "wt"
-        } else {
-            "sphere"
-        };
-        let mut names: Vec<String> = packet_names(scene.kind())
+        let test = scene.kind().default_test();
+        let mut names: Vec<String> = packet_specs(scene.kind())
             .into_iter()
-            .filter(|n| n.starts_with("bvh2-sah-sign-"))
+            .filter(|b| b.order == Order::Sign)
+            .map(|b| AccelSpec::Bvh(b).to_string())
             .collect();
         names.push(format!("bvh2-sah-sign-scalar-{test}"));
         for name in names {

@@ -9,10 +9,12 @@
 
 mod common;
 
-use common::{EDGE_EPS, check_agreement};
+use common::{EDGE_EPS, check_agreement, is_watertight, spec_of};
 use glam::Vec3;
 use proptest::prelude::*;
-use volley::accel::{Traversal, build_accelerator, parse_accelerator};
+use volley::accel::{
+    AccelSpec, BvhTraversal, Family, PrimKind, build_accelerator, parse_accelerator,
+};
 use volley::bvh::BuildParams;
 use volley::geometry::Triangle;
 use volley::ray::{Hit, Ray};
@@ -35,7 +37,7 @@ const WATERTIGHT: [&str; 11] = [
     "bvh2-sah-sign-packet256x16p-wt",
     "grid-exact-linear-flat-scalar-wt",
     "grid-exact-brick-nested-packet8-wt",
-    "grid-exact-linear-flat-cgt16-wt",
+    "grid-exact-brick-flat-cgt16-wt",
 ];
 
 /// The same with the Möller–Trumbore test. It is not watertight, so it is
@@ -47,7 +49,7 @@ const MOLLER_TRUMBORE: [&str; 5] = [
     "bvh2-sah-sign-packet4-mt",
     "bvh2-sah-sign-packet16-mt",
     "bvh2-sah-sign-packet256x8-mt",
-    "grid-exact-brick-nested-packet16-mt",
+    "grid-exact-brick-nested-scalar-mt",
 ];
 
 /// A coordinate: mostly a lattice point k/4 in [-1, 1] (so triangles share
@@ -137,9 +139,13 @@ fn rays(tris: Vec<Triangle>) -> impl Strategy<Value = (Vec<Triangle>, Vec<Ray>)>
 /// (`volley::bvh::PACKED_LEAF_SIZE`). Hits it finds may differ where f32
 /// cannot decide.
 fn other_structure(name: &str) -> bool {
-    name.starts_with("grid-")
-        || parse_accelerator(name, "tri")
-            .is_ok_and(|spec| matches!(spec.traversal, Traversal::LargePacket { packed: true, .. }))
+    match parse_accelerator(name, PrimKind::Triangle) {
+        Ok(AccelSpec::Bvh(b)) => {
+            matches!(b.traversal, BvhTraversal::LargePacket { packed: true, .. })
+        }
+        Ok(spec) => spec.family() == Family::Grid,
+        Err(_) => false,
+    }
 }
 
 fn key(h: &Option<Hit>) -> Option<(u32, u32)> {
@@ -197,7 +203,7 @@ proptest! {
             let pick_rays: Vec<Ray> = tame.iter().map(|&i| rays[i]).collect();
             let pick_hits: Vec<_> = tame.iter().map(|&i| hits[i]).collect();
             let pick_refs: Vec<_> = tame.iter().map(|&i| refs[i]).collect();
-            if name.ends_with("-wt") {
+            if is_watertight(name) {
                 check_agreement(name, &tris, &pick_rays, &pick_hits, &pick_refs, 1.0);
             }
             all.push(hits);
@@ -208,7 +214,7 @@ proptest! {
                 // 5000 cells of the grid (src/grid/mod.rs); a ray from 10⁷
                 // away can lose a hit exactly on a vertex there.
                 let far = rays[i].origin.abs().max_element() > 1e3;
-                if name.starts_with("grid-") && far {
+                if spec_of(name).family() == Family::Grid && far {
                     continue;
                 }
                 // Outside the tame range, the f32 test can round a near miss
@@ -226,7 +232,7 @@ proptest! {
                 // counts as the edge (found: a ray 10⁻³⁰ above the plane of
                 // a triangle's edge, which the BVH's box culls and the grid
                 // hits with 1 − u − v = 3.5e-7).
-                let mt = name.ends_with("-mt");
+                let mt = spec_of(name).test() == Some(volley::accel::Test::MollerTrumbore);
                 let edge = if mt { EDGE_EPS } else { 2.0 * f32::EPSILON as f64 };
                 let on_edge = |h: &Option<Hit>| {
                     h.is_some_and(|h| {

@@ -136,11 +136,11 @@ fn obj_round_trip_through_a_file() {
 #[test]
 fn flake_has_820_spheres_and_65600_triangles() {
     let spheres = load_scene("flake-spheres").unwrap();
-    assert_eq!(spheres.kind(), "sphere");
+    assert_eq!(spheres.kind(), volley::accel::PrimKind::Sphere);
     assert_eq!(spheres.primitive_count(), 820);
     assert!(spheres.triangles().is_none());
     let flake = load_scene("flake").unwrap();
-    assert_eq!(flake.kind(), "tri");
+    assert_eq!(flake.kind(), volley::accel::PrimKind::Triangle);
     assert_eq!(flake.primitive_count(), 820 * 80);
     assert_eq!(flake.triangles().unwrap(), &spheres.to_triangles()[..]);
     for level in 0..4 {

@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::{SCALE_TOL, T_TOL, check_agreement, scale_from, watertight_bounds};
+use common::{SCALE_TOL, T_TOL, check_agreement, is_watertight, scale_from, watertight_bounds};
 use glam::Vec3;
 use std::sync::OnceLock;
 use volley::accel::{AccelError, build_accelerator};
@@ -97,7 +97,7 @@ fn every_case_agrees_with_the_reference() {
         for (name, (hits, _)) in ACCELS.iter().zip(&t.runs) {
             let what = format!("{} {name}", t.case.name);
             if ILL_CONDITIONED.contains(&t.case.name.as_str()) {
-                if name.ends_with("-wt") {
+                if is_watertight(name) {
                     for (i, (h, r)) in hits.iter().zip(&t.refs).enumerate() {
                         assert_eq!(h.is_some(), r.is_some(), "{what}: ray {i} hit/miss");
                         if let (Some(h), Some(r)) = (h, r)
@@ -139,7 +139,7 @@ fn watertight_never_leaks_and_moller_trumbore_does() {
     let mut mt_leaks = 0;
     for t in traced() {
         for (name, (_, s)) in ACCELS.iter().zip(&t.runs) {
-            if name.ends_with("-wt") {
+            if is_watertight(name) {
                 assert_eq!(s.leaks, 0, "{} {name}: {} leaks", t.case.name, s.leaks);
             } else if t.case.name.starts_with("closed-") {
                 mt_leaks += s.leaks;

@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use volley::accel::{accelerator_names, build_accelerator};
+use volley::accel::{AccelSpec, Family, PrimKind, build_accelerator, parse_accelerator};
 use volley::bvh::{BuildParams, Bvh, PacketCounters, PacketOptions, SignOrdered};
 use volley::geometry::{Triangle, Watertight};
 use volley::packet::{RaySoA, RayStream};
@@ -15,12 +15,10 @@ use volley::scene;
 use volley::work::WorkBasis;
 use wide::f32x8;
 
-/// Every traversal shape of the sign order, every test, every grid.
-fn names(kind: &str) -> Vec<String> {
-    accelerator_names(kind)
-        .into_iter()
-        .filter(|n| !n.starts_with("bvh2-") || n.starts_with("bvh2-sah-sign-"))
-        .collect()
+/// Every traversal shape of the sign order, every test, every grid, the
+/// list.
+fn names(kind: PrimKind) -> Vec<String> {
+    volley_names(kind, one_of_each_kernel)
 }
 
 /// Rays that the defined result "no hit" answers without traversal.
@@ -56,9 +54,9 @@ fn every_accelerator_counts_work_for_each_ray() {
                 let mut hits = vec![None; rays.len()];
                 a.trace_stream(&stream, width, &mut hits);
                 assert_eq!(work.len(), rays.len(), "{name}");
-                let packets = name.contains("packet") || name.contains("-cgt");
-                assert_eq!(work.lanes.is_some(), packets, "{name}");
-                let expected_unit = if name.starts_with("grid-") {
+                let spec: AccelSpec = parse_accelerator(&name, scene.kind()).unwrap();
+                assert_eq!(work.lanes.is_some(), spec.is_packet(), "{name}");
+                let expected_unit = if spec.family() == Family::Grid {
                     "cells"
                 } else {
                     "nodes"

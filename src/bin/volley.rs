@@ -8,7 +8,10 @@ use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicU64, Ordering};
-use volley::accel::{Accelerator, build_accelerator};
+use volley::accel::{
+    AccelSpec, Accelerator, BvhSpec, BvhTraversal, PrimKind, build_accelerator, parse_accelerator,
+    registry,
+};
 use volley::bvh::{BuildParams, Builder};
 use volley::measure;
 use volley::protocol::{self, RaySet};
@@ -408,8 +411,11 @@ fn cmd_stats(
         // `PACKED_LEAF_SIZE`), so a leaf size would be silently ignored.
         for name in &names {
             let packed = matches!(
-                volley::accel::parse_accelerator(name, scene.kind()).map(|s| s.traversal),
-                Ok(volley::accel::Traversal::LargePacket { packed: true, .. })
+                parse_accelerator(name, scene.kind())?,
+                AccelSpec::Bvh(BvhSpec {
+                    traversal: BvhTraversal::LargePacket { packed: true, .. },
+                    ..
+                })
             );
             if packed {
                 return Err(format!(
@@ -771,13 +777,21 @@ fn cmd_report(
         ),
     };
     if list {
-        println!("triangle scenes:");
-        for n in report::all_accelerators("tri") {
-            println!("  {n}");
+        for (kind, what) in [
+            (PrimKind::Triangle, "triangle"),
+            (PrimKind::Sphere, "sphere"),
+        ] {
+            println!("{what} scenes:");
+            for n in registry().names(kind) {
+                println!("  {n}");
+            }
         }
-        println!("sphere scenes:");
-        for n in report::all_accelerators("sphere") {
-            println!("  {n}");
+        let left_out =
+            registry().left_out(PrimKind::Triangle) + registry().left_out(PrimKind::Sphere);
+        if left_out > 0 {
+            eprintln!(
+                "{left_out} more names of the full matrix are left out of this build (cargo feature `full-matrix`)"
+            );
         }
         return Ok(());
     }
@@ -828,7 +842,7 @@ fn cmd_report(
         .collect::<Result<_>>()?;
     for scene in &loaded {
         for a in accels.iter().filter(|a| *a != "all") {
-            report::check_name(a, scene.kind())?;
+            parse_accelerator(a, scene.kind())?;
         }
     }
     eprintln!(
@@ -854,8 +868,8 @@ fn cmd_report(
     let mut rows = Vec::new();
     for scene in &loaded {
         let accel_names = match accels {
-            [] => report::default_accelerators(scene.kind()),
-            [a] if a == "all" => report::all_accelerators(scene.kind()),
+            [] => registry().report_default(scene.kind()),
+            [a] if a == "all" => registry().names(scene.kind()),
             named => named.to_vec(),
         };
         eprintln!("{}: computing reference hits ...", scene.name);
@@ -880,7 +894,7 @@ fn cmd_report(
             bar.set_message(format!("{} {}", scene.name, batch.join(" ")));
             let built: Vec<Box<dyn Accelerator>> = batch
                 .iter()
-                .map(|name| report::build_named(name, scene))
+                .map(|name| build_accelerator(name, scene, BuildParams::default()))
                 .collect::<std::result::Result<_, _>>()?;
             let contenders: Vec<measure::Contender> = built
                 .iter()
@@ -1015,11 +1029,11 @@ fn cmd_stress(
     };
     let names = match accels {
         [] => volley::stress::default_accelerators(),
-        [a] if a == "all" => report::all_accelerators("tri"),
+        [a] if a == "all" => registry().names(PrimKind::Triangle),
         named => named.to_vec(),
     };
     for a in &names {
-        report::check_name(a, "tri")?;
+        parse_accelerator(a, PrimKind::Triangle)?;
     }
     let known = volley::stress::case_names();
     for c in cases {
@@ -1117,7 +1131,7 @@ fn cmd_trace(
     }
     let scene = load(scene_name)?;
     if accel_name != "auto" {
-        report::check_name(accel_name, scene.kind())?;
+        parse_accelerator(accel_name, scene.kind())?;
     }
     let rays = protocol::read_rays(rays_path)?;
     let name = if accel_name == "auto" {
@@ -1159,7 +1173,7 @@ fn cmd_trace(
     } else {
         accel_name.to_string()
     };
-    let accel = report::build_named(&name, &scene)?;
+    let accel = build_accelerator(&name, &scene, BuildParams::default())?;
     let reference = SceneReference::new(&scene).hits(&rays);
     let m = measure::measure(
         accel.as_ref(),

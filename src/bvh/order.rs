@@ -6,12 +6,15 @@
 //! The left child always holds the primitives whose centres lie below the
 //! split on the node's axis, so "left first" means "lower side first".
 
+use crate::accel::spec::Order;
 use crate::ray::Ray;
 
 /// Which child an inner node enters first.
 pub trait ChildOrder: Copy + Send + Sync + Default + 'static {
-    /// Stable short name used in accelerator names.
-    const NAME: &'static str;
+    /// The order's keyword in accelerator names.
+    const ORDER: Order;
+    /// Its name, `ORDER`'s keyword.
+    const NAME: &'static str = Self::ORDER.name();
     /// `true` to enter the left child first. `t_left`/`t_right` are the
     /// children's entry distances (both children were hit).
     fn left_first(ray: &Ray, axis: usize, t_left: f32, t_right: f32) -> bool;
@@ -37,7 +40,7 @@ pub struct ReversedSign;
 pub struct DistanceOrdered;
 
 impl ChildOrder for LeftFirst {
-    const NAME: &'static str = "left";
+    const ORDER: Order = Order::Left;
     #[inline(always)]
     fn left_first(_: &Ray, _: usize, _: f32, _: f32) -> bool {
         true
@@ -45,7 +48,7 @@ impl ChildOrder for LeftFirst {
 }
 
 impl ChildOrder for SignOrdered {
-    const NAME: &'static str = "sign";
+    const ORDER: Order = Order::Sign;
     #[inline(always)]
     fn left_first(ray: &Ray, axis: usize, _: f32, _: f32) -> bool {
         ray.sign[axis] == 0
@@ -53,7 +56,7 @@ impl ChildOrder for SignOrdered {
 }
 
 impl ChildOrder for ReversedSign {
-    const NAME: &'static str = "rsign";
+    const ORDER: Order = Order::ReversedSign;
     #[inline(always)]
     fn left_first(ray: &Ray, axis: usize, _: f32, _: f32) -> bool {
         ray.sign[axis] != 0
@@ -61,17 +64,9 @@ impl ChildOrder for ReversedSign {
 }
 
 impl ChildOrder for DistanceOrdered {
-    const NAME: &'static str = "dist";
+    const ORDER: Order = Order::Distance;
     #[inline(always)]
     fn left_first(_: &Ray, _: usize, t_left: f32, t_right: f32) -> bool {
         t_left <= t_right
     }
 }
-
-/// The names of all orders, in a stable order.
-pub const ORDER_NAMES: [&str; 4] = [
-    LeftFirst::NAME,
-    SignOrdered::NAME,
-    ReversedSign::NAME,
-    DistanceOrdered::NAME,
-];

@@ -35,7 +35,7 @@ use super::traverse::{NoCount, TraversalCounters};
 use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
 use crate::packet::{BoxPlanes, MAX_LANES, PacketInfo, RayChunk, RayStream};
-use crate::ray::{Hit, Ray};
+use crate::ray::{Hit, Ray, closer_lanes};
 use crate::scene::CameraBasis;
 use crate::simd::{Lanes, Mask, V3};
 use crate::work::{RayWork, WorkBasis};
@@ -339,7 +339,7 @@ fn lane_ray<L: Lanes>(c: &RayChunk<L>, i: usize) -> Ray {
 
 impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// Traces a packet of `N` chunks in place: each valid lane ends with its
-    /// closest hit in `prim` (`u32::MAX` for none), `tmax`, `u`, `v` (before
+    /// closest hit in `prim` ([`NO_HIT`] for none), `tmax`, `u`, `v` (before
     /// [`PacketIntersector::finalize`]). `opts.hybrid_threshold > 0` (single-chunk
     /// packets only) hands subtrees to the scalar kernel when fewer lanes than
     /// that hit an interior node.
@@ -459,13 +459,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     let c = &mut chunks[0];
                     for i in (0..L::LANES).filter(|i| bits >> i & 1 != 0) {
                         let ray = lane_ray(c, i);
-                        let prim = L::ids_lane(c.prim, i);
-                        let best = (prim != u32::MAX).then(|| Hit {
-                            prim,
-                            t: c.tmax.lane(i),
-                            u: c.u.lane(i),
-                            v: c.v.lane(i),
-                        });
+                        let best = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i);
                         let pre = I::prepare(&ray);
                         let found = if C::COUNTS {
                             let mut work = TraversalCounters::default();
@@ -540,9 +534,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                             // a hit the scalar kernel never tests, where rounding
                             // puts a hit outside the box). Smaller t wins; at an
                             // exact tie the lower id.
-                            let better = h.mask
-                                & masks[c]
-                                & (h.t.lt(ch.tmax) | (h.t.eq(ch.tmax) & L::ids_lt(id, ch.prim)));
+                            let better =
+                                h.mask & masks[c] & closer_lanes(h.t, id, ch.tmax, ch.prim);
                             ch.tmax = L::select(better, h.t, ch.tmax);
                             ch.u = L::select(better, h.u, ch.u);
                             ch.v = L::select(better, h.v, ch.v);
@@ -752,7 +745,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     continue;
                 }
                 let id = L::ids_splat(self.prim_ids[k]);
-                let better = h.mask & valid & (h.t.lt(tmax) | (h.t.eq(tmax) & L::ids_lt(id, best)));
+                let better = h.mask & valid & closer_lanes(h.t, id, tmax, best);
                 tmax = L::select(better, h.t, tmax);
                 u = L::select(better, h.u, u);
                 v = L::select(better, h.v, v);
@@ -870,7 +863,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             |chunks, ids, _| {
                 for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
                     for (i, &ray) in lane_ids.iter().enumerate() {
-                        occluded[ray as usize] = L::ids_lane(c.prim, i) != u32::MAX;
+                        occluded[ray as usize] = L::ids_lane(c.prim, i) != NO_HIT;
                     }
                 }
             },
@@ -1026,24 +1019,12 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 continue;
             }
             for (i, (&ray_index, &position)) in lane_ids.iter().zip(lane_positions).enumerate() {
-                let prim = L::ids_lane(c.prim, i);
-                let hit = (prim != NO_HIT).then(|| {
-                    let h = crate::geometry::PrimHit {
-                        t: c.tmax.lane(i),
-                        u: c.u.lane(i),
-                        v: c.v.lane(i),
-                    };
+                let hit = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i).map(|hit| {
                     // `slot == u32::MAX`: found by the scalar kernel, already final.
                     let slot = L::ids_lane(c.slot, i) as usize;
-                    let h = match self.prims.get(slot) {
-                        Some(p) => I::finalize(p, &ray_of(ray_index as usize), h),
-                        None => h,
-                    };
-                    Hit {
-                        prim,
-                        t: h.t,
-                        u: h.u,
-                        v: h.v,
+                    match self.prims.get(slot) {
+                        Some(p) => hit.refined(|h| I::finalize(p, &ray_of(ray_index as usize), h)),
+                        None => hit,
                     }
                 });
                 hits.set_hit(ray_index as usize, position as usize, hit);

@@ -12,6 +12,7 @@ pub use sphere::{Sphere, SphereIntersector};
 pub use triangle::{MollerTrumbore, Triangle, Watertight, WatertightLanes};
 
 use crate::aabb::Aabb;
+use crate::accel::spec::{PrimKind, Test};
 use crate::ray::Ray;
 use crate::simd::{Lanes, V3};
 
@@ -40,8 +41,10 @@ pub enum GeometryError {
 /// Something an accelerator can be built over: builders only see its box
 /// (and the box's centre).
 pub trait Primitive: Copy + Send + Sync + 'static {
-    /// Short name for accelerator names and stats ("tri", "sphere").
-    const KIND: &'static str;
+    /// The primitive kind.
+    const PRIM: PrimKind;
+    /// Its short name for stats ("tri", "sphere").
+    const KIND: &'static str = Self::PRIM.name();
     fn bounds(&self) -> Aabb;
     /// Rejects primitives no build should accept (NaN or infinite
     /// coordinates, bad radii). `index` is the primitive's input index, named
@@ -60,8 +63,10 @@ pub struct PrimHit {
 /// A ray–primitive test. `Prepared` holds per-ray constants computed once
 /// before traversal (the watertight test's shear, for example).
 pub trait Intersector<P: Primitive>: Copy + Send + Sync + Default + 'static {
-    /// Suffix in accelerator names ("mt", "wt", "sphere").
-    const NAME: &'static str;
+    /// The test's keyword in accelerator names.
+    const TEST: Test;
+    /// Its name ("mt", "wt", "sphere").
+    const NAME: &'static str = Self::TEST.name();
     type Prepared: Copy;
     fn prepare(ray: &Ray) -> Self::Prepared;
     /// The hit with `ray.tmin < t <= tmax`, if any. Never returns NaN.

@@ -7,6 +7,7 @@
 
 use super::{GeometryError, Intersector, LaneHit, PacketIntersector, PrimHit, Primitive, one_lane};
 use crate::aabb::Aabb;
+use crate::accel::spec::{PrimKind, Test};
 use crate::ray::Ray;
 use crate::simd::{Lanes, Mask, V3};
 use glam::Vec3;
@@ -24,7 +25,7 @@ impl Sphere {
 }
 
 impl Primitive for Sphere {
-    const KIND: &'static str = "sphere";
+    const PRIM: PrimKind = PrimKind::Sphere;
 
     #[inline]
     fn bounds(&self) -> Aabb {
@@ -50,7 +51,7 @@ impl Primitive for Sphere {
 pub struct SphereIntersector;
 
 impl Intersector<Sphere> for SphereIntersector {
-    const NAME: &'static str = "sphere";
+    const TEST: Test = Test::Sphere;
     type Prepared = ();
 
     #[inline(always)]

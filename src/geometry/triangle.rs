@@ -16,6 +16,7 @@ use super::{
     Primitive, one_lane,
 };
 use crate::aabb::Aabb;
+use crate::accel::spec::{PrimKind, Test};
 use crate::ray::Ray;
 use crate::simd::{Lanes, Mask, V3};
 use glam::Vec3;
@@ -62,7 +63,7 @@ impl Triangle {
 }
 
 impl Primitive for Triangle {
-    const KIND: &'static str = "tri";
+    const PRIM: PrimKind = PrimKind::Triangle;
 
     #[inline]
     fn bounds(&self) -> Aabb {
@@ -86,7 +87,7 @@ impl Primitive for Triangle {
 pub struct MollerTrumbore;
 
 impl Intersector<Triangle> for MollerTrumbore {
-    const NAME: &'static str = "mt";
+    const TEST: Test = Test::MollerTrumbore;
     type Prepared = ();
 
     #[inline(always)]
@@ -261,7 +262,7 @@ impl<L: Lanes> WatertightLanes<L> {
 }
 
 impl Intersector<Triangle> for Watertight {
-    const NAME: &'static str = "wt";
+    const TEST: Test = Test::Watertight;
     type Prepared = WatertightLanes<f32>;
 
     #[inline(always)]

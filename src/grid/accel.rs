@@ -1,34 +1,20 @@
-//! Grids behind the [`Accelerator`] interface, and their stable names.
-//!
-//! Names: `grid-{insertion}-{layout}-{nesting}-{traversal}-{test}[-mbox]`,
-//! for example `grid-exact-brick-nested-scalar-wt`, with insertion `exact` |
-//! `bbox`, layout `linear` | `brick`, nesting `flat` | `nested`, traversal
-//! `scalar` | `packet{4,8,16}` (the lane-parallel DDA, one SIMD register of
-//! that many rays) | `packet{4,8,16}u` (the same, each cell tested against
-//! every active lane) | `cgt{4,8,16}` (coherent grid traversal of such
-//! packets) | `cgt64x16`, `cgt256x16` (of 8 × 8 and 16 × 16 tiles in
-//! 16-lane registers; see [`super::packet`]), test `wt` | `mt` for triangles or
-//! `sphere` for spheres, and, for `scalar` only, the optional suffix `-mbox`
-//! for the per-ray mailbox (coherent grid traversal always mailboxes, per
-//! packet). Other build parameters are the
-//! [`GridParams`] defaults (λ = [`DEFAULT_LAMBDA`](super::DEFAULT_LAMBDA),
+//! Grids behind the [`Accelerator`] interface: one ray at a time
+//! ([`GridAccelerator`]) and in packets ([`GridPacketAccelerator`]). Their
+//! names are [`GridSpec`]s ([`crate::accel::spec`]); other build parameters
+//! are the [`GridParams`] defaults (λ = [`DEFAULT_LAMBDA`](super::DEFAULT_LAMBDA),
 //! K = 16, two nested levels).
 
-use super::layout::{Bricked, CellLayout, Linear};
+use super::layout::CellLayout;
 use super::overlap::CellOverlap;
 use super::packet::{GridLanes, GridPacketCounters, PacketWalk};
-use super::{Grid, GridCounters, GridParams, Insertion};
+use super::{Grid, GridCounters, GridParams};
 use crate::accel::Accelerator;
-use crate::geometry::{
-    GeometryError, Intersector, MollerTrumbore, PacketIntersector, Primitive, Sphere,
-    SphereIntersector, Triangle, Watertight,
-};
+use crate::accel::spec::{AccelSpec, GridSpec, GridTraversal};
+use crate::geometry::{GeometryError, Intersector, PacketIntersector, Primitive};
 use crate::hits::HitColumns;
 use crate::packet::RayStream;
 use crate::ray::{Hit, Ray};
-use crate::scene::{Geometry, Scene};
 use std::marker::PhantomData;
-use wide::{f32x4, f32x8, f32x16};
 
 /// A grid (or grid hierarchy) as an accelerator.
 pub struct GridAccelerator<P: Primitive, I: Intersector<P>, L: CellLayout> {
@@ -40,15 +26,15 @@ pub struct GridAccelerator<P: Primitive, I: Intersector<P>, L: CellLayout> {
 impl<P: CellOverlap, I: Intersector<P>, L: CellLayout> GridAccelerator<P, I, L> {
     pub fn build(prims: &[P], params: GridParams, mailbox: bool) -> Result<Self, GeometryError> {
         let grid = Grid::build(prims, params)?;
-        let name = GridSpec {
+        let name = AccelSpec::Grid(GridSpec {
             insertion: params.insertion,
-            layout: L::NAME,
+            layout: L::LAYOUT,
             nested: params.nested,
             traversal: GridTraversal::Scalar,
-            test: I::NAME,
+            test: I::TEST,
             mailbox,
-        }
-        .name();
+        })
+        .to_string();
         Ok(GridAccelerator {
             grid,
             mailbox,
@@ -163,231 +149,6 @@ fn grid_stat_rows<P: Primitive, I: Intersector<P>, L: CellLayout>(
     ]
 }
 
-/// A parsed grid accelerator name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct GridSpec {
-    pub insertion: Insertion,
-    /// `"linear"` or `"brick"`.
-    pub layout: &'static str,
-    pub nested: bool,
-    pub traversal: GridTraversal,
-    /// `"wt"`, `"mt"` or `"sphere"`.
-    pub test: &'static str,
-    /// The per-ray mailbox (scalar traversal only).
-    pub mailbox: bool,
-}
-
-/// How a grid accelerator traverses: one ray at a time, or packets of
-/// `lanes` rays by the lane-parallel DDA or by coherent grid traversal.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum GridTraversal {
-    Scalar,
-    Packet {
-        lanes: usize,
-    },
-    /// The lane DDA testing each cell against every active lane.
-    PacketUnion {
-        lanes: usize,
-    },
-    /// Packets of `rays` rays in registers of `lanes`.
-    Coherent {
-        rays: usize,
-        lanes: usize,
-    },
-}
-
-impl GridTraversal {
-    /// Every traversal, in name order.
-    pub const ALL: [GridTraversal; 12] = [
-        GridTraversal::Scalar,
-        GridTraversal::Packet { lanes: 4 },
-        GridTraversal::Packet { lanes: 8 },
-        GridTraversal::Packet { lanes: 16 },
-        GridTraversal::PacketUnion { lanes: 4 },
-        GridTraversal::PacketUnion { lanes: 8 },
-        GridTraversal::PacketUnion { lanes: 16 },
-        GridTraversal::Coherent { rays: 4, lanes: 4 },
-        GridTraversal::Coherent { rays: 8, lanes: 8 },
-        GridTraversal::Coherent {
-            rays: 16,
-            lanes: 16,
-        },
-        GridTraversal::Coherent {
-            rays: 64,
-            lanes: 16,
-        },
-        GridTraversal::Coherent {
-            rays: 256,
-            lanes: 16,
-        },
-    ];
-
-    /// The name slot: `scalar`, `packet{lanes}`, `packet{lanes}u`, `cgt{lanes}` (one
-    /// register) or `cgt{rays}x{lanes}`.
-    pub fn name(&self) -> String {
-        match self {
-            GridTraversal::Scalar => "scalar".to_string(),
-            GridTraversal::Packet { lanes } => format!("packet{lanes}"),
-            GridTraversal::PacketUnion { lanes } => format!("packet{lanes}u"),
-            GridTraversal::Coherent { rays, lanes } if rays == lanes => format!("cgt{lanes}"),
-            GridTraversal::Coherent { rays, lanes } => format!("cgt{rays}x{lanes}"),
-        }
-    }
-
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|t| t.name() == name)
-    }
-}
-
-impl GridSpec {
-    /// The stable name.
-    pub fn name(&self) -> String {
-        format!(
-            "grid-{}-{}-{}-{}-{}{}",
-            self.insertion.name(),
-            self.layout,
-            if self.nested { "nested" } else { "flat" },
-            self.traversal.name(),
-            self.test,
-            if self.mailbox { "-mbox" } else { "" }
-        )
-    }
-
-    /// The build parameters of this name.
-    pub fn params(&self) -> GridParams {
-        GridParams::new(self.insertion, self.nested)
-    }
-}
-
-fn tests_for(kind: &str) -> &'static [&'static str] {
-    if kind == Sphere::KIND {
-        &["sphere"]
-    } else if kind == Triangle::KIND {
-        &["wt", "mt"]
-    } else {
-        &[]
-    }
-}
-
-/// Every grid accelerator name valid for a scene of the given primitive kind
-/// (`"tri"` or `"sphere"`): the scalar ones first without mailbox, then
-/// with, then the packet traversals ([`GridTraversal::ALL`] order).
-pub fn grid_accelerator_names(kind: &str) -> Vec<String> {
-    let mut names = Vec::new();
-    let shapes = [
-        (GridTraversal::Scalar, false),
-        (GridTraversal::Scalar, true),
-    ]
-    .into_iter()
-    .chain(GridTraversal::ALL[1..].iter().map(|&t| (t, false)));
-    for (traversal, mailbox) in shapes {
-        for insertion in Insertion::ALL {
-            for layout in [Linear::NAME, Bricked::NAME] {
-                for nested in [false, true] {
-                    for &test in tests_for(kind) {
-                        let spec = GridSpec {
-                            insertion,
-                            layout,
-                            nested,
-                            traversal,
-                            test,
-                            mailbox,
-                        };
-                        names.push(spec.name());
-                    }
-                }
-            }
-        }
-    }
-    names
-}
-
-/// Parses a grid name for a scene of primitive kind `kind`; `None` if it is
-/// not one of [`grid_accelerator_names`]`(kind)`.
-pub fn parse_grid_name(name: &str, kind: &str) -> Option<GridSpec> {
-    let (body, mailbox) = match name.strip_suffix("-mbox") {
-        Some(b) => (b, true),
-        None => (name, false),
-    };
-    let parts: Vec<&str> = body.split('-').collect();
-    let ["grid", ins, layout, nest, traversal, test] = parts.as_slice() else {
-        return None;
-    };
-    let traversal = GridTraversal::from_name(traversal)?;
-    if mailbox && traversal != GridTraversal::Scalar {
-        return None;
-    }
-    let insertion = Insertion::from_name(ins)?;
-    let layout = [Linear::NAME, Bricked::NAME]
-        .into_iter()
-        .find(|l| l == layout)?;
-    let nested = match *nest {
-        "flat" => false,
-        "nested" => true,
-        _ => return None,
-    };
-    let test = tests_for(kind).iter().copied().find(|t| t == test)?;
-    Some(GridSpec {
-        insertion,
-        layout,
-        nested,
-        traversal,
-        test,
-        mailbox,
-    })
-}
-
-fn boxed<P: CellOverlap, I: PacketIntersector<P>>(
-    prims: &[P],
-    spec: &GridSpec,
-) -> Result<Box<dyn Accelerator>, GeometryError> {
-    match spec.layout {
-        "linear" => with_layout::<P, I, Linear>(prims, spec),
-        _ => with_layout::<P, I, Bricked>(prims, spec),
-    }
-}
-
-fn with_layout<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout>(
-    prims: &[P],
-    spec: &GridSpec,
-) -> Result<Box<dyn Accelerator>, GeometryError> {
-    fn packet<
-        P: CellOverlap,
-        I: PacketIntersector<P>,
-        L: CellLayout,
-        W: GridLanes,
-        const N: usize,
-    >(
-        prims: &[P],
-        params: GridParams,
-        walk: PacketWalk,
-    ) -> Result<Box<dyn Accelerator>, GeometryError> {
-        Ok(Box::new(GridPacketAccelerator::<P, I, L, W, N>::build(
-            prims, params, walk,
-        )?))
-    }
-    let params = spec.params();
-    let (walk, rays, lanes) = match spec.traversal {
-        GridTraversal::Scalar => {
-            return Ok(Box::new(GridAccelerator::<P, I, L>::build(
-                prims,
-                params,
-                spec.mailbox,
-            )?));
-        }
-        GridTraversal::Packet { lanes } => (PacketWalk::Lanes, lanes, lanes),
-        GridTraversal::PacketUnion { lanes } => (PacketWalk::LanesUnion, lanes, lanes),
-        GridTraversal::Coherent { rays, lanes } => (PacketWalk::Coherent, rays, lanes),
-    };
-    match (rays, lanes) {
-        (4, _) => packet::<P, I, L, f32x4, 1>(prims, params, walk),
-        (8, _) => packet::<P, I, L, f32x8, 1>(prims, params, walk),
-        (16, _) => packet::<P, I, L, f32x16, 1>(prims, params, walk),
-        (64, _) => packet::<P, I, L, f32x16, 4>(prims, params, walk),
-        _ => packet::<P, I, L, f32x16, 16>(prims, params, walk),
-    }
-}
-
 /// A grid traced with packets of `N` registers of `W::LANES` rays by the
 /// lane-parallel DDA or by coherent grid traversal ([`PacketWalk`]).
 pub struct GridPacketAccelerator<
@@ -417,15 +178,15 @@ impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const
                 lanes,
             },
         };
-        let name = GridSpec {
+        let name = AccelSpec::Grid(GridSpec {
             insertion: params.insertion,
-            layout: L::NAME,
+            layout: L::LAYOUT,
             nested: params.nested,
             traversal,
-            test: I::NAME,
+            test: I::TEST,
             mailbox: false,
-        }
-        .name();
+        })
+        .to_string();
         Ok(GridPacketAccelerator {
             grid,
             walk,
@@ -567,19 +328,4 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
             ),
         ]
     }
-}
-
-/// Builds the named grid accelerator over a scene; `None` if `name` is not a
-/// grid name valid for the scene's primitive kind.
-pub fn build_grid_accelerator(
-    name: &str,
-    scene: &Scene,
-) -> Option<Result<Box<dyn Accelerator>, GeometryError>> {
-    let spec = parse_grid_name(name, scene.kind())?;
-    Some(match (&scene.geometry, spec.test) {
-        (Geometry::Triangles(t), "wt") => boxed::<_, Watertight>(t, &spec),
-        (Geometry::Triangles(t), "mt") => boxed::<_, MollerTrumbore>(t, &spec),
-        (Geometry::Spheres(s), _) => boxed::<_, SphereIntersector>(s, &spec),
-        _ => return None,
-    })
 }

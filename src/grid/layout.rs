@@ -19,6 +19,8 @@
 //! along ±z while bricks narrow that to 1.3, and gain 13% on random
 //! directions: the notes' point, that no direction pays the worst stride.
 
+use crate::accel::spec::Layout;
+
 /// Per-grid constants of a layout, computed once at build time from the
 /// resolution.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -31,8 +33,10 @@ pub struct LayoutDims {
 
 /// A mapping from cell `(x, y, z)` to a storage index.
 pub trait CellLayout: Copy + Send + Sync + Default + 'static {
-    /// Stable short name in accelerator names (`linear`, `brick`).
-    const NAME: &'static str;
+    /// The layout's keyword in accelerator names.
+    const LAYOUT: Layout;
+    /// Its name (`linear`, `brick`).
+    const NAME: &'static str = Self::LAYOUT.name();
     fn dims(res: [u32; 3]) -> LayoutDims;
     /// Storage cells for a resolution (at least the real cells).
     fn storage(res: [u32; 3]) -> usize;
@@ -45,7 +49,7 @@ pub trait CellLayout: Copy + Send + Sync + Default + 'static {
 pub struct Linear;
 
 impl CellLayout for Linear {
-    const NAME: &'static str = "linear";
+    const LAYOUT: Layout = Layout::Linear;
 
     fn dims(res: [u32; 3]) -> LayoutDims {
         LayoutDims {
@@ -90,7 +94,7 @@ impl Bricked {
 }
 
 impl CellLayout for Bricked {
-    const NAME: &'static str = "brick";
+    const LAYOUT: Layout = Layout::Brick;
 
     fn dims(res: [u32; 3]) -> LayoutDims {
         let b = Self::bricks(res);

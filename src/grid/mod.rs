@@ -81,9 +81,7 @@ pub mod nested;
 pub mod overlap;
 pub mod packet;
 
-pub use accel::{
-    GridAccelerator, GridSpec, build_grid_accelerator, grid_accelerator_names, parse_grid_name,
-};
+pub use accel::{GridAccelerator, GridPacketAccelerator};
 pub use dda::GridCounters;
 pub use layout::{Bricked, CellLayout, LayoutDims, Linear};
 pub use nested::FillStrategy;

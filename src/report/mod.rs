@@ -5,8 +5,7 @@
 pub mod plot;
 pub mod stress;
 
-use crate::accel::{AccelError, Accelerator, accelerator_names, build_accelerator};
-use crate::bvh::BuildParams;
+use crate::accel::{AccelSpec, Accelerator};
 use crate::measure::{self, Measurement, PoolStart, Throughput};
 use crate::protocol::{self, RaySet};
 use crate::ray::Ray;
@@ -176,156 +175,10 @@ pub fn to_json(rows: &[Row]) -> String {
     serde_json::to_string_pretty(&v).expect("rows serialize")
 }
 
-/// Every accelerator the report runs on a scene of primitive kind `kind`:
-/// volley's own, then obvhs's (triangle scenes, feature `compare`).
-pub fn all_accelerators(kind: &str) -> Vec<String> {
-    #[allow(unused_mut)]
-    let mut names = accelerator_names(kind);
-    #[cfg(feature = "compare")]
-    if kind == <crate::geometry::Triangle as crate::geometry::Primitive>::KIND {
-        names.extend(crate::obvhs_compare::names());
-    }
-    #[cfg(feature = "embree")]
-    if kind == <crate::geometry::Triangle as crate::geometry::Primitive>::KIND {
-        names.extend(crate::embree::names());
-    }
-    names
-}
-
 /// Whether `name` is a comparison row (obvhs or Embree), not one of
 /// volley's own accelerators.
 pub fn is_comparison(name: &str) -> bool {
-    name.starts_with("obvhs-") || name.starts_with("embree-")
-}
-
-/// The accelerators a report runs when none are named, chosen to answer
-/// the project's questions in well under a minute on the default scene:
-/// - every scalar builder and child order with the watertight test, and the
-///   Möller–Trumbore variant of the sign-ordered SAH BVH (the two tests on
-///   one tree);
-/// - packets on the sign-ordered SAH BVH at every width and shape, the
-///   hybrid threshold swept on 8 and 16 lanes, the large packet in the other
-///   orders, on the midpoint tree and with Möller–Trumbore;
-/// - three uniform grids: exact and bounding-box insertion, and a bricked
-///   nested grid, the latter also by coherent grid traversal (64-ray
-///   tiles);
-/// - obvhs's BVH2 and CWBVH at its fast, medium and slow presets;
-/// - with feature `embree`, Embree's four query calls at build quality
-///   high, its 16-ray packets at medium and with the robust scene flag, and
-///   its single rays with the robust flag.
-///
-/// `all` selects [`all_accelerators`] (every order and test for every
-/// shape, and every obvhs preset).
-pub fn default_accelerators(kind: &str) -> Vec<String> {
-    let test = if kind == <crate::geometry::Sphere as crate::geometry::Primitive>::KIND {
-        "sphere"
-    } else {
-        "wt"
-    };
-    let mut names: Vec<String> = accelerator_names(kind)
-        .into_iter()
-        .filter(|n| {
-            n.starts_with("bvh2-") && n.contains("-scalar-") && n.ends_with(&format!("-{test}"))
-        })
-        .collect();
-    if test == "wt" {
-        names.push("bvh2-sah-sign-scalar-mt".into());
-    }
-    for shape in [
-        "packet4",
-        "packet8",
-        "packet8h2",
-        "packet8h4",
-        "packet16",
-        "packet16h2",
-        "packet16h6",
-        "packet16h14",
-        "packet64x4",
-        "packet64x8",
-        "packet256x8",
-        "packet256x8p",
-        "packet256x16",
-        "packet256x16p",
-    ] {
-        names.push(format!("bvh2-sah-sign-{shape}-{test}"));
-    }
-    names.push(format!("bvh2-sah-left-packet256x16-{test}"));
-    names.push(format!("bvh2-sah-rsign-packet256x16-{test}"));
-    names.push(format!("bvh2-mid-sign-packet256x16-{test}"));
-    if test == "wt" {
-        names.push("bvh2-sah-sign-packet256x16-mt".into());
-    }
-    // Uniform grids: exact against bounding-box insertion, bricked, nested.
-    for grid in [
-        "exact-linear-flat",
-        "bbox-linear-flat",
-        "exact-brick-nested",
-    ] {
-        names.push(format!("grid-{grid}-scalar-{test}"));
-    }
-    // The bricked nested grid by coherent grid traversal, its best
-    // measured packet shape on primary rays.
-    names.push(format!("grid-exact-brick-nested-cgt64x16-{test}"));
-    #[cfg(feature = "compare")]
-    if test == "wt" {
-        for kind in ["bvh2", "cwbvh"] {
-            for preset in ["fast", "medium", "slow"] {
-                names.push(format!("obvhs-{kind}-{preset}"));
-            }
-        }
-    }
-    #[cfg(feature = "embree")]
-    if test == "wt" {
-        for call in crate::embree::CALLS {
-            names.push(format!("embree-high-{call}"));
-        }
-        names.push("embree-medium-16".into());
-        names.push("embree-high-robust-16".into());
-        names.push("embree-high-robust-1".into());
-    }
-    names
-}
-
-/// Checks a name without building anything, so a typo fails before long work.
-pub fn check_name(name: &str, kind: &str) -> Result<(), AccelError> {
-    if all_accelerators(kind).iter().any(|n| n == name)
-        || crate::accel::parse_accelerator(name, kind).is_ok()
-    {
-        Ok(())
-    } else {
-        Err(AccelError::Unknown {
-            name: name.to_string(),
-            valid: all_accelerators(kind),
-        })
-    }
-}
-
-/// Builds any accelerator the report knows by name.
-pub fn build_named(name: &str, scene: &Scene) -> Result<Box<dyn Accelerator>, AccelError> {
-    #[cfg(feature = "compare")]
-    if let (Some(tris), true) = (scene.triangles(), name.starts_with("obvhs-"))
-        && let Some(o) = crate::obvhs_compare::Obvhs::build(name, tris)
-    {
-        return Ok(Box::new(o));
-    }
-    #[cfg(feature = "embree")]
-    if let (Some(tris), true) = (scene.triangles(), name.starts_with("embree-"))
-        && let Some(built) = crate::embree::Embree::build(name, tris)
-    {
-        return built
-            .map(|e| Box::new(e) as Box<dyn Accelerator>)
-            .map_err(|reason| AccelError::Comparison {
-                name: name.to_string(),
-                reason,
-            });
-    }
-    build_accelerator(name, scene, BuildParams::default()).map_err(|e| match e {
-        AccelError::Unknown { name, .. } => AccelError::Unknown {
-            name,
-            valid: all_accelerators(scene.kind()),
-        },
-        e => e,
-    })
+    AccelSpec::parse_full(name).is_some_and(|s| s.family().is_comparison())
 }
 
 /// The f64 reference of a scene, whatever its primitive kind.

@@ -15,6 +15,7 @@
 //! non-finite median are left out; no rows give "no rows" and figure 1 only.
 
 use super::Row;
+use crate::accel::{AccelSpec, Family};
 use crate::figure::{FONT, register_font};
 use plotters::coord::{Shift, types::RangedCoordf64};
 use plotters::prelude::*;
@@ -25,14 +26,21 @@ pub const FLOOR: f64 = 1e-12;
 /// Size of one panel in pixels (SVG user units), and the top strip's height.
 const PANEL: (u32, u32) = (720, 500);
 const HEADER: u32 = 44;
-/// Family names and Okabe–Ito colours, indexed by [`family`].
-const FAMILIES: [(&str, RGBColor); 5] = [
-    ("scalar BVH", RGBColor(0, 114, 178)),
-    ("packet BVH", RGBColor(213, 94, 0)),
-    ("grid", RGBColor(0, 158, 115)),
-    ("obvhs", RGBColor(204, 121, 167)),
-    ("Embree", RGBColor(230, 159, 0)),
+/// Family names and Okabe–Ito colours, indexed by [`family`]: the
+/// [`Family`] values in order, then rows whose names are not volley's
+/// (another tracer's JSON).
+const FAMILIES: [(&str, RGBColor); 7] = [
+    (Family::ALL[0].label(), RGBColor(0, 114, 178)),
+    (Family::ALL[1].label(), RGBColor(213, 94, 0)),
+    (Family::ALL[2].label(), RGBColor(0, 158, 115)),
+    (Family::ALL[3].label(), RGBColor(86, 180, 233)),
+    (Family::ALL[4].label(), RGBColor(204, 121, 167)),
+    (Family::ALL[5].label(), RGBColor(230, 159, 0)),
+    ("other", RGBColor(120, 120, 120)),
 ];
+/// The slot of each family in the best-row bars: volley, obvhs, Embree,
+/// other.
+const BAR_SLOTS: [usize; 7] = [0, 0, 0, 0, 1, 2, 3];
 /// File-name suffixes and notes beside the legend, by figure.
 const SUFFIXES: [&str; 3] = ["", "-throughput", "-scaling"];
 const NOTES: [&str; 3] = [
@@ -41,11 +49,15 @@ const NOTES: [&str; 3] = [
     "median Mrays/s over thread count, one line per accelerator",
 ];
 
-/// An accelerator's family, by its name: an index into [`FAMILIES`].
+/// An accelerator's family, by its parsed name: an index into
+/// [`FAMILIES`].
 fn family(name: &str) -> usize {
-    let prefix = ["grid-", "obvhs-", "embree-"].map(|p| name.starts_with(p));
-    let packet = name.contains("packet") as usize;
-    prefix.iter().position(|&b| b).map_or(packet, |i| i + 2)
+    AccelSpec::parse_full(name).map_or(Family::ALL.len(), |s| {
+        Family::ALL
+            .iter()
+            .position(|&f| f == s.family())
+            .unwrap_or(0)
+    })
 }
 
 fn color(r: &Row) -> RGBColor {
@@ -124,7 +136,7 @@ fn groups<'a, K: PartialEq>(rows: &[&'a Row], key: fn(&Row) -> K) -> Vec<(K, Vec
 /// The figures to draw: figure 1 always, the others when they have panels.
 fn figures(rows: &[Row]) -> Vec<(usize, Panels<'_>)> {
     let rows: Vec<&Row> = rows.iter().collect();
-    let slot = |r: &Row| family(&r.accelerator).max(2) - 2;
+    let slot = |r: &Row| BAR_SLOTS[family(&r.accelerator)];
     let key = |r: &Row| (r.scene.clone(), r.rays.clone(), r.threads);
     let panels = groups(&rows, key).into_iter();
     let panels = panels.map(|((s, r, t), g)| (format!("{s} / {r} (threads: {t})"), g));
@@ -335,15 +347,15 @@ mod tests {
     }
 
     /// Five families on bunny/primary (one row without error, one with a NaN
-    /// median), and obvhs on bunny/bounce.
+    /// median and a name that is not volley's), and obvhs on bunny/bounce.
     fn rows() -> Vec<Row> {
         let mut rows = vec![row("bvh2-sah-sign-scalar-wt", 1, 40.0, 0.0)];
         rows.push(row("bvh2-sah-sign-packet8-wt", 1, 30.0, 1e-7));
-        rows.push(row("grid-dda-wt", 1, 20.0, 5e-8));
+        rows.push(row("grid-exact-brick-nested-scalar-wt", 1, 20.0, 5e-8));
         rows.push(row("obvhs-bvh2-fast", 1, 95.0, 3e-6));
-        rows.push(row("embree-bvh4", 1, 120.0, 4e-7));
+        rows.push(row("embree-high-16", 1, 120.0, 4e-7));
         rows.push(row("nan-median", 1, f64::NAN, 1e-7));
-        rows.push(row("obvhs-cwbvh", 1, 90.0, 2e-6));
+        rows.push(row("obvhs-cwbvh-slow", 1, 90.0, 2e-6));
         (rows[2].wrong_triangle, rows[6].rays) = (1e-5, "bounce".into());
         rows
     }
@@ -357,7 +369,10 @@ mod tests {
             assert_eq!(out.matches(&r.accelerator).count(), 1, "{}", r.accelerator);
         }
         let texts = ["1.0e-3% wrong", "\n≤1e-12\n", "\n1e-6\n", "bounce (threads"];
-        for text in texts.into_iter().chain(FAMILIES.map(|f| f.0)) {
+        for text in texts
+            .into_iter()
+            .chain([0, 1, 2, 4, 5].map(|f| FAMILIES[f].0))
+        {
             assert!(out.contains(text), "{text}");
         }
         assert!(!out.contains("nan-median") && svg(&[]).unwrap().contains("no rows"));
@@ -366,7 +381,12 @@ mod tests {
         assert_eq!(err("fig"), "fig: cannot draw \"\"; use .svg or .png");
         let e = err("/no/f.png");
         assert!(e.starts_with("cannot write the figure /no/f.png: "), "{e}");
-        assert_eq!(["grid-nested-packet8", "bvh2-packet8"].map(family), [2, 1]);
+        let names = [
+            "grid-exact-brick-nested-cgt16-wt",
+            "bvh2-mid-left-packet8-mt",
+            "tinybvh",
+        ];
+        assert_eq!(names.map(family), [2, 1, 6]);
     }
 
     #[test]
@@ -385,12 +405,12 @@ mod tests {
         assert_eq!(written.last(), Some(&dir.join("fig-scaling.svg")));
         let read = |name| std::fs::read_to_string(dir.join(name)).unwrap();
         let scaling = read("fig-scaling.svg");
-        assert!(scaling.contains("sign-packet8-wt") && !scaling.contains("grid-dda-wt"));
+        assert!(scaling.contains("sign-packet8-wt") && !scaling.contains("grid-exact"));
         let bars = read("fig-throughput.svg");
-        for name in ["scalar-wt", "bvh2-fast", "120.0  embree-bvh4", "cwbvh"] {
+        for name in ["scalar-wt", "bvh2-fast", "120.0  embree-high-16", "cwbvh"] {
             assert_eq!(bars.matches(name).count(), 1, "{name}");
         }
-        assert!(!bars.contains("grid-dda-wt") && !bars.contains("packet8"));
+        assert!(!bars.contains("grid-exact") && !bars.contains("packet8"));
         assert_eq!(write(&[], &fig).unwrap(), [fig]);
         std::fs::remove_dir_all(dir).unwrap();
     }

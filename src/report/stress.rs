@@ -4,8 +4,10 @@
 //! that must not happen) and the throughput, so robustness is read against
 //! run time.
 
-use super::{Row, build_named};
+use super::Row;
 use crate::accel::AccelError;
+use crate::accel::build_accelerator;
+use crate::bvh::BuildParams;
 use crate::measure;
 use crate::reference::Reference;
 use crate::stress::{StressCase, StressScore, score};
@@ -61,7 +63,7 @@ pub fn run(
         let scene = case.scene();
         for name in accels {
             progress(&case.name, name);
-            let accel = build_named(name, &scene)?;
+            let accel = build_accelerator(name, &scene, BuildParams::default())?;
             let m = measure::measure(accel.as_ref(), &case.rays, &refs, runs, threads, None);
             rows.push(StressRow {
                 row: Row::new(&case.name, "stress", accel.as_ref(), threads, &m),

@@ -27,6 +27,7 @@ pub use registry::{
 };
 
 use crate::aabb::Aabb;
+use crate::accel::spec::PrimKind;
 use crate::geometry::{GeometryError, Primitive, Sphere, Triangle};
 use std::path::PathBuf;
 
@@ -151,11 +152,11 @@ impl Scene {
         }
     }
 
-    /// The primitive kind, as [`Primitive::KIND`]: `"tri"` or `"sphere"`.
-    pub fn kind(&self) -> &'static str {
+    /// The primitive kind.
+    pub fn kind(&self) -> PrimKind {
         match &self.geometry {
-            Geometry::Triangles(_) => Triangle::KIND,
-            Geometry::Spheres(_) => Sphere::KIND,
+            Geometry::Triangles(_) => Triangle::PRIM,
+            Geometry::Spheres(_) => Sphere::PRIM,
         }
     }
 

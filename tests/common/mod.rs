@@ -309,3 +309,36 @@ pub fn check_agreement(
 pub fn reference_hits(reference: &Reference<Triangle>, rays: &[Ray]) -> Vec<Option<RefHit>> {
     rays.iter().map(|r| reference.closest_hit(r)).collect()
 }
+
+/// Volley's own accelerators (not the comparison rows) that this build
+/// constructs for scenes of `kind`, whose spec passes `keep`, as names.
+pub fn volley_names(
+    kind: volley::accel::PrimKind,
+    keep: impl Fn(&volley::accel::AccelSpec) -> bool,
+) -> Vec<String> {
+    volley::accel::registry()
+        .specs(kind)
+        .filter(|s| !s.family().is_comparison() && keep(s))
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// One of each kernel: the sign-ordered SAH BVH of every traversal shape
+/// and test, every grid, and the list.
+pub fn one_of_each_kernel(spec: &volley::accel::AccelSpec) -> bool {
+    use volley::accel::{AccelSpec, spec::Order};
+    match spec {
+        AccelSpec::Bvh(b) => b.builder == volley::bvh::Builder::Sah && b.order == Order::Sign,
+        _ => true,
+    }
+}
+
+/// The parsed spec of a complete accelerator name.
+pub fn spec_of(name: &str) -> volley::accel::AccelSpec {
+    volley::accel::AccelSpec::parse_full(name).unwrap_or_else(|| panic!("{name}: not a name"))
+}
+
+/// Whether the named accelerator uses the watertight test.
+pub fn is_watertight(name: &str) -> bool {
+    spec_of(name).test() == Some(volley::accel::Test::Watertight)
+}

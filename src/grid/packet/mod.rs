@@ -25,9 +25,9 @@ mod lanes;
 use super::Grid;
 use super::dda::{Counter, GridCounters, NoCount};
 use super::layout::CellLayout;
-use crate::geometry::{PacketIntersector, PrimHit, Primitive};
+use crate::geometry::{PacketIntersector, Primitive};
 use crate::packet::{MAX_LANES, RayChunk, RayStream, group_rays};
-use crate::ray::{Hit, Ray};
+use crate::ray::{Hit, Ray, closer_lanes};
 use crate::simd::{Lanes, Mask};
 use crate::work::{RayWork, WorkBasis};
 use wide::{f32x4, f32x8, f32x16};
@@ -200,8 +200,7 @@ impl<W: Lanes> Candidates<'_, W> {
             return;
         }
         let idv = W::ids_splat(id);
-        // Smaller t wins; at an exact tie the lower id (`Hit::closer_than`).
-        let better = h.mask & (h.t.lt(c.tmax) | (h.t.eq(c.tmax) & W::ids_lt(idv, c.prim)));
+        let better = h.mask & closer_lanes(h.t, idv, c.tmax, c.prim);
         c.tmax = W::select(better, h.t, c.tmax);
         c.u = W::select(better, h.u, c.u);
         c.v = W::select(better, h.v, c.v);
@@ -213,13 +212,7 @@ impl<W: Lanes> Candidates<'_, W> {
     #[inline]
     pub fn best(&self, i: usize) -> Option<Hit> {
         let c = &*self.chunk;
-        let prim = W::ids_lane(c.prim, i);
-        (prim != u32::MAX).then(|| Hit {
-            prim,
-            t: c.tmax.lane(i),
-            u: c.u.lane(i),
-            v: c.v.lane(i),
-        })
+        Hit::from_lane(c.prim, c.tmax, c.u, c.v, i)
     }
 
     /// Makes `hit` lane `i`'s candidate (a hit of the scalar kernel).
@@ -375,22 +368,12 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         c.u.store(&mut u);
         c.v.store(&mut v);
         for (i, &r) in ids.iter().enumerate() {
-            hits[r as usize] = (prim[i] != u32::MAX).then(|| {
-                let h = PrimHit {
-                    t: t[i],
-                    u: u[i],
-                    v: v[i],
-                };
-                let h = if scalar_found >> i & 1 != 0 {
-                    h
+            hits[r as usize] = Hit::from_parts(prim[i], t[i], u[i], v[i]).map(|hit| {
+                if scalar_found >> i & 1 != 0 {
+                    hit
                 } else {
-                    I::finalize(&self.prims[prim[i] as usize], &rays[r as usize], h)
-                };
-                Hit {
-                    prim: prim[i],
-                    t: h.t,
-                    u: h.u,
-                    v: h.v,
+                    let p = &self.prims[hit.prim as usize];
+                    hit.refined(|h| I::finalize(p, &rays[r as usize], h))
                 }
             });
         }

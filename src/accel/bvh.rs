@@ -1,0 +1,338 @@
+//! The BVH as accelerators: one ray at a time ([`BvhAccelerator`]) and in
+//! packets ([`BvhPacketAccelerator`]).
+
+use super::spec::{AccelSpec, BvhSpec, BvhTraversal};
+use super::{Accelerator, default_hybrid_threshold};
+use crate::bvh::{BuildParams, Bvh, ChildOrder, PacketOptions, PacketOrder};
+use crate::geometry::{GeometryError, Intersector, PacketIntersector, Primitive};
+use crate::hits::HitColumns;
+use crate::packet::RayStream;
+use crate::ray::{Hit, Ray};
+use crate::scene::CameraBasis;
+use crate::simd::Lanes;
+use std::marker::PhantomData;
+
+/// A BVH traced with packets of `N` chunks of `L` lanes, child order `O`.
+pub struct BvhPacketAccelerator<
+    P: Primitive,
+    I: PacketIntersector<P>,
+    O: PacketOrder,
+    L: Lanes,
+    const N: usize,
+> {
+    pub bvh: Bvh<P, I>,
+    name: String,
+    /// The hybrid threshold (single-register packets) and packed leaves
+    /// (packets of several chunks).
+    pub options: PacketOptions,
+    _order: PhantomData<(O, L)>,
+}
+
+impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: usize>
+    BvhPacketAccelerator<P, I, O, L, N>
+{
+    pub fn build(
+        prims: &[P],
+        params: BuildParams,
+        hybrid_threshold: Option<u32>,
+    ) -> Result<Self, GeometryError> {
+        Self::build_with(prims, params, hybrid_threshold, false)
+    }
+
+    /// Packets of several chunks whose leaves test packed lanes
+    /// ([`PacketOptions::packed_leaves`]), on a tree built for them
+    /// ([`BuildParams::for_packed_leaves`]); named `packet{rays}x{lanes}p`.
+    pub fn build_packed_leaves(prims: &[P], params: BuildParams) -> Result<Self, GeometryError> {
+        Self::build_with(prims, params.for_packed_leaves(), None, N > 1)
+    }
+
+    fn build_with(
+        prims: &[P],
+        params: BuildParams,
+        hybrid_threshold: Option<u32>,
+        packed_leaves: bool,
+    ) -> Result<Self, GeometryError> {
+        let bvh = Bvh::build(prims, params)?;
+        let lanes = L::LANES;
+        let (traversal, threshold) = if N == 1 {
+            let t = hybrid_threshold.unwrap_or(default_hybrid_threshold(lanes));
+            let traversal = BvhTraversal::Packet {
+                lanes,
+                threshold: hybrid_threshold,
+            };
+            (traversal, t)
+        } else {
+            let traversal = BvhTraversal::LargePacket {
+                rays: N * lanes,
+                lanes,
+                packed: packed_leaves,
+            };
+            (traversal, 0)
+        };
+        let name = AccelSpec::Bvh(BvhSpec {
+            builder: params.builder,
+            order: O::ORDER,
+            traversal,
+            test: I::TEST,
+        })
+        .to_string();
+        Ok(BvhPacketAccelerator {
+            bvh,
+            name,
+            options: PacketOptions {
+                hybrid_threshold: threshold,
+                packed_leaves,
+            },
+            _order: PhantomData,
+        })
+    }
+}
+
+impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: usize> Accelerator
+    for BvhPacketAccelerator<P, I, O, L, N>
+{
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        self.bvh.closest_hit::<O>(ray)
+    }
+
+    fn any_hit(&self, ray: &Ray) -> bool {
+        self.bvh.any_hit::<O>(ray)
+    }
+
+    /// Traces packets straight from the caller's rays: each chunk gathers
+    /// its lanes from them and scatters its hits back ([`RayStream::of_rays`]).
+    fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        self.trace_stream(&RayStream::of_rays(rays), None, hits);
+    }
+
+    fn trace_image(&self, rays: &[Ray], width: usize, hits: &mut [Option<Hit>]) {
+        self.trace_stream(&RayStream::of_rays(rays), Some(width), hits);
+    }
+
+    fn trace_stream(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut [Option<Hit>],
+    ) {
+        self.bvh
+            .trace_packets::<L, O, N>(stream, hits, image_width, self.options);
+    }
+
+    fn trace_stream_soa(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut HitColumns<'_>,
+    ) {
+        self.bvh
+            .trace_packets_soa::<L, O, N>(stream, hits, image_width, self.options);
+    }
+
+    fn has_soa_kernel(&self) -> bool {
+        true
+    }
+
+    fn trace_camera(&self, camera: &CameraBasis, first_row: u32, hits: &mut [Option<Hit>]) {
+        self.bvh
+            .trace_camera::<L, O, N>(camera, first_row, hits, self.options);
+    }
+
+    fn occluded_stream(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        occluded: &mut [bool],
+    ) {
+        self.bvh
+            .occluded_packets::<L, O, N>(stream, occluded, image_width);
+    }
+
+    fn build_ms(&self) -> f64 {
+        self.bvh.build_ms
+    }
+
+    fn bytes(&self) -> usize {
+        self.bvh.bytes()
+    }
+
+    fn stats(&self) -> Vec<(&'static str, String)> {
+        let mut rows = bvh_stat_rows(&self.bvh);
+        rows.push(("packet rays", (N * L::LANES).to_string()));
+        rows.push(("lanes", L::LANES.to_string()));
+        rows.push((
+            "hybrid threshold",
+            self.options.hybrid_threshold.to_string(),
+        ));
+        rows.push((
+            "packed leaves",
+            if self.options.packed_leaves {
+                "yes"
+            } else {
+                "no"
+            }
+            .to_string(),
+        ));
+        rows
+    }
+
+    fn work_per_ray(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+    ) -> Option<crate::work::RayWork> {
+        let mut c = crate::bvh::PacketCounters::per_ray(stream.len(), L::LANES);
+        let mut hits = vec![None; stream.len()];
+        self.bvh.trace_packets_counted::<L, O, N>(
+            stream,
+            &mut hits,
+            image_width,
+            self.options,
+            &mut c,
+        );
+        c.take_work()
+    }
+
+    fn work(&self, stream: &RayStream, image_width: Option<usize>) -> Vec<(&'static str, String)> {
+        let mut c = crate::bvh::PacketCounters::default();
+        let mut hits = vec![None; stream.len()];
+        self.bvh.trace_packets_counted::<L, O, N>(
+            stream,
+            &mut hits,
+            image_width,
+            self.options,
+            &mut c,
+        );
+        let n = stream.len().max(1) as f64;
+        let lanes = L::LANES as f64;
+        vec![
+            ("packet nodes per ray", format!("{:.2}", c.nodes as f64 / n)),
+            (
+                "box tests per ray",
+                format!("{:.2}", c.box_tests as f64 * lanes / n),
+            ),
+            (
+                "prim tests per ray",
+                format!("{:.2}", c.prim_tests as f64 * lanes / n),
+            ),
+            (
+                "box SIMD utilization",
+                format!("{:.1}%", 100.0 * c.box_utilization(L::LANES)),
+            ),
+            (
+                "box lanes that hit",
+                format!("{:.1}%", 100.0 * c.box_hit_share(L::LANES)),
+            ),
+            (
+                "prim SIMD utilization",
+                format!("{:.1}%", 100.0 * c.prim_utilization(L::LANES)),
+            ),
+            (
+                "lanes to scalar",
+                format!("{:.2}%", 100.0 * c.scalar_lanes as f64 / n),
+            ),
+        ]
+    }
+}
+
+fn bvh_stat_rows<P: Primitive, I: Intersector<P>>(bvh: &Bvh<P, I>) -> Vec<(&'static str, String)> {
+    let s = bvh.stats();
+    vec![
+        ("builder", s.builder.to_string()),
+        ("primitives", s.primitives.to_string()),
+        ("nodes", s.nodes.to_string()),
+        ("leaves", s.leaves.to_string()),
+        ("max depth", s.max_depth.to_string()),
+        ("max leaf size", s.max_leaf_size.to_string()),
+        ("mean leaf size", format!("{:.2}", s.mean_leaf_size)),
+        ("SAH cost", format!("{:.2}", s.sah_cost)),
+        ("bytes", s.bytes.to_string()),
+        ("build ms", format!("{:.1}", s.build_ms)),
+    ]
+}
+
+/// A scalar BVH with child order `O`.
+pub struct BvhAccelerator<P: Primitive, I: Intersector<P>, O: ChildOrder> {
+    pub bvh: Bvh<P, I>,
+    name: String,
+    _order: PhantomData<O>,
+}
+
+impl<P: Primitive, I: Intersector<P>, O: ChildOrder> BvhAccelerator<P, I, O> {
+    pub fn build(prims: &[P], params: BuildParams) -> Result<Self, GeometryError> {
+        let bvh = Bvh::build(prims, params)?;
+        let name = AccelSpec::Bvh(BvhSpec {
+            builder: params.builder,
+            order: O::ORDER,
+            traversal: BvhTraversal::Scalar,
+            test: I::TEST,
+        })
+        .to_string();
+        Ok(BvhAccelerator {
+            bvh,
+            name,
+            _order: PhantomData,
+        })
+    }
+}
+
+impl<P: Primitive, I: Intersector<P>, O: ChildOrder> Accelerator for BvhAccelerator<P, I, O> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        self.bvh.closest_hit::<O>(ray)
+    }
+
+    fn any_hit(&self, ray: &Ray) -> bool {
+        self.bvh.any_hit::<O>(ray)
+    }
+
+    fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.bvh.closest_hit::<O>(r);
+        }
+    }
+
+    fn build_ms(&self) -> f64 {
+        self.bvh.build_ms
+    }
+
+    fn bytes(&self) -> usize {
+        self.bvh.bytes()
+    }
+
+    fn stats(&self) -> Vec<(&'static str, String)> {
+        bvh_stat_rows(&self.bvh)
+    }
+
+    fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<crate::work::RayWork> {
+        use crate::work::{RayWork, WorkBasis};
+        let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
+        for (k, r) in stream.rays.iter().enumerate() {
+            let mut c = crate::bvh::TraversalCounters::default();
+            self.bvh.closest_hit_counted::<O>(r, &mut c);
+            work.steps[k] = c.nodes as f32;
+            work.prims[k] = c.prims as f32;
+        }
+        Some(work)
+    }
+
+    fn work(&self, stream: &RayStream, _: Option<usize>) -> Vec<(&'static str, String)> {
+        let mut c = crate::bvh::TraversalCounters::default();
+        for r in stream.rays {
+            self.bvh.closest_hit_counted::<O>(r, &mut c);
+        }
+        let n = stream.len().max(1) as f64;
+        vec![
+            ("nodes per ray", format!("{:.1}", c.nodes as f64 / n)),
+            ("boxes per ray", format!("{:.1}", c.boxes as f64 / n)),
+            ("prims per ray", format!("{:.1}", c.prims as f64 / n)),
+        ]
+    }
+}

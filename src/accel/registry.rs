@@ -1,0 +1,778 @@
+//! The one table from accelerator specs to constructors.
+//!
+//! Every accelerator volley names is an [`Entry`]: its [`AccelSpec`], the
+//! [`Set`] it belongs to, and the constructor that builds exactly it. The
+//! entries are made from the types they build (the spec's order, test,
+//! layout and widths are the type parameters' constants), so an entry
+//! cannot name one thing and build another. Name lists, the parser's
+//! validation ([`Registry::lookup`]), the factory ([`build_accelerator`]),
+//! the report's default set and the tests all read this table.
+//!
+//! A default build compiles every kernel at every width once, on the
+//! watertight test (and the sphere test), and the combinations the report's
+//! default set and [`crate::stress`] use: a third of the accelerator types
+//! of the full matrix. The other combinations (other orders, tests and
+//! layouts for every packet shape) are [`Set::Full`]: they are listed, and
+//! built with the cargo feature `full-matrix`.
+//!
+//! Adding a structure: implement [`Accelerator`] for it, give it a form in
+//! [`super::spec`], and register its constructor here.
+
+use super::Accelerator;
+use super::bvh::{BvhAccelerator, BvhPacketAccelerator};
+use super::spec::{
+    AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, Layout, ListSpec, Order, PrimKind,
+    Test,
+};
+use crate::bvh::{
+    BuildParams, Builder, ChildOrder, DistanceOrdered, LeftFirst, PacketOrder, ReversedSign,
+    SignOrdered,
+};
+use crate::geometry::{
+    GeometryError, MollerTrumbore, PacketIntersector, Primitive, Sphere, SphereIntersector,
+    Triangle, Watertight,
+};
+use crate::grid::{
+    Bricked, CellLayout, CellOverlap, GridAccelerator, GridLanes, GridPacketAccelerator,
+    GridParams, Insertion, Linear, PacketWalk,
+};
+use crate::list::ListAccelerator;
+use crate::scene::Scene;
+use crate::simd::Lanes;
+use std::sync::OnceLock;
+use wide::{f32x4, f32x8, f32x16};
+
+/// Whether this build has the cargo feature `full-matrix`.
+pub const FULL_MATRIX: bool = cfg!(feature = "full-matrix");
+
+/// Builds the accelerator of a spec over a scene; the other build
+/// parameters come from the [`BuildParams`].
+pub type Constructor =
+    fn(&AccelSpec, &Scene, BuildParams) -> Result<Box<dyn Accelerator>, AccelError>;
+
+/// Which builds have an entry, and where it is run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Set {
+    /// In the report's default set (`volley report` without `--accel`).
+    Report,
+    /// Built by default, run when named.
+    Core,
+    /// Built with the cargo feature `full-matrix` only.
+    Full,
+}
+
+/// One named accelerator.
+#[derive(Clone, Copy, Debug)]
+pub struct Entry {
+    pub spec: AccelSpec,
+    pub set: Set,
+    build: Option<Constructor>,
+}
+
+impl Entry {
+    /// Whether this build can construct it.
+    pub fn is_built(&self) -> bool {
+        self.build.is_some()
+    }
+}
+
+/// The table of every accelerator.
+#[derive(Debug)]
+pub struct Registry {
+    entries: Vec<Entry>,
+}
+
+/// The registry, made on first use.
+pub fn registry() -> &'static Registry {
+    static REGISTRY: OnceLock<Registry> = OnceLock::new();
+    REGISTRY.get_or_init(Registry::new)
+}
+
+/// Why an accelerator could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum AccelError {
+    #[error(
+        "unknown accelerator '{name}'; closest valid names: {} (`volley report --list` prints all)",
+        closest_names(name, valid).join(", ")
+    )]
+    Unknown { name: String, valid: Vec<String> },
+    #[error(
+        "'{name}' is left out of this build: rebuild with `--features full-matrix` for the full matrix of accelerators"
+    )]
+    LeftOut { name: String },
+    #[error("'{name}' is for {needs} scenes, not {kind} scenes")]
+    WrongKind {
+        name: String,
+        needs: PrimKind,
+        kind: PrimKind,
+    },
+    #[error(transparent)]
+    Geometry(#[from] GeometryError),
+    /// A comparison library (Embree) failed to build the named structure.
+    #[error("{name}: {reason}")]
+    Comparison { name: String, reason: String },
+}
+
+impl Registry {
+    fn new() -> Self {
+        let mut r = Vec::new();
+        bvh::<Triangle, Watertight>(&mut r);
+        bvh::<Triangle, MollerTrumbore>(&mut r);
+        bvh::<Sphere, SphereIntersector>(&mut r);
+        grids::<Triangle, Watertight>(&mut r);
+        grids::<Triangle, MollerTrumbore>(&mut r);
+        grids::<Sphere, SphereIntersector>(&mut r);
+        list::<Triangle, Watertight>(&mut r);
+        list::<Triangle, MollerTrumbore>(&mut r);
+        list::<Sphere, SphereIntersector>(&mut r);
+        #[cfg(feature = "compare")]
+        comparison::obvhs(&mut r);
+        #[cfg(feature = "embree")]
+        comparison::embree(&mut r);
+        Registry { entries: r }
+    }
+
+    /// Every entry, built or not, in table order.
+    pub fn entries(&self) -> &[Entry] {
+        &self.entries
+    }
+
+    /// The built entries for scenes of `kind`.
+    pub fn built(&self, kind: PrimKind) -> impl Iterator<Item = &Entry> + '_ {
+        self.entries
+            .iter()
+            .filter(move |e| e.is_built() && e.spec.prim() == kind)
+    }
+
+    /// The specs this build can construct for scenes of `kind`.
+    pub fn specs(&self, kind: PrimKind) -> impl Iterator<Item = AccelSpec> + '_ {
+        self.built(kind).map(|e| e.spec)
+    }
+
+    /// The names this build can construct for scenes of `kind`.
+    pub fn names(&self, kind: PrimKind) -> Vec<String> {
+        self.specs(kind).map(|s| s.to_string()).collect()
+    }
+
+    /// How many names for `kind` this build leaves out (feature
+    /// `full-matrix`).
+    pub fn left_out(&self, kind: PrimKind) -> usize {
+        self.entries
+            .iter()
+            .filter(|e| !e.is_built() && e.spec.prim() == kind)
+            .count()
+    }
+
+    /// The report's default set for scenes of `kind` ([`Set::Report`]).
+    pub fn report_default(&self, kind: PrimKind) -> Vec<String> {
+        self.built(kind)
+            .filter(|e| e.set == Set::Report)
+            .map(|e| e.spec.to_string())
+            .collect()
+    }
+
+    /// The spec of `name` and its constructor, for a scene of `kind`. A
+    /// name may give any hybrid threshold (`packet{K}h{T}`, `T <= K`), not
+    /// only the listed ones.
+    pub fn lookup(
+        &self,
+        name: &str,
+        kind: PrimKind,
+    ) -> Result<(AccelSpec, Constructor), AccelError> {
+        let unknown = || AccelError::Unknown {
+            name: name.to_string(),
+            valid: self.names(kind),
+        };
+        let spec = AccelSpec::parse(name, kind).ok_or_else(unknown)?;
+        let key = spec.code_key();
+        let entry = self
+            .entries
+            .iter()
+            .find(|e| e.spec.code_key() == key)
+            .ok_or_else(unknown)?;
+        let build = entry.build.ok_or_else(|| AccelError::LeftOut {
+            name: name.to_string(),
+        })?;
+        Ok((spec, build))
+    }
+}
+
+/// Parses and checks a name for a scene of `kind`, building nothing, so a
+/// typo fails before long work.
+pub fn parse_accelerator(name: &str, kind: PrimKind) -> Result<AccelSpec, AccelError> {
+    registry().lookup(name, kind).map(|(spec, _)| spec)
+}
+
+/// Builds the named accelerator over a scene; `params` gives the build
+/// parameters a name does not (a BVH's leaf size, for example).
+pub fn build_accelerator(
+    name: &str,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let (spec, build) = registry().lookup(name, scene.kind())?;
+    build(&spec, scene, params)
+}
+
+/// Builds the accelerator of a spec over a scene.
+pub fn build_spec(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    build_accelerator(&spec.to_string(), scene, params)
+}
+
+/// Whether a spec is in the report's default set, chosen to answer the
+/// project's questions in well under a minute on the default scene:
+/// - every scalar builder and child order with the watertight test, and the
+///   Möller–Trumbore variant of the sign-ordered SAH BVH (the two tests on
+///   one tree);
+/// - packets on the sign-ordered SAH BVH at every width and shape, the
+///   hybrid thresholds, the large packet in the other orders, on the
+///   midpoint tree and with Möller–Trumbore;
+/// - three uniform grids: exact and bounding-box insertion, and a bricked
+///   nested grid, the latter also by coherent grid traversal of 64-ray
+///   tiles (its best packet shape on primary rays);
+/// - obvhs's BVH2 and CWBVH at its fast, medium and slow presets;
+/// - with feature `embree`, Embree's four query calls at build quality
+///   high, its 16-ray packets at medium and with the robust scene flag, and
+///   its single rays with the robust flag.
+fn in_report_default(spec: &AccelSpec) -> bool {
+    use super::spec::{EmbreeCall, EmbreeQuality, ObvhsPreset};
+    const PACKET256X16: BvhTraversal = BvhTraversal::LargePacket {
+        rays: 256,
+        lanes: 16,
+        packed: false,
+    };
+    match *spec {
+        AccelSpec::Bvh(BvhSpec {
+            builder,
+            order,
+            traversal,
+            test,
+        }) => {
+            let sah_sign = builder == Builder::Sah && order == Order::Sign;
+            match traversal {
+                BvhTraversal::Scalar => test != Test::MollerTrumbore || sah_sign,
+                _ if test == Test::MollerTrumbore => sah_sign && traversal == PACKET256X16,
+                _ if sah_sign => true,
+                _ => {
+                    traversal == PACKET256X16
+                        && match builder {
+                            Builder::Sah => order != Order::Distance,
+                            Builder::Midpoint => order == Order::Sign,
+                        }
+                }
+            }
+        }
+        AccelSpec::Grid(g) => {
+            let shape = (g.insertion, g.layout, g.nested);
+            let scalar = [
+                (Insertion::Exact, Layout::Linear, false),
+                (Insertion::BoundingBox, Layout::Linear, false),
+                (Insertion::Exact, Layout::Brick, true),
+            ];
+            g.test != Test::MollerTrumbore
+                && !g.mailbox
+                && match g.traversal {
+                    GridTraversal::Scalar => scalar.contains(&shape),
+                    GridTraversal::Coherent {
+                        rays: 64,
+                        lanes: 16,
+                    } => shape == scalar[2],
+                    _ => false,
+                }
+        }
+        AccelSpec::List(_) => false,
+        AccelSpec::Obvhs(o) => matches!(
+            o.preset,
+            ObvhsPreset::Fast | ObvhsPreset::Medium | ObvhsPreset::Slow
+        ),
+        AccelSpec::Embree(e) => matches!(
+            (e.quality, e.robust, e.call),
+            (EmbreeQuality::High, false, _)
+                | (EmbreeQuality::Medium, false, EmbreeCall::Packet16)
+                | (
+                    EmbreeQuality::High,
+                    true,
+                    EmbreeCall::Packet16 | EmbreeCall::One
+                )
+        ),
+    }
+}
+
+/// What a default build compiles, by the types an accelerator is made of
+/// (evaluated at compile time, so the constructors of the rest are never
+/// instantiated).
+mod codegen {
+    use super::{Layout, Order, Test};
+
+    /// Every scalar BVH, but Möller–Trumbore in the sign order only.
+    pub const fn bvh_scalar(test: Test, order: Order) -> bool {
+        !matches!(test, Test::MollerTrumbore) || matches!(order, Order::Sign)
+    }
+
+    /// Every packet shape in the sign order with the watertight and the
+    /// sphere test; 256 × 16 also in the other orders; Möller–Trumbore in
+    /// the sign order at each lane width: 4- and 16-lane registers, 256 ×
+    /// 8 and 256 × 16.
+    pub const fn bvh_packet(test: Test, order: Order, rays: usize, lanes: usize) -> bool {
+        let large16 = rays == 256 && lanes == 16;
+        match (test, order) {
+            (Test::MollerTrumbore, Order::Sign) => {
+                rays == lanes && lanes != 8 || rays == 256 && lanes != 4
+            }
+            (Test::MollerTrumbore, _) => false,
+            (_, Order::Sign) => true,
+            _ => large16,
+        }
+    }
+
+    /// Every grid packet shape on the bricked layout with the watertight
+    /// test; with spheres, coherent grid traversal of 64-ray tiles.
+    pub const fn grid_packet(test: Test, layout: Layout, rays: usize) -> bool {
+        matches!(layout, Layout::Brick)
+            && match test {
+                Test::Watertight => true,
+                Test::Sphere => rays == 64,
+                Test::MollerTrumbore => false,
+            }
+    }
+}
+
+/// A primitive kind a scene can hold.
+trait ScenePrimitive: Primitive + CellOverlap {
+    fn of(scene: &Scene) -> Option<&[Self]>;
+}
+
+impl ScenePrimitive for Triangle {
+    fn of(scene: &Scene) -> Option<&[Self]> {
+        scene.triangles()
+    }
+}
+
+impl ScenePrimitive for Sphere {
+    fn of(scene: &Scene) -> Option<&[Self]> {
+        scene.spheres()
+    }
+}
+
+fn prims<'a, P: ScenePrimitive>(spec: &AccelSpec, scene: &'a Scene) -> Result<&'a [P], AccelError> {
+    P::of(scene).ok_or_else(|| AccelError::WrongKind {
+        name: spec.to_string(),
+        needs: spec.prim(),
+        kind: scene.kind(),
+    })
+}
+
+/// A constructor called with a spec of another form: only a caller of a
+/// constructor outside [`Registry::lookup`] can cause it.
+fn mismatch(spec: &AccelSpec) -> AccelError {
+    AccelError::Unknown {
+        name: spec.to_string(),
+        valid: registry().names(spec.prim()),
+    }
+}
+
+/// Adds `specs` with one constructor: `build` when `compiled`, and in the
+/// set that [`in_report_default`] and `by_default` give.
+fn add(
+    r: &mut Vec<Entry>,
+    specs: impl IntoIterator<Item = AccelSpec>,
+    by_default: bool,
+    build: Option<Constructor>,
+) {
+    for spec in specs {
+        let set = if !by_default {
+            Set::Full
+        } else if in_report_default(&spec) {
+            Set::Report
+        } else {
+            Set::Core
+        };
+        r.push(Entry { spec, set, build });
+    }
+}
+
+fn bvh<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {
+    bvh_scalar::<P, I, LeftFirst>(r);
+    bvh_scalar::<P, I, SignOrdered>(r);
+    bvh_scalar::<P, I, ReversedSign>(r);
+    bvh_scalar::<P, I, DistanceOrdered>(r);
+    // Distance order needs per-ray child distances, which packet traversal
+    // does not compute.
+    bvh_packets::<P, I, LeftFirst>(r);
+    bvh_packets::<P, I, SignOrdered>(r);
+    bvh_packets::<P, I, ReversedSign>(r);
+}
+
+fn bvh_specs<I: PacketIntersector<P>, P: Primitive, O: ChildOrder>(
+    traversals: &[BvhTraversal],
+) -> impl Iterator<Item = AccelSpec> + '_ {
+    Builder::ALL.into_iter().flat_map(move |builder| {
+        traversals.iter().map(move |&traversal| {
+            AccelSpec::Bvh(BvhSpec {
+                builder,
+                order: O::ORDER,
+                traversal,
+                test: I::TEST,
+            })
+        })
+    })
+}
+
+fn bvh_scalar<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder>(r: &mut Vec<Entry>) {
+    let by_default = const { codegen::bvh_scalar(I::TEST, O::ORDER) };
+    let build: Option<Constructor> = if const { FULL_MATRIX || codegen::bvh_scalar(I::TEST, O::ORDER) }
+    {
+        Some(build_bvh_scalar::<P, I, O>)
+    } else {
+        None
+    };
+    let specs = bvh_specs::<I, P, O>(&[BvhTraversal::Scalar]);
+    add(r, specs, by_default, build);
+}
+
+fn bvh_packets<P: ScenePrimitive, I: PacketIntersector<P>, O: PacketOrder>(r: &mut Vec<Entry>) {
+    bvh_packet::<P, I, O, f32x4, 1>(r, &[]);
+    bvh_packet::<P, I, O, f32x8, 1>(r, &[2, 4]);
+    bvh_packet::<P, I, O, f32x16, 1>(r, &[2, 6, 14]);
+    bvh_packet::<P, I, O, f32x4, 16>(r, &[]);
+    bvh_packet::<P, I, O, f32x8, 8>(r, &[]);
+    bvh_packet::<P, I, O, f32x8, 32>(r, &[]);
+    bvh_packet::<P, I, O, f32x16, 16>(r, &[]);
+}
+
+/// Packets of `N` registers of `L`: one register with the default and the
+/// listed hybrid `thresholds`, or large packets (packed leaves too, for
+/// 256 rays).
+fn bvh_packet<
+    P: ScenePrimitive,
+    I: PacketIntersector<P>,
+    O: PacketOrder,
+    L: Lanes,
+    const N: usize,
+>(
+    r: &mut Vec<Entry>,
+    thresholds: &[u32],
+) {
+    let (rays, lanes) = (N * L::LANES, L::LANES);
+    let traversals: Vec<BvhTraversal> = if N == 1 {
+        let named = thresholds.iter().map(|&t| Some(t));
+        std::iter::once(None)
+            .chain(named)
+            .map(|threshold| BvhTraversal::Packet { lanes, threshold })
+            .collect()
+    } else {
+        let packed: &[bool] = if rays == 256 {
+            &[false, true]
+        } else {
+            &[false]
+        };
+        packed
+            .iter()
+            .map(|&packed| BvhTraversal::LargePacket {
+                rays,
+                lanes,
+                packed,
+            })
+            .collect()
+    };
+    let by_default = const { codegen::bvh_packet(I::TEST, O::ORDER, N * L::LANES, L::LANES) };
+    let build: Option<Constructor> = if const {
+        FULL_MATRIX || codegen::bvh_packet(I::TEST, O::ORDER, N * L::LANES, L::LANES)
+    } {
+        Some(build_bvh_packet::<P, I, O, L, N>)
+    } else {
+        None
+    };
+    add(r, bvh_specs::<I, P, O>(&traversals), by_default, build);
+}
+
+fn build_bvh_scalar<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let AccelSpec::Bvh(s) = spec else {
+        return Err(mismatch(spec));
+    };
+    let params = BuildParams {
+        builder: s.builder,
+        ..params
+    };
+    let prims = prims::<P>(spec, scene)?;
+    Ok(Box::new(BvhAccelerator::<P, I, O>::build(prims, params)?))
+}
+
+fn build_bvh_packet<
+    P: ScenePrimitive,
+    I: PacketIntersector<P>,
+    O: PacketOrder,
+    L: Lanes,
+    const N: usize,
+>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let AccelSpec::Bvh(s) = spec else {
+        return Err(mismatch(spec));
+    };
+    let params = BuildParams {
+        builder: s.builder,
+        ..params
+    };
+    let prims = prims::<P>(spec, scene)?;
+    type Packets<P, I, O, L, const N: usize> = BvhPacketAccelerator<P, I, O, L, N>;
+    Ok(Box::new(match s.traversal {
+        BvhTraversal::Packet { threshold, .. } => {
+            Packets::<P, I, O, L, N>::build(prims, params, threshold)?
+        }
+        BvhTraversal::LargePacket { packed: true, .. } => {
+            Packets::<P, I, O, L, N>::build_packed_leaves(prims, params)?
+        }
+        BvhTraversal::LargePacket { packed: false, .. } => {
+            Packets::<P, I, O, L, N>::build(prims, params, None)?
+        }
+        BvhTraversal::Scalar => return Err(mismatch(spec)),
+    }))
+}
+
+fn grids<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {
+    grid_scalar::<P, I, Linear>(r);
+    grid_scalar::<P, I, Bricked>(r);
+    for_grid_packets::<P, I, Linear>(r);
+    for_grid_packets::<P, I, Bricked>(r);
+}
+
+fn for_grid_packets<P: ScenePrimitive, I: PacketIntersector<P>, L: CellLayout>(r: &mut Vec<Entry>) {
+    grid_packet::<P, I, L, f32x4, 1>(r);
+    grid_packet::<P, I, L, f32x8, 1>(r);
+    grid_packet::<P, I, L, f32x16, 1>(r);
+    grid_packet::<P, I, L, f32x16, 4>(r);
+    grid_packet::<P, I, L, f32x16, 16>(r);
+}
+
+fn grid_specs<I: PacketIntersector<P>, P: Primitive, L: CellLayout>(
+    shapes: &[(GridTraversal, bool)],
+) -> Vec<AccelSpec> {
+    let mut specs = Vec::new();
+    for &(traversal, mailbox) in shapes {
+        for insertion in Insertion::ALL {
+            for nested in [false, true] {
+                specs.push(AccelSpec::Grid(GridSpec {
+                    insertion,
+                    layout: L::LAYOUT,
+                    nested,
+                    traversal,
+                    test: I::TEST,
+                    mailbox,
+                }));
+            }
+        }
+    }
+    specs
+}
+
+fn grid_scalar<P: ScenePrimitive, I: PacketIntersector<P>, L: CellLayout>(r: &mut Vec<Entry>) {
+    let shapes = [
+        (GridTraversal::Scalar, false),
+        (GridTraversal::Scalar, true),
+    ];
+    let build: Constructor = build_grid_scalar::<P, I, L>;
+    add(r, grid_specs::<I, P, L>(&shapes), true, Some(build));
+}
+
+/// Packets of `N` registers of `W`: one register by the lane DDA (each ray
+/// its cells, or each cell against all lanes) and by coherent grid
+/// traversal, or coherent grid traversal of larger tiles.
+fn grid_packet<
+    P: ScenePrimitive,
+    I: PacketIntersector<P>,
+    L: CellLayout,
+    W: GridLanes,
+    const N: usize,
+>(
+    r: &mut Vec<Entry>,
+) {
+    let (rays, lanes) = (N * W::LANES, W::LANES);
+    let coherent = GridTraversal::Coherent { rays, lanes };
+    let shapes: Vec<(GridTraversal, bool)> = if N == 1 {
+        vec![
+            (GridTraversal::Packet { lanes }, false),
+            (GridTraversal::PacketUnion { lanes }, false),
+            (coherent, false),
+        ]
+    } else {
+        vec![(coherent, false)]
+    };
+    let by_default = const { codegen::grid_packet(I::TEST, L::LAYOUT, N * W::LANES) };
+    let build: Option<Constructor> =
+        if const { FULL_MATRIX || codegen::grid_packet(I::TEST, L::LAYOUT, N * W::LANES) } {
+            Some(build_grid_packet::<P, I, L, W, N>)
+        } else {
+            None
+        };
+    add(r, grid_specs::<I, P, L>(&shapes), by_default, build);
+}
+
+fn build_grid_scalar<P: ScenePrimitive, I: PacketIntersector<P>, L: CellLayout>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    _: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let AccelSpec::Grid(s) = spec else {
+        return Err(mismatch(spec));
+    };
+    let params = GridParams::new(s.insertion, s.nested);
+    let prims = prims::<P>(spec, scene)?;
+    Ok(Box::new(GridAccelerator::<P, I, L>::build(
+        prims, params, s.mailbox,
+    )?))
+}
+
+fn build_grid_packet<
+    P: ScenePrimitive,
+    I: PacketIntersector<P>,
+    L: CellLayout,
+    W: GridLanes,
+    const N: usize,
+>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    _: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let AccelSpec::Grid(s) = spec else {
+        return Err(mismatch(spec));
+    };
+    let walk = match s.traversal {
+        GridTraversal::Packet { .. } => PacketWalk::Lanes,
+        GridTraversal::PacketUnion { .. } => PacketWalk::LanesUnion,
+        GridTraversal::Coherent { .. } => PacketWalk::Coherent,
+        GridTraversal::Scalar => return Err(mismatch(spec)),
+    };
+    let params = GridParams::new(s.insertion, s.nested);
+    let prims = prims::<P>(spec, scene)?;
+    Ok(Box::new(GridPacketAccelerator::<P, I, L, W, N>::build(
+        prims, params, walk,
+    )?))
+}
+
+fn list<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {
+    let spec = AccelSpec::List(ListSpec { test: I::TEST });
+    let build: Constructor = build_list::<P, I>;
+    add(r, [spec], true, Some(build));
+}
+
+fn build_list<P: ScenePrimitive, I: PacketIntersector<P>>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    _: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let prims = prims::<P>(spec, scene)?;
+    Ok(Box::new(ListAccelerator::<P, I>::build(prims)?))
+}
+
+/// The comparison libraries' rows (triangle scenes).
+#[cfg(any(feature = "compare", feature = "embree"))]
+mod comparison {
+    use super::*;
+
+    #[cfg(feature = "compare")]
+    pub fn obvhs(r: &mut Vec<Entry>) {
+        use crate::accel::spec::{ObvhsPreset, ObvhsSpec, ObvhsTree};
+        let specs = ObvhsTree::ALL.iter().flat_map(|&tree| {
+            ObvhsPreset::ALL
+                .iter()
+                .map(move |&preset| AccelSpec::Obvhs(ObvhsSpec { tree, preset }))
+        });
+        let build: Constructor = |spec, scene, _| {
+            let AccelSpec::Obvhs(s) = spec else {
+                return Err(mismatch(spec));
+            };
+            let tris = prims::<Triangle>(spec, scene)?;
+            Ok(Box::new(crate::obvhs_compare::Obvhs::build(*s, tris)))
+        };
+        add(r, specs, true, Some(build));
+    }
+
+    #[cfg(feature = "embree")]
+    pub fn embree(r: &mut Vec<Entry>) {
+        use crate::accel::spec::{EmbreeCall, EmbreeQuality, EmbreeSpec};
+        let mut specs = Vec::new();
+        for &quality in EmbreeQuality::ALL {
+            for robust in [false, true] {
+                for &call in EmbreeCall::ALL {
+                    specs.push(AccelSpec::Embree(EmbreeSpec {
+                        quality,
+                        robust,
+                        call,
+                    }));
+                }
+            }
+        }
+        let build: Constructor = |spec, scene, _| {
+            let AccelSpec::Embree(s) = spec else {
+                return Err(mismatch(spec));
+            };
+            let tris = prims::<Triangle>(spec, scene)?;
+            let built = crate::embree::Embree::build(*s, tris);
+            built
+                .map(|e| Box::new(e) as Box<dyn Accelerator>)
+                .map_err(|reason| AccelError::Comparison {
+                    name: spec.to_string(),
+                    reason,
+                })
+        };
+        add(r, specs, true, Some(build));
+    }
+}
+/// The (at most three) valid names sharing the longest prefix with `name`,
+/// ties broken by the fewest edits.
+fn closest_names<'a>(name: &str, valid: &'a [String]) -> Vec<&'a str> {
+    let shared = |v: &str| {
+        name.bytes()
+            .zip(v.bytes())
+            .take_while(|(a, b)| a == b)
+            .count()
+    };
+    let mut ranked: Vec<&str> = valid.iter().map(String::as_str).collect();
+    // The longest shared prefix first, then the fewest edits.
+    ranked.sort_by_cached_key(|v| (std::cmp::Reverse(shared(v)), edit_distance(name, v)));
+    ranked.truncate(3);
+    ranked
+}
+
+/// Levenshtein distance between `a` and `b` (insertions, deletions and
+/// substitutions of bytes).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b = b.as_bytes();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.bytes().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let substitute = diagonal + usize::from(ca != cb);
+            diagonal = row[j + 1];
+            row[j + 1] = substitute.min(row[j] + 1).min(diagonal + 1);
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edit_distance_counts_single_byte_edits() {
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("abc", ""), 3);
+        assert_eq!(edit_distance("packet256x16", "packet256x16"), 0);
+        assert_eq!(edit_distance("packet265x16", "packet256x16"), 2);
+        assert_eq!(edit_distance("packet265x16", "packet256x8"), 4);
+    }
+}
