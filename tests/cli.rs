@@ -121,29 +121,39 @@ fn report_rows_as_json_with_pool_start() {
     let accels = ["bvh2-sah-sign-scalar-wt", "bvh2-sah-sign-packet16-wt"];
     // The cold runs measure one accelerator (two rows) at a time: the
     // batches still give every row, and each its scaling.
+    // Lists as several values after one flag and as commas, alike.
+    let joined = accels.join(",");
+    let (spaced, commas) = (accels.to_vec(), vec![joined.as_str()]);
     for (pool_start, ramp_up, side_by_side) in [("hot", "2", "24"), ("cold", "0", "2")] {
-        let out = volley(&[
-            "report",
-            "--scene",
-            obj.to_str().unwrap(),
-            "--rays",
-            "primary",
-            "--accel",
-            accels[0],
-            accels[1],
-            "--threads",
-            "1,2",
-            "--runs",
-            "5",
-            "--pool-start",
-            pool_start,
-            "--ramp-up-ms",
-            ramp_up,
-            "--side-by-side",
-            side_by_side,
-            "--json",
-            json.to_str().unwrap(),
-        ]);
+        let hot = pool_start == "hot";
+        let (accel_args, thread_args) = if hot {
+            (&spaced, vec!["1,2"])
+        } else {
+            (&commas, vec!["1", "2"])
+        };
+        let mut args = vec!["report", "--scene", obj.to_str().unwrap()];
+        args.extend(["--rays", "primary", "--accel"]);
+        args.extend(accel_args.iter().copied());
+        args.push("--threads");
+        args.extend(thread_args);
+        let out = volley(
+            &[
+                &args[..],
+                &[
+                    "--runs",
+                    "5",
+                    "--pool-start",
+                    pool_start,
+                    "--ramp-up-ms",
+                    ramp_up,
+                    "--side-by-side",
+                    side_by_side,
+                    "--json",
+                    json.to_str().unwrap(),
+                ],
+            ]
+            .concat(),
+        );
         assert!(
             out.status.success(),
             "{}",

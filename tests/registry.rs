@@ -223,3 +223,51 @@ fn the_list_refuses_what_every_structure_refuses() {
     };
     assert_eq!(a.to_string(), b.to_string());
 }
+
+/// What a constructor's type is made of: the spec without what the
+/// constructor reads at run time (builder, hybrid threshold, packed leaves,
+/// insertion, nesting, mailbox, walk).
+fn type_key(spec: &AccelSpec) -> String {
+    use volley::accel::{BvhTraversal, GridTraversal};
+    match spec {
+        AccelSpec::Bvh(b) => {
+            let shape = match b.traversal {
+                BvhTraversal::Scalar => (1, 1),
+                BvhTraversal::Packet { lanes, .. } => (lanes, lanes),
+                BvhTraversal::LargePacket { rays, lanes, .. } => (rays, lanes),
+            };
+            format!("bvh {} {} {shape:?}", b.order, b.test)
+        }
+        AccelSpec::Grid(g) => {
+            let shape = match g.traversal {
+                GridTraversal::Scalar => (1, 1),
+                GridTraversal::Packet { lanes } | GridTraversal::PacketUnion { lanes } => {
+                    (lanes, lanes)
+                }
+                GridTraversal::Coherent { rays, lanes } => (rays, lanes),
+            };
+            format!("grid {} {} {shape:?}", g.layout, g.test)
+        }
+        other => other.to_string(),
+    }
+}
+
+/// The full matrix has 111 accelerator types of BVHs and grids (each its
+/// own monomorphized kernels) and 3 lists; a default build compiles 43 of
+/// the 111.
+#[test]
+fn a_default_build_compiles_a_third_of_the_accelerator_types() {
+    let volley: Vec<_> = registry()
+        .entries()
+        .iter()
+        .filter(|e| !e.spec.family().is_comparison())
+        .collect();
+    let types = |built_only: bool| {
+        let keys = volley.iter().filter(|e| e.is_built() || !built_only);
+        keys.map(|e| type_key(&e.spec))
+            .collect::<HashSet<_>>()
+            .len()
+    };
+    assert_eq!(types(false), 111 + 3);
+    assert_eq!(types(true), if FULL_MATRIX { 111 + 3 } else { 43 + 3 });
+}

@@ -227,12 +227,10 @@ pub use crate::packet::IMAGE_BAND_ROWS;
 
 /// The hybrid threshold of a single-register packet when the name gives
 /// none: 0, no fallback. Embree drops to single rays early (at 3 of 4, 5–7 of
-/// 8, 14 of 16 active lanes), but measured here on AVX-512, where a 16-lane
-/// box or triangle test costs about what one scalar test costs, the fallback
-/// never paid: on the six protocol and default scenes' bounce rays
-/// `packet16h0` beat `packet16h2` and the scalar BVH every time (for example
-/// kitchen bounce 3.10 against 2.68 and 1.50 Mrays/s; `volley report --scene
-/// all`). The `packet{4,8,16}h{T}` names keep the fallback measurable.
+/// 8, 14 of 16 active lanes); here, where a 16-lane box or triangle test
+/// costs about what one scalar test costs, the fallback did not pay on any
+/// protocol scene's bounce rays (papers.md, "Packets, measured"). The
+/// `packet{4,8,16}h{T}` names keep the fallback measurable.
 pub const fn default_hybrid_threshold(_lanes: usize) -> u32 {
     0
 }

@@ -44,8 +44,9 @@ enum Command {
         /// Scene name or path to an OBJ file.
         #[arg(long, default_value = scene::DEFAULT_SCENE)]
         scene: String,
-        /// Accelerator name (repeatable); default: both BVH builders.
-        #[arg(long)]
+        /// Accelerator names (repeatable, several after one flag, or separated by
+        /// commas); default: both BVH builders.
+        #[arg(long, num_args = 1.., value_delimiter = ',')]
         accel: Vec<String>,
         /// Largest number of primitives per leaf [default: 4]; not for the
         /// packed-leaf accelerators (`…p`), which build leaves of up to 16.
@@ -93,22 +94,23 @@ enum Command {
     },
     /// Run every accelerator on scenes and ray sets: throughput beside error against the f64 reference.
     Report {
-        /// Scene names or OBJ paths (repeatable, or several after one flag); `all` adds the
-        /// five protocol meshes to the default scene.
-        #[arg(long, num_args = 1.., default_value = scene::DEFAULT_SCENE)]
+        /// Scene names or OBJ paths (repeatable, several after one flag, or separated by
+        /// commas); `all` adds the five protocol meshes to the default scene.
+        #[arg(long, num_args = 1.., value_delimiter = ',', default_value = scene::DEFAULT_SCENE)]
         scene: Vec<String>,
-        /// Ray sets: `primary`, `bounce`, `both`, or a `.rays` file (repeatable, or several
-        /// after one flag).
-        #[arg(long, num_args = 1.., default_value = "both")]
+        /// Ray sets: `primary`, `bounce`, `both`, or a `.rays` file (repeatable, several
+        /// after one flag, or separated by commas).
+        #[arg(long, num_args = 1.., value_delimiter = ',', default_value = "both")]
         rays: Vec<String>,
-        /// Accelerator names (repeatable, or several after one flag). Default: every scalar builder and order, the
-        /// packet widths, shapes and hybrid thresholds, both triangle tests, and obvhs's
-        /// fast, medium and slow presets; `all`: every accelerator (see --list).
-        #[arg(long, num_args = 1..)]
+        /// Accelerator names (repeatable, several after one flag, or separated by commas).
+        /// Default: the report's default set (every scalar builder and order, the packet
+        /// widths, shapes and hybrid thresholds, both triangle tests, three grids, and the
+        /// comparison rows); `all`: every accelerator this build has (see --list).
+        #[arg(long, num_args = 1.., value_delimiter = ',')]
         accel: Vec<String>,
-        /// Tracing threads (1: the calling thread alone). Several counts (`--threads 1,2`)
-        /// give one row per count, measured side by side.
-        #[arg(long, default_value = "1", value_delimiter = ',')]
+        /// Tracing threads (1: the calling thread alone). Several counts (`--threads 1,2`
+        /// or `--threads 1 2`) give one row per count, measured side by side.
+        #[arg(long, num_args = 1.., value_delimiter = ',', default_value = "1")]
         threads: Vec<usize>,
         /// When a run on more than one thread starts its clock: `hot`, once every
         /// worker is running (a renderer's steady state); `cold`, before the work is
@@ -149,8 +151,9 @@ enum Command {
         /// `small` (the size the tests run).
         #[arg(long, default_value = "large", value_parser = ["small", "large"])]
         stress_size: String,
-        /// With --stress: only the cases whose name starts with this (repeatable).
-        #[arg(long)]
+        /// With --stress: only the cases whose name starts with this (repeatable, several
+        /// after one flag, or separated by commas).
+        #[arg(long, num_args = 1.., value_delimiter = ',')]
         case: Vec<String>,
     },
     /// Write the protocol's primary and bounce ray sets of a scene as .rays files.

@@ -19,8 +19,7 @@
 //! The three axes live in three named locals, not in an array indexed by
 //! the stepping axis: with the array, every step went through stack memory
 //! (store-to-load forwarding on the critical path) and the walk ran at
-//! about half the speed (measured on the flake, primary rays at 640 × 360:
-//! 1.8 vs 3.2 Mrays/s; on the bunny 3.4 vs 5.6).
+//! about half the speed (papers.md, "Grid choices, measured").
 //!
 //! The walk's rules (see the module docs of [`grid`](super) for the proofs):
 //! - a ray that starts inside finds its first cell from its origin (at
@@ -44,10 +43,8 @@
 //! direct-mapped table of the last [`MAILBOX`] ids by `id mod 16`, on the
 //! stack. Skipping a re-test is exact: an object tested once with bound
 //! `tmax` reported its hit, or has none in `(tmin, tmax]`, and `tmax` only
-//! shrinks. Measured (tests/grid.rs, `ablation`): at λ = 4 it saves about
-//! 10% of the triangle tests on the bunny and the flake and changes
-//! throughput by less than ±5% (noise level): the table lookup costs about
-//! what the skipped tests would.
+//! shrinks. The table lookup costs about what the skipped tests would
+//! (papers.md, "Grid choices, measured").
 
 use super::layout::CellLayout;
 use super::{CHILD, Grid, GridHeader};

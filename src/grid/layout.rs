@@ -12,12 +12,8 @@
 //! An axis with fewer than 4 cells gets a brick of 2 or 1 cell on that axis,
 //! so a flat grid (one cell thick) does not waste 3/4 of its storage.
 //!
-//! Measured (tests/grid.rs, `ablation`): on grids that fit in the L2 cache
-//! (the bunny's and the flake's, 4 MB) bricks cost 0–13% (the index takes a
-//! few more instructions and there is no stride to save); on a grid of 4·10⁶
-//! cells over 10⁶ triangles, linear runs 1.7 times faster along +x than
-//! along ±z while bricks narrow that to 1.3, and gain 13% on random
-//! directions: the notes' point, that no direction pays the worst stride.
+//! What bricks cost and gain, by grid size and direction: papers.md, "Grid
+//! choices, measured".
 
 use crate::accel::spec::Layout;
 

@@ -19,11 +19,10 @@
 //!   both with the scalar walk's hits, bit for bit.
 //! - [`check`]: structural invariants and the brute-force cell contents the
 //!   tests compare against.
-//! - [`accel`]: the [`Accelerator`](crate::accel::Accelerator) wrappers and
-//!   the stable names
-//!   `grid-{exact|bbox}-{linear|brick}-{flat|nested}-{traversal}-{wt|mt|sphere}[-mbox]`,
-//!   traversal `scalar`, `packet{4,8,16}`, `cgt{4,8,16}`, `cgt64x16` or
-//!   `cgt256x16` (the mailbox suffix for `scalar` only).
+//! - [`accel`]: the [`Accelerator`](crate::accel::Accelerator) wrappers,
+//!   named by [`GridSpec`](crate::accel::GridSpec)s (the grammar is in
+//!   [`crate::accel::spec`], the names a build has in
+//!   [`crate::accel::registry`]).
 //!
 //! # Storage
 //!
@@ -106,12 +105,9 @@ pub const CHILD: u32 = 1 << 31;
 /// show that for well-behaved meshes of N compact triangles the lowest trace
 /// time comes from `Θ(N)` cells; pbrt's grid (Pharr and Humphreys 2004) uses
 /// `3·∛N` cells along the longest axis, 27 N cells for a cube; the densities
-/// in common use lie between about 1 and 8. The constant is this machine's:
-/// the ablation's sweep over λ ∈ {1, 2, 4, 8} (tests/grid.rs, `ablation`)
-/// found λ = 4 fastest, or within 4% of the fastest, for the primary and
-/// bounce rays of the bunny and the flake; rays starting anywhere inside
-/// the box prefer λ = 1–2 (by up to 11%), and λ = 8 costs 30% more memory
-/// for nothing.
+/// in common use lie between about 1 and 8. The constant is the best of the
+/// ablation's sweep over λ ∈ {1, 2, 4, 8} (papers.md, "Grid choices,
+/// measured").
 pub const DEFAULT_LAMBDA: f32 = 4.0;
 
 /// How objects are assigned to cells at build time.
@@ -119,10 +115,8 @@ pub const DEFAULT_LAMBDA: f32 = 4.0;
 pub enum Insertion {
     /// Into a cell only when the object itself overlaps the (padded) cell
     /// box: [`CellOverlap::overlaps_box`]. The notes' recommendation; it
-    /// costs about twice the build time of `BoundingBox`. Measured gain
-    /// (tests/grid.rs, `ablation`): 2–8% on the bunny (whose small triangles'
-    /// boxes over-insert only 18%), 14–25% on the flake (58%), more with
-    /// nesting; the notes report 15–17% on the bunny.
+    /// costs about twice the build time of `BoundingBox` (its gain: papers.md,
+    /// "Grid choices, measured").
     Exact,
     /// Into every cell its bounding box overlaps.
     BoundingBox,

@@ -23,12 +23,8 @@
 //!   recursion cannot build useless grids down to the depth limit;
 //! - a scene without a dense cell builds no nested grid at all.
 //!
-//! Measured (tests/grid.rs, `ablation`): at the default λ = 4 nesting gains
-//! at most ~6% on the bunny and the flake, whose densest flat cells hold only
-//! 28 and 53 triangles; at λ = 1 (densest cells 48 and 87) it gains 30–43%
-//! on primary and bounce rays, the notes' "up to 40%"; on the stadium (the
-//! teapot in a stadium: 44,460 triangles in one root cell) it is 300–800
-//! times faster than the flat grid.
+//! What nesting gains, by density and scene: papers.md, "Grid choices,
+//! measured".
 //!
 //! The hierarchy is built as a tree of per-grid cell arrays, then flattened
 //! breadth-first into the three flat arrays of [`Grid`]: child grids get
