@@ -6,6 +6,7 @@ pub mod build;
 pub mod node;
 pub mod order;
 pub mod packet;
+pub mod packet_box;
 mod traverse;
 
 pub use build::{BuildParams, Builder, MAX_DEPTH, PACKED_LEAF_SIZE};

@@ -31,10 +31,11 @@
 use super::Bvh;
 use super::build::MAX_DEPTH;
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
+use super::packet_box::{BoxPlanes, PacketInfo};
 use super::traverse::{NoCount, TraversalCounters};
 use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
-use crate::packet::{BoxPlanes, MAX_LANES, PacketInfo, RayChunk, RayStream};
+use crate::packet::{MAX_LANES, RayChunk, RayStream};
 use crate::ray::{Hit, Ray, closer_lanes};
 use crate::scene::CameraBasis;
 use crate::simd::{Lanes, Mask, V3};
