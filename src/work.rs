@@ -18,6 +18,46 @@
 //!   its packet's lane-cells and lane primitive tests divided by the
 //!   packet's rays, and the packet's step utilization (NaN for no step).
 
+/// A figure of a [`WorkSummary`]: a count per ray, or a share in [0, 1].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Figure {
+    PerRay(f64),
+    Share(f64),
+}
+
+impl Figure {
+    /// The number: a count per ray, or a share in [0, 1].
+    pub fn value(self) -> f64 {
+        match self {
+            Figure::PerRay(v) | Figure::Share(v) => v,
+        }
+    }
+
+    /// As `volley stats --work` prints it: a count with two decimals, a
+    /// share as a percentage.
+    pub fn text(self) -> String {
+        match self {
+            Figure::PerRay(v) => format!("{v:.2}"),
+            Figure::Share(s) => format!("{:.1}%", 100.0 * s),
+        }
+    }
+}
+
+/// The work of tracing a stream with counters on, over all its rays: named
+/// figures (`volley stats --work`), such as nodes per ray and the SIMD
+/// utilization of packets.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct WorkSummary {
+    pub figures: Vec<(&'static str, Figure)>,
+}
+
+impl WorkSummary {
+    /// The figure called `name`.
+    pub fn get(&self, name: &str) -> Option<Figure> {
+        self.figures.iter().find(|(k, _)| *k == name).map(|f| f.1)
+    }
+}
+
 /// How [`RayWork`]'s figures relate to one ray.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WorkBasis {

@@ -26,6 +26,7 @@ use volley::protocol;
 use volley::ray::{Hit, Ray};
 use volley::reference::Reference;
 use volley::scene::{self, Geometry, Scene};
+use volley::work::Figure;
 use wide::{f32x4, f32x8, f32x16};
 
 fn assert_identical(what: &str, rays: &[Ray], scalar: &[Option<Hit>], packet: &[Option<Hit>]) {
@@ -273,18 +274,14 @@ fn packet_names_trace_report_work_and_ignore_thread_count() {
         }
         let work = a.work(&stream, Some(w));
         for key in ["step SIMD utilization", "prim SIMD utilization"] {
-            let v = &work.iter().find(|(k, _)| *k == key).unwrap().1;
-            let share: f64 = v.trim_end_matches('%').parse::<f64>().unwrap() / 100.0;
-            assert!((0.0..=1.0).contains(&share), "{name}: {key} = {v}");
-            assert!(share > 0.0, "{name}: {key} = {v}");
+            let Some(Figure::Share(share)) = work.get(key) else {
+                panic!("{name}: no share {key}")
+            };
+            assert!(share > 0.0 && share <= 1.0, "{name}: {key} = {share}");
         }
-        let cells: f64 = work
-            .iter()
-            .find(|(k, _)| *k == "lane cells per ray")
-            .unwrap()
-            .1
-            .parse()
-            .unwrap();
+        let Some(Figure::PerRay(cells)) = work.get("lane cells per ray") else {
+            panic!("{name}: no lane cells per ray")
+        };
         assert!(cells > 0.0, "{name}: cells per ray {cells}");
     }
 }

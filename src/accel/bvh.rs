@@ -10,6 +10,7 @@ use crate::packet::RayStream;
 use crate::ray::{Hit, Ray};
 use crate::scene::CameraBasis;
 use crate::simd::Lanes;
+use crate::work::{Figure, WorkSummary};
 use std::marker::PhantomData;
 
 /// A BVH traced with packets of `N` chunks of `L` lanes, child order `O`.
@@ -197,7 +198,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         c.take_work()
     }
 
-    fn work(&self, stream: &RayStream, image_width: Option<usize>) -> Vec<(&'static str, String)> {
+    fn work(&self, stream: &RayStream, image_width: Option<usize>) -> WorkSummary {
         let mut c = crate::bvh::PacketCounters::default();
         let mut hits = vec![None; stream.len()];
         self.bvh.trace_packets_counted::<L, O, N>(
@@ -208,34 +209,28 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
             &mut c,
         );
         let n = stream.len().max(1) as f64;
-        let lanes = L::LANES as f64;
-        vec![
-            ("packet nodes per ray", format!("{:.2}", c.nodes as f64 / n)),
-            (
-                "box tests per ray",
-                format!("{:.2}", c.box_tests as f64 * lanes / n),
-            ),
-            (
-                "prim tests per ray",
-                format!("{:.2}", c.prim_tests as f64 * lanes / n),
-            ),
-            (
-                "box SIMD utilization",
-                format!("{:.1}%", 100.0 * c.box_utilization(L::LANES)),
-            ),
-            (
-                "box lanes that hit",
-                format!("{:.1}%", 100.0 * c.box_hit_share(L::LANES)),
-            ),
-            (
-                "prim SIMD utilization",
-                format!("{:.1}%", 100.0 * c.prim_utilization(L::LANES)),
-            ),
-            (
-                "lanes to scalar",
-                format!("{:.2}%", 100.0 * c.scalar_lanes as f64 / n),
-            ),
-        ]
+        let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
+        let lanes = L::LANES as u64;
+        WorkSummary {
+            figures: vec![
+                ("packet nodes per ray", per_ray(c.nodes)),
+                ("box tests per ray", per_ray(c.box_tests * lanes)),
+                ("prim tests per ray", per_ray(c.prim_tests * lanes)),
+                (
+                    "box SIMD utilization",
+                    Figure::Share(c.box_utilization(L::LANES)),
+                ),
+                (
+                    "box lanes that hit",
+                    Figure::Share(c.box_hit_share(L::LANES)),
+                ),
+                (
+                    "prim SIMD utilization",
+                    Figure::Share(c.prim_utilization(L::LANES)),
+                ),
+                ("lanes to scalar", Figure::Share(c.scalar_lanes as f64 / n)),
+            ],
+        }
     }
 }
 
@@ -323,16 +318,19 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder> Accelerator for BvhAccelera
         Some(work)
     }
 
-    fn work(&self, stream: &RayStream, _: Option<usize>) -> Vec<(&'static str, String)> {
+    fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
         let mut c = crate::bvh::TraversalCounters::default();
         for r in stream.rays {
             self.bvh.closest_hit_counted::<O>(r, &mut c);
         }
         let n = stream.len().max(1) as f64;
-        vec![
-            ("nodes per ray", format!("{:.1}", c.nodes as f64 / n)),
-            ("boxes per ray", format!("{:.1}", c.boxes as f64 / n)),
-            ("prims per ray", format!("{:.1}", c.prims as f64 / n)),
-        ]
+        let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
+        WorkSummary {
+            figures: vec![
+                ("nodes per ray", per_ray(c.nodes)),
+                ("boxes per ray", per_ray(c.boxes)),
+                ("prims per ray", per_ray(c.prims)),
+            ],
+        }
     }
 }

@@ -42,15 +42,12 @@ pub trait Accelerator: Send + Sync {
     /// Structure statistics as `(name, value)` rows, for `volley stats`.
     fn stats(&self) -> Vec<(&'static str, String)>;
 
-    /// Work per ray on a stream: `(name, value)` rows such as nodes per ray
-    /// and, for packets, the share of active lanes per box and primitive
-    /// test (SIMD utilization). Traces the rays once, with counters on.
-    fn work(
-        &self,
-        _stream: &RayStream,
-        _image_width: Option<usize>,
-    ) -> Vec<(&'static str, String)> {
-        Vec::new()
+    /// The work of tracing a stream, over all its rays: figures such as
+    /// nodes per ray and, for packets, the share of active lanes per box and
+    /// primitive test (SIMD utilization). Traces the rays once, with
+    /// counters on; empty for accelerators that do not count.
+    fn work(&self, _stream: &RayStream, _image_width: Option<usize>) -> crate::work::WorkSummary {
+        crate::work::WorkSummary::default()
     }
 
     /// The work of tracing `stream` (an image of `image_width` when given)

@@ -438,12 +438,14 @@ fn cmd_stats(
         built.push(build_accelerator(n, &scene, params)?);
     }
     let mut columns: Vec<Vec<(&'static str, String)>> = built.iter().map(|a| a.stats()).collect();
+    let mut works = vec![volley::work::WorkSummary::default(); built.len()];
     if work {
         let rays = protocol::primary_rays(&scene);
         let soa = volley::packet::RaySoA::new(&rays, Some(protocol::WIDTH as usize));
         let stream = volley::packet::RayStream::new(&rays, &soa);
-        for (a, c) in built.iter().zip(columns.iter_mut()) {
-            c.extend(a.work(&stream, Some(protocol::WIDTH as usize)));
+        for ((a, c), w) in built.iter().zip(columns.iter_mut()).zip(works.iter_mut()) {
+            *w = a.work(&stream, Some(protocol::WIDTH as usize));
+            c.extend(w.figures.iter().map(|(k, f)| (*k, f.text())));
         }
     }
     // Columns may have different rows: print the union, in first-seen order.
@@ -459,18 +461,23 @@ fn cmd_stats(
         let rows: Vec<_> = built
             .iter()
             .zip(&columns)
-            .map(|(a, c)| {
+            .zip(&works)
+            .map(|((a, c), w)| {
                 let mut m = serde_json::Map::new();
                 m.insert("scene".into(), scene.name.clone().into());
                 m.insert("accelerator".into(), a.name().into());
                 m.insert("isa".into(), volley::isa().into());
+                let key = |k: &str| k.replace(' ', "_").to_lowercase();
                 for (k, v) in c {
-                    let key = k.replace(' ', "_").to_lowercase();
                     let val = v
                         .parse::<f64>()
                         .map(serde_json::Value::from)
                         .unwrap_or_else(|_| v.clone().into());
-                    m.insert(key, val);
+                    m.insert(key(k), val);
+                }
+                // Work figures as numbers: counts per ray, shares in [0, 1].
+                for (k, f) in &w.figures {
+                    m.insert(key(k), f.value().into());
                 }
                 serde_json::Value::Object(m)
             })
@@ -492,13 +499,14 @@ fn cmd_stats(
         .unwrap_or(10)
         .max(14)
         + 2;
-    print!("{:<22}", "");
+    let key_width = keys.iter().map(|k| k.chars().count()).max().unwrap_or(0) + 2;
+    print!("{:<key_width$}", "");
     for a in &built {
         print!("{:>width$}", a.name());
     }
     println!();
     for key in keys {
-        print!("{key:<22}");
+        print!("{key:<key_width$}");
         for c in &columns {
             let v = c
                 .iter()

@@ -14,6 +14,7 @@ use crate::geometry::{GeometryError, Intersector, PacketIntersector, Primitive};
 use crate::hits::HitColumns;
 use crate::packet::RayStream;
 use crate::ray::{Hit, Ray};
+use crate::work::{Figure, WorkSummary};
 use std::marker::PhantomData;
 
 /// A grid (or grid hierarchy) as an accelerator.
@@ -93,17 +94,20 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Accelerator for GridAcceler
         Some(work)
     }
 
-    fn work(&self, stream: &RayStream, _: Option<usize>) -> Vec<(&'static str, String)> {
+    fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
         let mut c = GridCounters::default();
         for r in stream.rays {
             self.grid.closest_hit_counted(r, self.mailbox, &mut c);
         }
         let n = stream.len().max(1) as f64;
-        vec![
-            ("grids per ray", format!("{:.2}", c.grids as f64 / n)),
-            ("cells per ray", format!("{:.2}", c.cells as f64 / n)),
-            ("prim tests per ray", format!("{:.2}", c.prims as f64 / n)),
-        ]
+        let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
+        WorkSummary {
+            figures: vec![
+                ("grids per ray", per_ray(c.grids)),
+                ("cells per ray", per_ray(c.cells)),
+                ("prim tests per ray", per_ray(c.prims)),
+            ],
+        }
     }
 
     fn stats(&self) -> Vec<(&'static str, String)> {
@@ -284,48 +288,35 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
         )
     }
 
-    fn work(&self, stream: &RayStream, image_width: Option<usize>) -> Vec<(&'static str, String)> {
+    fn work(&self, stream: &RayStream, image_width: Option<usize>) -> WorkSummary {
         let mut c = GridPacketCounters::default();
         let mut hits = vec![None; stream.len()];
         self.grid
             .trace_packets_counted::<W, N>(stream, &mut hits, image_width, self.walk, &mut c);
         let n = stream.len().max(1) as f64;
+        let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
         let lanes = W::LANES;
-        let lane_cells = c.lane_cells + c.scalar.cells;
-        let prim_lanes = c.prim_lanes + c.scalar.prims;
-        vec![
-            (
-                "lane cells per ray",
-                format!("{:.2}", lane_cells as f64 / n),
-            ),
-            ("packet cells per ray", format!("{:.2}", c.cells as f64 / n)),
-            (
-                "prim tests per ray",
-                format!("{:.2}", prim_lanes as f64 / n),
-            ),
-            (
-                "register prim tests per ray",
-                format!("{:.2}", c.prim_tests as f64 * lanes as f64 / n),
-            ),
-            (
-                "step SIMD utilization",
-                format!("{:.1}%", 100.0 * c.step_utilization(lanes)),
-            ),
-            (
-                "prim SIMD utilization",
-                format!("{:.1}%", 100.0 * c.prim_utilization(lanes)),
-            ),
-            (
-                "packets to lane DDA",
-                format!(
-                    "{:.1}%",
-                    100.0 * c.fallback_packets as f64 / (c.packets as f64).max(1.0)
+        let fallback = c.fallback_packets as f64 / (c.packets as f64).max(1.0);
+        WorkSummary {
+            figures: vec![
+                ("lane cells per ray", per_ray(c.lane_cells + c.scalar.cells)),
+                ("packet cells per ray", per_ray(c.cells)),
+                ("prim tests per ray", per_ray(c.prim_lanes + c.scalar.prims)),
+                (
+                    "register prim tests per ray",
+                    per_ray(c.prim_tests * lanes as u64),
                 ),
-            ),
-            (
-                "nested walks per ray (scalar)",
-                format!("{:.3}", c.scalar_walks as f64 / n),
-            ),
-        ]
+                (
+                    "step SIMD utilization",
+                    Figure::Share(c.step_utilization(lanes)),
+                ),
+                (
+                    "prim SIMD utilization",
+                    Figure::Share(c.prim_utilization(lanes)),
+                ),
+                ("packets to lane DDA", Figure::Share(fallback)),
+                ("nested walks per ray (scalar)", per_ray(c.scalar_walks)),
+            ],
+        }
     }
 }
