@@ -802,7 +802,7 @@ fn check_rays_all_variants(what: &str, tris: &[Triangle], rays: &[Ray]) {
             let label = format!("{what} {}", v.label);
             let hits = closest(v.accel.as_ref(), rays);
             assert_same_as_bvh(&label, tris, rays, &hits, &bvh_hits, 1e-2);
-            check_agreement(&label, tris, rays, &hits, &refs, 1.0);
+            check_agreement(&label, tris, rays, &hits, &refs, 1e-3);
             for (r, h) in rays.iter().zip(&hits) {
                 assert_eq!(v.accel.any_hit(r), h.is_some(), "{label} {r:?}");
                 if let Some(h) = h {

@@ -204,6 +204,11 @@ proptest! {
             let pick_hits: Vec<_> = tame.iter().map(|&i| hits[i]).collect();
             let pick_refs: Vec<_> = tame.iter().map(|&i| refs[i]).collect();
             if is_watertight(name) {
+                // No cap on the share of excused rays: these rays are aimed
+                // at the lattice's shared edges and vertices, and a set of
+                // two such rays may need the excuse for both (seen in 1,500
+                // cases). Each excuse is itself bounded: within EDGE_EPS
+                // plus the watertight bound of an edge, or at the origin.
                 check_agreement(name, &tris, &pick_rays, &pick_hits, &pick_refs, 1.0);
             }
             all.push(hits);
