@@ -61,101 +61,9 @@ enum Command {
         json: bool,
     },
     /// Render an image of a scene's protocol camera.
-    Render {
-        /// Scene name or path to an OBJ file.
-        #[arg(long, default_value = scene::DEFAULT_SCENE)]
-        scene: String,
-        /// Accelerator name.
-        #[arg(long, default_value = "bvh2-sah-sign-scalar")]
-        accel: String,
-        /// Output PNG file.
-        #[arg(long)]
-        out: PathBuf,
-        /// What to shade.
-        #[arg(long, value_enum, default_value_t = Shading::Normals)]
-        shade: Shading,
-        /// Image width and height.
-        #[arg(long, default_value_t = 1280)]
-        width: u32,
-        #[arg(long, default_value_t = 720)]
-        height: u32,
-        /// Ambient-occlusion samples per pixel.
-        #[arg(long, default_value_t = 16)]
-        ao_samples: u32,
-        /// Cost images: the value drawn in the top colour (give the same to
-        /// several images to compare them). Default: the image's 99.5th
-        /// percentile rounded up to 1, 2 or 5 times a power of ten (1 for
-        /// lanes).
-        #[arg(long)]
-        cost_max: Option<f64>,
-        /// Print a JSON summary instead of text.
-        #[arg(long)]
-        json: bool,
-    },
+    Render(RenderArgs),
     /// Run every accelerator on scenes and ray sets: throughput beside error against the f64 reference.
-    Report {
-        /// Scene names or OBJ paths (repeatable, several after one flag, or separated by
-        /// commas); `all` adds the five protocol meshes to the default scene.
-        #[arg(long, num_args = 1.., value_delimiter = ',', default_value = scene::DEFAULT_SCENE)]
-        scene: Vec<String>,
-        /// Ray sets: `primary`, `bounce`, `both`, or a `.rays` file (repeatable, several
-        /// after one flag, or separated by commas).
-        #[arg(long, num_args = 1.., value_delimiter = ',', default_value = "both")]
-        rays: Vec<String>,
-        /// Accelerator names (repeatable, several after one flag, or separated by commas).
-        /// Default: the report's default set (every scalar builder and order, the packet
-        /// widths, shapes and hybrid thresholds, both triangle tests, three grids, and the
-        /// comparison rows); `all`: every accelerator this build has (see --list).
-        #[arg(long, num_args = 1.., value_delimiter = ',')]
-        accel: Vec<String>,
-        /// Tracing threads (1: the calling thread alone). Several counts (`--threads 1,2`
-        /// or `--threads 1 2`) give one row per count, measured side by side.
-        #[arg(long, num_args = 1.., value_delimiter = ',', default_value = "1")]
-        threads: Vec<usize>,
-        /// When a run on more than one thread starts its clock: `hot`, once every
-        /// worker is running (a renderer's steady state); `cold`, before the work is
-        /// handed to the sleeping pool, so waking it is timed too (rows marked `2c`),
-        /// and no run, on one thread or several, takes a ramp-up.
-        #[arg(long, default_value = "hot", value_parser = ["hot", "cold"])]
-        pool_start: String,
-        /// Milliseconds every tracing thread spins before each timed run starts its
-        /// clock, so it runs at speed as a renderer's threads do (an idle vCPU runs
-        /// slower for a while after it wakes); 0 for none. Not with --pool-start cold.
-        #[arg(long)]
-        ramp_up_ms: Option<u64>,
-        /// Timed runs per accelerator (the median is the score; at least 5).
-        #[arg(long, default_value_t = 5)]
-        runs: usize,
-        /// Rows (accelerator × thread count) measured side by side, each taking its runs
-        /// in turn, so that ratios between them share the machine's load; more rows hold
-        /// more structures and hits in memory at once. Rows beyond it form further
-        /// batches, measured after. Default: 24.
-        #[arg(long)]
-        side_by_side: Option<usize>,
-        /// Write the rows as JSON (PROTOCOL.md's report rows) to this file.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// Draw error against Mrays/s to this .svg or .png file.
-        #[arg(long)]
-        plot: Option<PathBuf>,
-        /// Print the stable accelerator names and exit.
-        #[arg(long)]
-        list: bool,
-        /// Run the numerical-stability stress cases instead of scenes: closed meshes
-        /// hit at shared vertices and edges, extreme offsets and scales, grazing,
-        /// sliver and degenerate triangles, bounce origins, invalid rays. Prints
-        /// leaks and self-hits beside the error and throughput columns.
-        #[arg(long)]
-        stress: bool,
-        /// With --stress: the cases' size, `large` (over 10^7 rays in all) or
-        /// `small` (the size the tests run).
-        #[arg(long, default_value = "large", value_parser = ["small", "large"])]
-        stress_size: String,
-        /// With --stress: only the cases whose name starts with this (repeatable, several
-        /// after one flag, or separated by commas).
-        #[arg(long, num_args = 1.., value_delimiter = ',')]
-        case: Vec<String>,
-    },
+    Report(ReportArgs),
     /// Write the protocol's primary and bounce ray sets of a scene as .rays files.
     Rays {
         /// Scene name or path to an OBJ file.
@@ -166,35 +74,7 @@ enum Command {
         out: PathBuf,
     },
     /// Trace a .rays file and print its throughput (and its error against the f64 reference).
-    Trace {
-        /// Scene name or path to an OBJ file.
-        #[arg(long, default_value = scene::DEFAULT_SCENE)]
-        scene: String,
-        /// The .rays file.
-        #[arg(long)]
-        rays: PathBuf,
-        /// Accelerator name, or `auto` for the fastest the report found for this kind of ray.
-        #[arg(long, default_value = "auto")]
-        accel: String,
-        /// Report JSON that `--accel auto` chooses from.
-        #[arg(long, default_value = "volley-report.json")]
-        report: PathBuf,
-        /// Write the hits as a .hits file.
-        #[arg(long)]
-        hits: Option<PathBuf>,
-        /// Tracing threads.
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
-        /// Timed runs (median quoted).
-        #[arg(long, default_value_t = 5)]
-        runs: usize,
-        /// Write the report row as JSON to this file.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// Print up to N rays that disagree with the reference, worst first.
-        #[arg(long, default_value_t = 0)]
-        explain: usize,
-    },
+    Trace(TraceArgs),
     /// Write a scene's triangles as OBJ, so other tracers load the very same triangles.
     Export {
         /// Scene name or path to an OBJ file.
@@ -204,6 +84,138 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// `volley render`.
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Scene name or path to an OBJ file.
+    #[arg(long, default_value = scene::DEFAULT_SCENE)]
+    scene: String,
+    /// Accelerator name.
+    #[arg(long, default_value = "bvh2-sah-sign-scalar")]
+    accel: String,
+    /// Output PNG file.
+    #[arg(long)]
+    out: PathBuf,
+    /// What to shade.
+    #[arg(long, value_enum, default_value_t = Shading::Normals)]
+    shade: Shading,
+    /// Image width and height.
+    #[arg(long, default_value_t = 1280)]
+    width: u32,
+    #[arg(long, default_value_t = 720)]
+    height: u32,
+    /// Ambient-occlusion samples per pixel.
+    #[arg(long, default_value_t = 16)]
+    ao_samples: u32,
+    /// Cost images: the value drawn in the top colour (give the same to
+    /// several images to compare them). Default: the image's 99.5th
+    /// percentile rounded up to 1, 2 or 5 times a power of ten (1 for
+    /// lanes).
+    #[arg(long)]
+    cost_max: Option<f64>,
+    /// Print a JSON summary instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `volley report` (and `volley report --stress`).
+#[derive(clap::Args)]
+struct ReportArgs {
+    /// Scene names or OBJ paths (repeatable, several after one flag, or separated by
+    /// commas); `all` adds the five protocol meshes to the default scene.
+    #[arg(long, num_args = 1.., value_delimiter = ',', default_value = scene::DEFAULT_SCENE)]
+    scene: Vec<String>,
+    /// Ray sets: `primary`, `bounce`, `both`, or a `.rays` file (repeatable, several
+    /// after one flag, or separated by commas).
+    #[arg(long, num_args = 1.., value_delimiter = ',', default_value = "both")]
+    rays: Vec<String>,
+    /// Accelerator names (repeatable, several after one flag, or separated by commas).
+    /// Default: the report's default set (every scalar builder and order, the packet
+    /// widths, shapes and hybrid thresholds, both triangle tests, three grids, and the
+    /// comparison rows); `all`: every accelerator this build has (see --list).
+    #[arg(long, num_args = 1.., value_delimiter = ',')]
+    accel: Vec<String>,
+    /// Tracing threads (1: the calling thread alone). Several counts (`--threads 1,2`
+    /// or `--threads 1 2`) give one row per count, measured side by side.
+    #[arg(long, num_args = 1.., value_delimiter = ',', default_value = "1")]
+    threads: Vec<usize>,
+    /// When a run on more than one thread starts its clock: `hot`, once every
+    /// worker is running (a renderer's steady state); `cold`, before the work is
+    /// handed to the sleeping pool, so waking it is timed too (rows marked `2c`),
+    /// and no run, on one thread or several, takes a ramp-up.
+    #[arg(long, default_value = "hot", value_parser = ["hot", "cold"])]
+    pool_start: String,
+    /// Milliseconds every tracing thread spins before each timed run starts its
+    /// clock, so it runs at speed as a renderer's threads do (an idle vCPU runs
+    /// slower for a while after it wakes); 0 for none. Not with --pool-start cold.
+    #[arg(long)]
+    ramp_up_ms: Option<u64>,
+    /// Timed runs per accelerator (the median is the score; at least 5).
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    /// Rows (accelerator × thread count) measured side by side, each taking its runs
+    /// in turn, so that ratios between them share the machine's load; more rows hold
+    /// more structures and hits in memory at once. Rows beyond it form further
+    /// batches, measured after. Default: 24.
+    #[arg(long)]
+    side_by_side: Option<usize>,
+    /// Write the rows as JSON (PROTOCOL.md's report rows) to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Draw error against Mrays/s to this .svg or .png file.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Print the stable accelerator names and exit.
+    #[arg(long)]
+    list: bool,
+    /// Run the numerical-stability stress cases instead of scenes: closed meshes
+    /// hit at shared vertices and edges, extreme offsets and scales, grazing,
+    /// sliver and degenerate triangles, bounce origins, invalid rays. Prints
+    /// leaks and self-hits beside the error and throughput columns.
+    #[arg(long)]
+    stress: bool,
+    /// With --stress: the cases' size, `large` (over 10^7 rays in all) or
+    /// `small` (the size the tests run).
+    #[arg(long, default_value = "large", value_parser = ["small", "large"])]
+    stress_size: String,
+    /// With --stress: only the cases whose name starts with this (repeatable, several
+    /// after one flag, or separated by commas).
+    #[arg(long, num_args = 1.., value_delimiter = ',')]
+    case: Vec<String>,
+}
+
+/// `volley trace`.
+#[derive(clap::Args)]
+struct TraceArgs {
+    /// Scene name or path to an OBJ file.
+    #[arg(long, default_value = scene::DEFAULT_SCENE)]
+    scene: String,
+    /// The .rays file.
+    #[arg(long)]
+    rays: PathBuf,
+    /// Accelerator name, or `auto` for the fastest the report found for this kind of ray.
+    #[arg(long, default_value = "auto")]
+    accel: String,
+    /// Report JSON that `--accel auto` chooses from.
+    #[arg(long, default_value = "volley-report.json")]
+    report: PathBuf,
+    /// Write the hits as a .hits file.
+    #[arg(long)]
+    hits: Option<PathBuf>,
+    /// Tracing threads.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Timed runs (median quoted).
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    /// Write the report row as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Print up to N rays that disagree with the reference, worst first.
+    #[arg(long, default_value_t = 0)]
+    explain: usize,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -257,91 +269,15 @@ fn run(cli: Cli) -> Result<()> {
             work,
             json,
         } => cmd_stats(&scene, &accel, leaf_size, work, json),
-        Command::Render {
-            scene,
-            accel,
-            out,
-            shade,
-            width,
-            height,
-            ao_samples,
-            cost_max,
-            json,
-        } => match shade.cost() {
-            Some(kind) => {
-                cmd_render_cost(&scene, &accel, &out, kind, (width, height), cost_max, json)
-            }
-            None => cmd_render(&scene, &accel, &out, shade, width, height, ao_samples, json),
+        Command::Render(args) => match args.shade.cost() {
+            Some(kind) => cmd_render_cost(&args, kind),
+            None => cmd_render(&args),
         },
         Command::Export { scene, out } => cmd_export(&scene, &out),
-        Command::Report {
-            scene,
-            rays,
-            accel,
-            threads,
-            runs,
-            json,
-            plot,
-            list,
-            stress,
-            stress_size,
-            case,
-            side_by_side,
-            ..
-        } if stress => cmd_stress(
-            &accel,
-            &threads,
-            runs,
-            json.as_deref(),
-            &stress_size,
-            &case,
-            (scene, rays, plot, list, side_by_side),
-        ),
-        Command::Report {
-            scene,
-            rays,
-            accel,
-            threads,
-            runs,
-            json,
-            plot,
-            list,
-            pool_start,
-            ramp_up_ms,
-            side_by_side,
-            ..
-        } => cmd_report(
-            &scene,
-            &rays,
-            &accel,
-            (&threads, pool_start == "cold", ramp_up_ms),
-            (runs, side_by_side),
-            json.as_deref(),
-            plot.as_deref(),
-            list,
-        ),
+        Command::Report(args) if args.stress => cmd_stress(&args),
+        Command::Report(args) => cmd_report(&args),
         Command::Rays { scene, out } => cmd_rays(&scene, &out),
-        Command::Trace {
-            scene,
-            rays,
-            accel,
-            report,
-            hits,
-            threads,
-            runs,
-            json,
-            explain,
-        } => cmd_trace(
-            &scene,
-            &rays,
-            &accel,
-            &report,
-            hits.as_deref(),
-            threads,
-            runs,
-            json.as_deref(),
-            explain,
-        ),
+        Command::Trace(args) => cmd_trace(&args),
     }
 }
 
@@ -548,17 +484,19 @@ fn hash(v: u32) -> u32 {
     (w >> 22) ^ w
 }
 
-#[allow(clippy::too_many_arguments)]
-fn cmd_render(
-    scene_name: &str,
-    accel_name: &str,
-    out: &std::path::Path,
-    shade: Shading,
-    width: u32,
-    height: u32,
-    ao_samples: u32,
-    json: bool,
-) -> Result<()> {
+fn cmd_render(args: &RenderArgs) -> Result<()> {
+    let RenderArgs {
+        scene: scene_name,
+        accel: accel_name,
+        out,
+        shade,
+        width,
+        height,
+        ao_samples,
+        json,
+        ..
+    } = args;
+    let (shade, width, height, ao_samples, json) = (*shade, *width, *height, *ao_samples, *json);
     if width == 0 || height == 0 {
         return Err("image width and height must be at least 1".into());
     }
@@ -650,15 +588,18 @@ fn cmd_render(
 /// A cost image ([`volley::render::cost`]): the work per pixel of the
 /// accelerator's fast path over the camera's image (tiles for packets), one
 /// thread, counters on.
-fn cmd_render_cost(
-    scene_name: &str,
-    accel_name: &str,
-    out: &std::path::Path,
-    kind: volley::render::cost::CostKind,
-    (width, height): (u32, u32),
-    cost_max: Option<f64>,
-    json: bool,
-) -> Result<()> {
+fn cmd_render_cost(args: &RenderArgs, kind: volley::render::cost::CostKind) -> Result<()> {
+    let RenderArgs {
+        scene: scene_name,
+        accel: accel_name,
+        out,
+        width,
+        height,
+        cost_max,
+        json,
+        ..
+    } = args;
+    let (width, height, cost_max, json) = (*width, *height, *cost_max, *json);
     use volley::render::cost::{self, CostSummary};
     if width == 0 || height == 0 {
         return Err("image width and height must be at least 1".into());
@@ -763,17 +704,25 @@ fn write_text(path: &Path, text: &str) -> Result<()> {
     std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()).into())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn cmd_report(
-    scenes: &[String],
-    rays: &[String],
-    accels: &[String],
-    (threads, cold_pool, ramp_up_ms): (&[usize], bool, Option<u64>),
-    (runs, side_by_side): (usize, Option<usize>),
-    json: Option<&Path>,
-    plot: Option<&Path>,
-    list: bool,
-) -> Result<()> {
+fn cmd_report(args: &ReportArgs) -> Result<()> {
+    let ReportArgs {
+        scene: scenes,
+        rays,
+        accel: accels,
+        threads,
+        pool_start,
+        ramp_up_ms,
+        runs,
+        side_by_side,
+        json,
+        plot,
+        list,
+        ..
+    } = args;
+    let (cold_pool, ramp_up_ms, runs, side_by_side) =
+        (pool_start == "cold", *ramp_up_ms, *runs, *side_by_side);
+    let (json, plot, list) = (json.as_deref(), plot.as_deref(), *list);
+    let (scenes, rays, accels, threads) = (&scenes[..], &rays[..], &accels[..], &threads[..]);
     let (pool_start, ramp_up) = match (cold_pool, ramp_up_ms) {
         (true, Some(ms)) if ms > 0 => {
             return Err(format!(
@@ -1002,22 +951,23 @@ const SIDE_BY_SIDE: usize = 24;
 
 /// `volley report --stress`: the stress cases, their table and the totals
 /// per accelerator. `ignored` holds the options that apply to scenes only.
-fn cmd_stress(
-    accels: &[String],
-    threads: &[usize],
-    runs: usize,
-    json: Option<&Path>,
-    size: &str,
-    cases: &[String],
-    ignored: (
-        Vec<String>,
-        Vec<String>,
-        Option<PathBuf>,
-        bool,
-        Option<usize>,
-    ),
-) -> Result<()> {
-    let (scenes, rays, plot, list, side_by_side) = ignored;
+fn cmd_stress(args: &ReportArgs) -> Result<()> {
+    let ReportArgs {
+        accel: accels,
+        threads,
+        runs,
+        json,
+        stress_size: size,
+        case: cases,
+        scene: scenes,
+        rays,
+        plot,
+        list,
+        side_by_side,
+        ..
+    } = args;
+    let (runs, json, list, side_by_side) = (*runs, json.as_deref(), *list, *side_by_side);
+    let (scenes, rays, accels, threads) = (&scenes[..], &rays[..], &accels[..], &threads[..]);
     if list
         || plot.is_some()
         || side_by_side.is_some()
@@ -1125,18 +1075,20 @@ fn image_width_of(rays: &[Ray]) -> Option<usize> {
     (rays.len() == w * protocol::HEIGHT as usize && looks_coherent(rays)).then_some(w)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn cmd_trace(
-    scene_name: &str,
-    rays_path: &Path,
-    accel_name: &str,
-    report_path: &Path,
-    hits_path: Option<&Path>,
-    threads: usize,
-    runs: usize,
-    json: Option<&Path>,
-    explain: usize,
-) -> Result<()> {
+fn cmd_trace(args: &TraceArgs) -> Result<()> {
+    let TraceArgs {
+        scene: scene_name,
+        rays: rays_path,
+        accel: accel_name,
+        report: report_path,
+        hits,
+        threads,
+        runs,
+        json,
+        explain,
+    } = args;
+    let (threads, runs, explain) = (*threads, *runs, *explain);
+    let (hits_path, json) = (hits.as_deref(), json.as_deref());
     if threads == 0 {
         return Err("--threads must be at least 1".into());
     }
