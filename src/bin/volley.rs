@@ -3,11 +3,9 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicU64, Ordering};
 use volley::accel::{
     AccelSpec, Accelerator, BvhSpec, BvhTraversal, PrimKind, build_accelerator, parse_accelerator,
     registry,
@@ -16,8 +14,9 @@ use volley::bvh::{BuildParams, Builder};
 use volley::measure;
 use volley::protocol::{self, RaySet};
 use volley::ray::Ray;
+use volley::render::shade::Shade;
 use volley::report::{self, PreparedRays, Row, SceneReference};
-use volley::scene::{self, Geometry, Scene};
+use volley::scene::{self, Scene};
 
 #[derive(Parser)]
 #[command(
@@ -466,24 +465,6 @@ fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// Geometric unit normal of a primitive at a point.
-fn normal_at(scene: &Scene, prim: u32, p: Vec3) -> Vec3 {
-    match &scene.geometry {
-        Geometry::Triangles(t) => t[prim as usize].normal().normalize_or_zero(),
-        Geometry::Spheres(s) => {
-            let s = &s[prim as usize];
-            ((p - s.center) / s.radius).normalize_or_zero()
-        }
-    }
-}
-
-/// A small integer hash (PCG RXS-M-XS) for AO sample directions.
-fn hash(v: u32) -> u32 {
-    let s = v.wrapping_mul(747796405).wrapping_add(2891336453);
-    let w = ((s >> ((s >> 28) + 4)) ^ s).wrapping_mul(277803737);
-    (w >> 22) ^ w
-}
-
 fn cmd_render(args: &RenderArgs) -> Result<()> {
     let RenderArgs {
         scene: scene_name,
@@ -502,63 +483,31 @@ fn cmd_render(args: &RenderArgs) -> Result<()> {
     }
     let scene = load(scene_name)?;
     let accel = build_accelerator(accel_name, &scene, BuildParams::default())?;
-    let basis = scene.camera.basis(width, height);
-    let diag = scene.bounds().diagonal().max(f32::MIN_POSITIVE);
     let bar = progress(height as u64, "render");
     if json {
         bar.finish_and_clear();
     }
-    let hits = AtomicU64::new(0);
+    let shade = match shade {
+        Shading::Ao => Shade::AmbientOcclusion {
+            samples: ao_samples,
+        },
+        _ => Shade::Normals,
+    };
     let start = std::time::Instant::now();
-    let rows: Vec<Vec<u8>> = (0..height)
-        .into_par_iter()
-        .map(|y| {
-            let mut row = Vec::with_capacity(width as usize * 3);
-            for x in 0..width {
-                let ray = basis.ray(x, y);
-                let rgb = match accel.closest_hit(&ray) {
-                    None => [0.1f32, 0.1, 0.12],
-                    Some(h) => {
-                        hits.fetch_add(1, Ordering::Relaxed);
-                        let p = ray.at(h.t);
-                        let mut n = normal_at(&scene, h.prim, p);
-                        if n.dot(ray.dir) > 0.0 {
-                            n = -n;
-                        }
-                        match shade {
-                            Shading::Normals
-                            | Shading::CostSteps
-                            | Shading::CostPrims
-                            | Shading::CostLanes => (n * 0.5 + 0.5).to_array(),
-                            Shading::Ao => {
-                                let ao = ambient_occlusion(
-                                    accel.as_ref(),
-                                    p + n * (1e-4 * diag),
-                                    n,
-                                    0.2 * diag,
-                                    ao_samples,
-                                    y * width + x,
-                                );
-                                [ao; 3]
-                            }
-                        }
-                    }
-                };
-                row.extend(rgb.map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8));
-            }
-            if !json {
-                bar.inc(1);
-            }
-            row
-        })
-        .collect();
+    let on_row = || {
+        if !json {
+            bar.inc(1)
+        }
+    };
+    let shaded =
+        volley::render::shade::render(&scene, accel.as_ref(), (width, height), shade, on_row);
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
-    let img = image::RgbImage::from_raw(width, height, rows.concat())
+    let img = image::RgbImage::from_raw(width, height, shaded.rgb)
         .ok_or("internal error: image buffer has the wrong size")?;
     img.save(out)
         .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
-    let hit_count = hits.into_inner();
+    let hit_count = shaded.hits;
     if json {
         println!(
             "{}",
@@ -653,37 +602,6 @@ fn cmd_render_cost(args: &RenderArgs, kind: volley::render::cost::CostKind) -> R
         );
     }
     Ok(())
-}
-
-/// Share of cosine-weighted directions around `n` that reach `radius` unoccluded.
-fn ambient_occlusion(
-    accel: &dyn Accelerator,
-    origin: Vec3,
-    n: Vec3,
-    radius: f32,
-    samples: u32,
-    pixel: u32,
-) -> f32 {
-    let samples = samples.max(1);
-    // Orthonormal basis (Duff et al. 2017).
-    let sign = 1.0f32.copysign(n.z);
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    let t = Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
-    let bi = Vec3::new(b, sign + n.y * n.y * a, -n.y);
-    let mut open = 0;
-    for s in 0..samples {
-        let k = pixel.wrapping_mul(samples).wrapping_add(s);
-        let u1 = (hash(2 * k) >> 8) as f32 * (1.0 / 16777216.0);
-        let u2 = (hash(2 * k + 1) >> 8) as f32 * (1.0 / 16777216.0);
-        let r = u1.sqrt();
-        let phi = std::f32::consts::TAU * u2;
-        let d = t * (r * phi.cos()) + bi * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt();
-        if !accel.any_hit(&Ray::new(origin, d, 0.0, radius)) {
-            open += 1;
-        }
-    }
-    open as f32 / samples as f32
 }
 
 fn cmd_export(scene_name: &str, out: &std::path::Path) -> Result<()> {

@@ -1,4 +1,6 @@
-//! Images of a scene beyond the hits: cost images ([`cost`]), coloured by
-//! the traversal work of each pixel's ray.
+//! Images of a scene: shaded by normals or ambient occlusion ([`shade`]),
+//! and cost images ([`cost`]), coloured by the traversal work of each
+//! pixel's ray.
 
 pub mod cost;
+pub mod shade;
