@@ -4,7 +4,7 @@
 //! slow reference that the tests hold every structure to (with the same
 //! ray–primitive test, a structure's closest hit is the list's, triangle
 //! and `t` bit for bit), and the smallest example of an entry in the
-//! registry ([`crate::accel::registry`]). Its cost is linear in the scene,
+//! registry ([`crate::accel::registry`](mod@crate::accel::registry)). Its cost is linear in the scene,
 //! so it is never in the report's default set.
 
 use crate::accel::Accelerator;

@@ -2,7 +2,7 @@
 //!
 //! - [`spec`]: a name as a typed value ([`AccelSpec`]), parsed once and
 //!   printed back by `Display`.
-//! - [`registry`]: the one table from specs to constructors, which every
+//! - [`registry`](mod@registry): the one table from specs to constructors, which every
 //!   name list, the factory ([`build_accelerator`]), the report's default
 //!   set and the tests read.
 //! - this module: the [`Accelerator`] trait and its parallel scheduling;

@@ -19,7 +19,7 @@
 //! on spheres. A name may leave the test out ([`AccelSpec::parse`] then
 //! takes the scene kind's default); [`Display`](std::fmt::Display) always
 //! writes it. Which of the names a build can construct is the registry's
-//! answer ([`super::registry`]), not the grammar's.
+//! answer ([`super::registry`](mod@super::registry)), not the grammar's.
 
 use crate::bvh::Builder;
 use crate::grid::Insertion;

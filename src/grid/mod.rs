@@ -22,54 +22,11 @@
 //! - [`accel`]: the [`Accelerator`](crate::accel::Accelerator) wrappers,
 //!   named by [`GridSpec`](crate::accel::GridSpec)s (the grammar is in
 //!   [`crate::accel::spec`], the names a build has in
-//!   [`crate::accel::registry`]).
+//!   [`crate::accel::registry`](mod@crate::accel::registry)).
 //!
-//! # Storage
-//!
-//! Everything is flat, with 32-bit indices and no pointer per cell or per
-//! object. All grids of a hierarchy (the root is grid 0) live in one
-//! `Vec<GridHeader>`; all their cells in one `offsets` array, one `u32` per
-//! cell plus one per grid (grid `g`'s cell `s`, in its layout's storage
-//! order, holds `items[offsets[base + s] .. offsets[base + s + 1]]`); all
-//! object references in one `items` array. A refined (nested) cell holds
-//! exactly one item, [`CHILD`] `|` the child grid's index, so the traversal
-//! tests one bit per non-empty cell, never per object. A child grid's box is
-//! exactly its parent cell's box ([`Grid::cell_box`]).
-//!
-//! # Robustness, decided on purpose
-//!
-//! - **Conservative insertion.** An object goes into a cell when it overlaps
-//!   the cell's box *padded* by [`Grid::pad`] (`2^-10` of the cell size
-//!   plus `16 ε` of the coordinates' magnitude) on every side. The DDA's
-//!   notion of "the cell the ray is in at distance `t`" differs from the
-//!   exact one only by rounding: index computation (at most `3ε·n` cells for
-//!   `n ≤` [`MAX_RESOLUTION`] `= 1024`, below `2^-12` of a cell) and the
-//!   plane distances (a few `ε` times the distance from the ray origin plus
-//!   the grid's extent). The pad covers both for rays that start within
-//!   about 5000 cells of the grid, which is every ray of the protocol. So a
-//!   ray that clips a cell corner the DDA skipped still finds that cell's
-//!   objects in the cell it did visit. (Tested: with the pad set to zero,
-//!   the agreement tests lose hits on the lattice and kitchen scenes.)
-//! - **Hits outside the current cell.** Every hit found becomes the
-//!   candidate (it is a valid hit of the ray, and the ray's `tmax` shrinks to
-//!   it), but the walk stops only once the next cell's entry distance is at
-//!   or beyond the candidate's `t`; otherwise it goes on, where a closer hit
-//!   of another object may wait (objects spanning several cells). No hit is
-//!   ever discarded, so a hit exactly on a cell boundary cannot be lost; and
-//!   stopping is safe: an object with a closer hit `t' < t ≤ next entry`
-//!   touches the ray at `t'`, which lies in a visited cell up to the rounding
-//!   the pad covers, so it was tested. A hit that lies before the current
-//!   cell's entry is kept too: it is a valid hit, and its object also touches
-//!   the earlier cell where the hit lies, so it would have been found there.
-//!   This replaces the usual "accept only `t ≤ exit·(1 + 2γ)`" test, whose
-//!   padding must be argued per cell; here no comparison can reject a hit.
-//! - **Zero direction components** never step (`t_next = +∞` on that axis);
-//!   nor does an axis with one cell. Every step moves one index one cell
-//!   towards the grid's side, so a walk takes at most `nx + ny + nz` steps,
-//!   and the loop is bounded by that count besides.
-//! - **Flat scenes** (zero extent on an axis) get one cell on that axis and a
-//!   padded box. Empty scenes build an empty grid that every ray misses.
-//!   Invalid rays ([`Ray::validate`](crate::ray::Ray::validate)) miss.
+//! The storage, and the robustness rules with the argument for each, are in
+//! `storage_and_robustness.md` beside this file (included below).
+#![doc = include_str!("storage_and_robustness.md")]
 
 pub mod accel;
 pub mod build;

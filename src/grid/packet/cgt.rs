@@ -20,41 +20,15 @@
 //! which is never larger for a tile of camera rays and needs no frustum
 //! construction. The paper's SIMD frustum culling of triangles is not done.
 //!
-//! # Exactness
-//!
-//! The result of a lane is the closest hit, under [`Hit::closer_than`](crate::ray::Hit::closer_than)'s
-//! tie rule, over the primitives tested against it, so it does not depend
-//! on the order of the tests, and it equals the scalar grid's hit as soon as
-//! the tested set contains the primitive of the ray's closest hit over the
-//! whole scene (the scalar grid returns that hit: see the robustness notes
-//! of [`grid`](super::super), tested against the BVH in tests/grid.rs).
-//! Extra tests are harmless: every hit is a hit of the ray. So the walk
-//! must only be conservative:
-//! - every slice interval is widened by [`MARGIN`] of a cell on both sides,
-//!   in `K` (the planes at `k − m` and `k + 1 + m`) and in `U`, `V` (before
-//!   rounding down to cell indices). The rounding of a plane distance or of
-//!   a point `o + t·d` is a few ε of `|o| + |t·d|`, below `2^-12` of a cell
-//!   for rays within thousands of cells of the grid, far below the margin;
-//!   the margin is beside the insertion pad, which alone already covers the
-//!   scalar walk's rounding;
-//! - a lane's segment ends at its candidate's `t` (inclusive, so a tie at
-//!   equal `t` with a lower id is still found) but not before the lane's
-//!   span starts (a candidate found before it, at a vertex on the grid's
-//!   box, still leaves the span's first cell to test), and a lane stops
-//!   only when its candidate `t` is at or before the next slice's widened
-//!   start: every closer or tying hit point then lies in a visited slice;
-//! - each primitive is tested once per packet against every lane still
-//!   running, whether or not the lane's segment passes the cell, with that
-//!   lane's current candidate as `tmax`: a later test could only find hits
-//!   at or beyond `tmax`, which `tmax` only shrinking keeps irrelevant, so
-//!   the packet mailbox skips nothing a lane needs (also for lanes that had
-//!   not yet reached the cell; a lane is never dropped before it stops).
-//!
 //! A packet qualifies when every valid lane has the same sign of the `K`
 //! component and a finite reciprocal of it, and the lanes' slopes across
 //! the slices (`d_U / d_K`, `d_V / d_K`) spread by at most
 //! [`MAX_SPREAD`] cells per slice, so the rectangles stay small; others are
 //! traced by the lane DDA (incoherent bounce packets, mostly).
+//!
+//! Why the walk finds every lane's scalar hit, rule by rule, is in
+//! `cgt_exactness.md` beside this file (included below).
+#![doc = include_str!("cgt_exactness.md")]
 
 use super::super::dda::root_span;
 use super::super::layout::CellLayout;
