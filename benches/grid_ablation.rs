@@ -27,17 +27,6 @@ use volley::protocol;
 use volley::ray::Ray;
 use volley::scene;
 
-/// Rays from uniform points inside the box, in uniform directions.
-fn inside_rays(b: &Aabb, n: usize, seed: u64) -> Vec<Ray> {
-    let mut rng = Rng::new(seed);
-    (0..n)
-        .map(|_| {
-            let o = b.min + (b.max - b.min) * Vec3::new(rng.f32(), rng.f32(), rng.f32());
-            Ray::infinite(o, rng.unit_vector())
-        })
-        .collect()
-}
-
 /// Mrays/s of each accelerator on one ray set, `runs` samples each
 /// (`result[k][run]`), after one warm-up run each. The machine is shared
 /// (2 cores, other work running), so the accelerators are interleaved

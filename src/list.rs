@@ -50,12 +50,7 @@ impl<P: Primitive, I: Intersector<P>> ListAccelerator<P, I> {
         for (id, prim) in self.prims.iter().enumerate() {
             let tmax = best.map_or(ray.tmax, |b| b.t);
             if let Some(h) = I::intersect(&pre, prim, ray, tmax) {
-                let hit = Hit {
-                    prim: id as u32,
-                    t: h.t,
-                    u: h.u,
-                    v: h.v,
-                };
+                let hit = h.of(id as u32);
                 if ANY_HIT {
                     return Some(hit);
                 }

@@ -131,17 +131,6 @@ fn assert_same_as_bvh<P: Primitive>(
 // ---------------------------------------------------------------------------
 // Ray sets
 
-/// Rays with origins uniform in the box, directions uniform on the sphere.
-fn inside_rays(b: &Aabb, n: usize, seed: u64) -> Vec<Ray> {
-    let mut rng = Rng::new(seed);
-    (0..n)
-        .map(|_| {
-            let o = b.min + (b.max - b.min) * Vec3::new(rng.f32(), rng.f32(), rng.f32());
-            Ray::infinite(o, rng.unit_vector())
-        })
-        .collect()
-}
-
 /// Axis-parallel rays from outside the box, every combination of ±0 in the
 /// other components.
 fn scene_axis_rays(b: &Aabb, n: usize, seed: u64) -> Vec<Ray> {

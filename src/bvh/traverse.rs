@@ -86,12 +86,7 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
                 counter.prims(count as u64);
                 for i in first..first + count {
                     if let Some(h) = I::intersect(pre, &self.prims[i], ray, tmax) {
-                        let hit = Hit {
-                            prim: self.prim_ids[i],
-                            t: h.t,
-                            u: h.u,
-                            v: h.v,
-                        };
+                        let hit = h.of(self.prim_ids[i]);
                         if ANY_HIT {
                             return Some(hit);
                         }

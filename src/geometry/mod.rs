@@ -60,6 +60,19 @@ pub struct PrimHit {
     pub v: f32,
 }
 
+impl PrimHit {
+    /// The hit of primitive `prim`.
+    #[inline(always)]
+    pub fn of(self, prim: u32) -> crate::ray::Hit {
+        crate::ray::Hit {
+            prim,
+            t: self.t,
+            u: self.u,
+            v: self.v,
+        }
+    }
+}
+
 /// A ray–primitive test. `Prepared` holds per-ray constants computed once
 /// before traversal (the watertight test's shear, for example).
 pub trait Intersector<P: Primitive>: Copy + Send + Sync + Default + 'static {

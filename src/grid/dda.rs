@@ -318,12 +318,7 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
                         counter.prim();
                         if let Some(ph) = I::intersect(pre, &self.prims[id as usize], ray, st.tmax)
                         {
-                            let hit = Hit {
-                                prim: id,
-                                t: ph.t,
-                                u: ph.u,
-                                v: ph.v,
-                            };
+                            let hit = ph.of(id);
                             if ANY_HIT {
                                 st.best = Some(hit);
                                 return true;

@@ -342,3 +342,14 @@ pub fn spec_of(name: &str) -> volley::accel::AccelSpec {
 pub fn is_watertight(name: &str) -> bool {
     spec_of(name).test() == Some(volley::accel::Test::Watertight)
 }
+
+/// Rays from uniform points inside the box `b`, in uniform directions.
+pub fn inside_rays(b: &volley::aabb::Aabb, n: usize, seed: u64) -> Vec<Ray> {
+    let mut rng = Rng::new(seed);
+    (0..n)
+        .map(|_| {
+            let o = b.min + (b.max - b.min) * Vec3::new(rng.f32(), rng.f32(), rng.f32());
+            Ray::infinite(o, rng.unit_vector())
+        })
+        .collect()
+}
