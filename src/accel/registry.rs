@@ -490,19 +490,42 @@ fn bvh_packet<
     add(r, bvh_specs::<I, P, O>(&traversals), by_default, build);
 }
 
-fn build_bvh_scalar<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder>(
+/// What a BVH constructor reads: the spec's BVH form, the build parameters
+/// with its builder, and the scene's primitives.
+fn bvh_parts<'a, P: ScenePrimitive>(
     spec: &AccelSpec,
-    scene: &Scene,
+    scene: &'a Scene,
     params: BuildParams,
-) -> Result<Box<dyn Accelerator>, AccelError> {
-    let AccelSpec::Bvh(s) = spec else {
+) -> Result<(BvhSpec, BuildParams, &'a [P]), AccelError> {
+    let AccelSpec::Bvh(s) = *spec else {
         return Err(mismatch(spec));
     };
     let params = BuildParams {
         builder: s.builder,
         ..params
     };
-    let prims = prims::<P>(spec, scene)?;
+    Ok((s, params, prims::<P>(spec, scene)?))
+}
+
+/// What a grid constructor reads: the spec's grid form, its build
+/// parameters, and the scene's primitives.
+fn grid_parts<'a, P: ScenePrimitive>(
+    spec: &AccelSpec,
+    scene: &'a Scene,
+) -> Result<(GridSpec, GridParams, &'a [P]), AccelError> {
+    let AccelSpec::Grid(s) = *spec else {
+        return Err(mismatch(spec));
+    };
+    let params = GridParams::new(s.insertion, s.nested);
+    Ok((s, params, prims::<P>(spec, scene)?))
+}
+
+fn build_bvh_scalar<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let (_, params, prims) = bvh_parts::<P>(spec, scene, params)?;
     Ok(Box::new(BvhAccelerator::<P, I, O>::build(prims, params)?))
 }
 
@@ -517,14 +540,7 @@ fn build_bvh_packet<
     scene: &Scene,
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
-    let AccelSpec::Bvh(s) = spec else {
-        return Err(mismatch(spec));
-    };
-    let params = BuildParams {
-        builder: s.builder,
-        ..params
-    };
-    let prims = prims::<P>(spec, scene)?;
+    let (s, params, prims) = bvh_parts::<P>(spec, scene, params)?;
     type Packets<P, I, O, L, const N: usize> = BvhPacketAccelerator<P, I, O, L, N>;
     Ok(Box::new(match s.traversal {
         BvhTraversal::Packet { threshold, .. } => {
@@ -623,11 +639,7 @@ fn build_grid_scalar<P: ScenePrimitive, I: PacketIntersector<P>, L: CellLayout>(
     scene: &Scene,
     _: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
-    let AccelSpec::Grid(s) = spec else {
-        return Err(mismatch(spec));
-    };
-    let params = GridParams::new(s.insertion, s.nested);
-    let prims = prims::<P>(spec, scene)?;
+    let (s, params, prims) = grid_parts::<P>(spec, scene)?;
     Ok(Box::new(GridAccelerator::<P, I, L>::build(
         prims, params, s.mailbox,
     )?))
@@ -644,17 +656,13 @@ fn build_grid_packet<
     scene: &Scene,
     _: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
-    let AccelSpec::Grid(s) = spec else {
-        return Err(mismatch(spec));
-    };
+    let (s, params, prims) = grid_parts::<P>(spec, scene)?;
     let walk = match s.traversal {
         GridTraversal::Packet { .. } => PacketWalk::Lanes,
         GridTraversal::PacketUnion { .. } => PacketWalk::LanesUnion,
         GridTraversal::Coherent { .. } => PacketWalk::Coherent,
         GridTraversal::Scalar => return Err(mismatch(spec)),
     };
-    let params = GridParams::new(s.insertion, s.nested);
-    let prims = prims::<P>(spec, scene)?;
     Ok(Box::new(GridPacketAccelerator::<P, I, L, W, N>::build(
         prims, params, walk,
     )?))
