@@ -549,12 +549,12 @@ fn ray_hit(r: &Ray) -> ffi::RTCRayHit {
 /// The hit of a traced `RTCRayHit`: none while the geometry id is invalid.
 #[inline(always)]
 fn hit_of(rh: &ffi::RTCRayHit) -> Option<Hit> {
-    (rh.hit.geom_id != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit {
-        prim: rh.hit.prim_id,
-        t: rh.ray.tfar,
-        u: rh.hit.u,
-        v: rh.hit.v,
-    })
+    (rh.hit.geom_id != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit::new(
+        rh.hit.prim_id,
+        rh.ray.tfar,
+        rh.hit.u,
+        rh.hit.v,
+    ))
 }
 
 /// Sets lane `k` of a packet to ray `r` (as [`ray_hit`]).
@@ -579,12 +579,12 @@ fn set_lane<const N: usize>(p: &mut ffi::RTCRayHitNt<N>, k: usize, r: &Ray) {
 /// The hit of lane `k` of a traced packet.
 #[inline(always)]
 fn lane_hit<const N: usize>(p: &ffi::RTCRayHitNt<N>, k: usize) -> Option<Hit> {
-    (p.hit.geom_id[k] != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit {
-        prim: p.hit.prim_id[k],
-        t: p.ray.tfar[k],
-        u: p.hit.u[k],
-        v: p.hit.v[k],
-    })
+    (p.hit.geom_id[k] != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit::new(
+        p.hit.prim_id[k],
+        p.ray.tfar[k],
+        p.hit.u[k],
+        p.hit.v[k],
+    ))
 }
 
 impl Embree {

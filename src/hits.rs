@@ -388,12 +388,7 @@ mod tests {
                 let mut hits = HitSoA::new(rays.len());
                 let mut cols = hits.columns();
                 for i in (0..rays.len()).filter(|i| i % 3 != 0) {
-                    let hit = Hit {
-                        prim: i as u32,
-                        t: i as f32,
-                        u: 0.25,
-                        v: 0.5,
-                    };
+                    let hit = Hit::new(i as u32, i as f32, 0.25, 0.5);
                     cols.set(stream.position(i), Some(hit));
                 }
                 let aos = hits.to_hits(&stream);
@@ -442,12 +437,7 @@ mod tests {
             let mut cols = lanes.columns();
             for (k, &i) in ids.iter().enumerate() {
                 let p = prim.as_array()[k];
-                let hit = (p != NO_HIT).then_some(Hit {
-                    prim: p,
-                    t: k as f32 + 0.5,
-                    u: 0.125,
-                    v: 0.375,
-                });
+                let hit = (p != NO_HIT).then_some(Hit::new(p, k as f32 + 0.5, 0.125, 0.375));
                 cols.set(stream.position(i as usize), hit);
             }
             assert_eq!(vector.to_hits(&stream), lanes.to_hits(&stream));
@@ -460,12 +450,7 @@ mod tests {
         let parts = hits.columns().chunks(4);
         assert_eq!(parts.iter().map(|p| p.len()).collect::<Vec<_>>(), [4, 4, 2]);
         for (k, mut p) in parts.into_iter().enumerate() {
-            let hit = Hit {
-                prim: k as u32,
-                t: 1.0,
-                u: 0.0,
-                v: 0.0,
-            };
+            let hit = Hit::new(k as u32, 1.0, 0.0, 0.0);
             p.set(0, Some(hit));
         }
         let prims: Vec<_> = (0..10).map(|i| hits.at(i).map(|h| h.prim)).collect();

@@ -92,12 +92,7 @@ impl Obvhs {
             Tree::Bvh2(b) => b.ray_traverse(ray, &mut hit, |ray, id| tris[id].intersect(ray)),
             Tree::CwBvh(b) => b.ray_traverse(ray, &mut hit, |ray, id| tris[id].intersect(ray)),
         };
-        found.then(|| Hit {
-            prim: self.ids[hit.primitive_id as usize],
-            t: hit.t,
-            u: 0.0,
-            v: 0.0,
-        })
+        found.then(|| Hit::new(self.ids[hit.primitive_id as usize], hit.t, 0.0, 0.0))
     }
 }
 

@@ -411,15 +411,7 @@ mod tests {
 
     #[test]
     fn hits_round_trip() {
-        let hits = vec![
-            Some(Hit {
-                prim: 4,
-                t: 1.5,
-                u: 0.0,
-                v: 0.0,
-            }),
-            None,
-        ];
+        let hits = vec![Some(Hit::new(4, 1.5, 0.0, 0.0)), None];
         let back = decode_hits(&encode_hits(&hits), Path::new("x.hits")).unwrap();
         assert_eq!(back, vec![Some((4, 1.5)), None]);
         assert!(matches!(

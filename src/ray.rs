@@ -135,8 +135,11 @@ impl Ray {
 /// The closest (or any) intersection of a ray with a scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
-    /// The primitive's id: its index in the input order of the scene.
+    /// The primitive's id: its index in the input order of its object.
     pub prim: u32,
+    /// The instance the primitive was reached through, in a two-level scene
+    /// ([`crate::bvh::instance`]); [`NO_INSTANCE`] in a one-level scene.
+    pub instance: u32,
     /// Distance along the ray, in units of its direction.
     pub t: f32,
     /// Barycentric weight of the second vertex (triangles) or the surface
@@ -149,20 +152,46 @@ pub struct Hit {
 /// The primitive id that stands for "no hit" in lanes and hit columns.
 pub const NO_HIT: u32 = u32::MAX;
 
+/// The instance id of a hit in a one-level scene, where no instance leads
+/// to the primitive (Embree's `RTC_INVALID_GEOMETRY_ID` plays this part).
+pub const NO_INSTANCE: u32 = u32::MAX;
+
 impl Hit {
+    /// A hit of primitive `prim` in a one-level scene.
+    #[inline(always)]
+    pub fn new(prim: u32, t: f32, u: f32, v: f32) -> Hit {
+        Hit {
+            prim,
+            instance: NO_INSTANCE,
+            t,
+            u,
+            v,
+        }
+    }
+
+    /// The same hit, reached through instance `instance`.
+    #[inline(always)]
+    pub fn in_instance(self, instance: u32) -> Hit {
+        Hit { instance, ..self }
+    }
+
     /// Whether `self` should replace `best` under the protocol's rule:
-    /// smaller t wins, and on an exact tie the lower primitive id
-    /// ([`closer_lanes`] on one lane).
+    /// smaller t wins, and on an exact tie the lower instance id, then the
+    /// lower primitive id ([`closer_lanes`] on one lane within an instance).
     #[inline]
     pub fn closer_than(&self, best: &Hit) -> bool {
-        closer_lanes::<f32>(self.t, self.prim, best.t, best.prim)
+        if self.instance == best.instance {
+            closer_lanes::<f32>(self.t, self.prim, best.t, best.prim)
+        } else {
+            self.t < best.t || (self.t == best.t && self.instance < best.instance)
+        }
     }
 
     /// The hit a lane or a hit column holds: `None` where `prim` is
     /// [`NO_HIT`].
     #[inline(always)]
     pub fn from_parts(prim: u32, t: f32, u: f32, v: f32) -> Option<Hit> {
-        (prim != NO_HIT).then_some(Hit { prim, t, u, v })
+        (prim != NO_HIT).then_some(Hit::new(prim, t, u, v))
     }
 
     /// The hit with its `t`, `u`, `v` replaced by `f` of them (a test's
@@ -175,10 +204,10 @@ impl Hit {
             v: self.v,
         });
         Hit {
-            prim: self.prim,
             t: h.t,
             u: h.u,
             v: h.v,
+            ..self
         }
     }
 
@@ -246,19 +275,27 @@ mod tests {
 
     #[test]
     fn tie_goes_to_lower_id() {
-        let a = Hit {
-            prim: 3,
-            t: 1.0,
-            u: 0.0,
-            v: 0.0,
-        };
-        let b = Hit {
-            prim: 5,
-            t: 1.0,
-            u: 0.0,
-            v: 0.0,
-        };
+        let a = Hit::new(3, 1.0, 0.0, 0.0);
+        let b = Hit::new(5, 1.0, 0.0, 0.0);
         assert!(a.closer_than(&b));
         assert!(!b.closer_than(&a));
+    }
+
+    #[test]
+    fn tie_across_instances_goes_to_lower_instance_then_prim() {
+        let a = Hit::new(7, 1.0, 0.0, 0.0).in_instance(2);
+        let b = Hit::new(3, 1.0, 0.0, 0.0).in_instance(4);
+        assert!(
+            a.closer_than(&b),
+            "lower instance wins a tie whatever the prims"
+        );
+        assert!(!b.closer_than(&a));
+        let c = Hit::new(1, 1.0, 0.0, 0.0).in_instance(2);
+        assert!(
+            c.closer_than(&a) && !a.closer_than(&c),
+            "then the lower prim"
+        );
+        let nearer = Hit::new(9, 0.5, 0.0, 0.0).in_instance(9);
+        assert!(nearer.closer_than(&a) && !a.closer_than(&nearer), "t first");
     }
 }

@@ -140,14 +140,7 @@ fn check_hits_bytes(bytes: &[u8]) -> Result<(), Violation> {
     };
     let as_hits: Vec<Option<Hit>> = hits
         .iter()
-        .map(|h| {
-            h.map(|(prim, t)| Hit {
-                prim,
-                t,
-                u: 0.0,
-                v: 0.0,
-            })
-        })
+        .map(|h| h.map(|(prim, t)| Hit::new(prim, t, 0.0, 0.0)))
         .collect();
     let again = encode_hits(&as_hits);
     ensure!(

@@ -127,12 +127,7 @@ mod tests {
     use super::*;
 
     fn hit(prim: u32, t: f32) -> Option<Hit> {
-        Some(Hit {
-            prim,
-            t,
-            u: 0.0,
-            v: 0.0,
-        })
+        Some(Hit::new(prim, t, 0.0, 0.0))
     }
 
     #[test]

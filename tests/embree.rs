@@ -309,15 +309,7 @@ fn every_name_agrees_with_the_reference() {
         }
         // Uneven batch sizes: partial packets and stream blocks.
         for len in [1, 7, 9, 17, 255, 257, 600] {
-            let mut part = vec![
-                Some(Hit {
-                    prim: 9999,
-                    t: 0.0,
-                    u: 0.0,
-                    v: 0.0
-                });
-                len
-            ];
+            let mut part = vec![Some(Hit::new(9999, 0.0, 0.0, 0.0)); len];
             e.trace(&rays[..len], &mut part);
             assert_eq!(part, traced[..len], "{name}: batch of {len}");
         }
@@ -421,15 +413,7 @@ fn empty_scene_and_non_finite_triangles() {
     ];
     for name in names() {
         let empty = build(&name, &[]);
-        let mut hits = vec![
-            Some(Hit {
-                prim: 0,
-                t: 0.0,
-                u: 0.0,
-                v: 0.0
-            });
-            rays.len()
-        ];
+        let mut hits = vec![Some(Hit::new(0, 0.0, 0.0, 0.0)); rays.len()];
         empty.trace(&rays, &mut hits);
         assert!(hits.iter().all(|h| h.is_none()), "{name}: empty scene hit");
         empty.trace_image(&rays, 8, &mut hits);

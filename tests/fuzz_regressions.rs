@@ -83,19 +83,9 @@ fn hand_made_ray_file_inputs() {
         Ray::new(Vec3::ZERO, Vec3::ZERO, 5.0, -1.0),
     ];
     let hits = vec![
-        Some(Hit {
-            prim: 4,
-            t: 1.5,
-            u: 0.0,
-            v: 0.0,
-        }),
+        Some(Hit::new(4, 1.5, 0.0, 0.0)),
         None,
-        Some(Hit {
-            prim: 0,
-            t: -0.0,
-            u: 0.0,
-            v: 0.0,
-        }),
+        Some(Hit::new(0, -0.0, 0.0, 0.0)),
     ];
     let mut truncated = encode_rays(&rays);
     truncated.pop();
@@ -282,12 +272,7 @@ fn the_checks_can_fail() {
     // Through the bottom face away from its diagonal (edge distance 1/4).
     let ray = Ray::infinite(Vec3::new(0.25, 0.75, -2.0), Vec3::Z);
     let r = reference.closest_hit(&ray).expect("the ray hits the cube");
-    let wrong_t = Hit {
-        prim: r.prim,
-        t: r.t as f32 * 1.01,
-        u: r.b1 as f32,
-        v: r.b2 as f32,
-    };
+    let wrong_t = Hit::new(r.prim, r.t as f32 * 1.01, r.b1 as f32, r.b2 as f32);
     assert!(agrees_with_reference(&cube.triangles, &ray, Some(&wrong_t), Some(&r)).is_err());
     assert!(agrees_with_reference(&cube.triangles, &ray, None, Some(&r)).is_err());
     let right = Hit {

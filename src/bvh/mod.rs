@@ -1,37 +1,44 @@
 //! The binary BVH: flat 32-byte nodes in depth-first order over primitives
 //! reordered into leaf order, built by the notes' midpoint builder or binned
 //! SAH, traversed with a compile-time child order.
+//!
+//! Traversal is apart from what the leaves hold: the walk is generic over
+//! the node layout ([`tree::NodeLayout`]) and takes a leaf-test value
+//! ([`leaf::LeafTest`]); [`Bvh`] is the binary tree with primitive leaves,
+//! and [`instance::TwoLevel`] the same tree over instances of other
+//! structures.
 
 pub mod build;
+pub mod instance;
+pub mod leaf;
 pub mod node;
 pub mod order;
 pub mod packet;
 pub mod packet_box;
 mod traverse;
+pub mod tree;
 
 pub use build::{BuildParams, Builder, MAX_DEPTH, PACKED_LEAF_SIZE};
+pub use leaf::{LeafTest, PrimLeaves};
 pub use node::Node;
-pub use order::{ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered};
+pub use order::{ChildKey, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered};
 pub use packet::{PacketCounters, PacketOptions, PacketOrder};
 pub use traverse::TraversalCounters;
 
 use crate::aabb::Aabb;
 use crate::geometry::{GeometryError, Intersector, Primitive, validate_all};
-use std::marker::PhantomData;
 use std::time::Instant;
 
-/// A BVH over primitives `P`, tested with intersector `I`.
+/// A BVH over primitives `P`, tested with intersector `I`: the binary tree
+/// and its primitive leaves.
 #[derive(Clone, Debug)]
 pub struct Bvh<P: Primitive, I: Intersector<P>> {
     /// Depth-first: node 0 is the root, an inner node's left child follows it.
     pub nodes: Vec<Node>,
-    /// Primitives in leaf order.
-    pub prims: Vec<P>,
-    /// `prim_ids[i]` is the input index of `prims[i]`.
-    pub prim_ids: Vec<u32>,
+    /// The primitives in leaf order, with their input ids.
+    pub leaves: PrimLeaves<P, I>,
     pub params: BuildParams,
     pub build_ms: f64,
-    _intersector: PhantomData<I>,
 }
 
 /// Shape and cost of a built BVH.
@@ -59,25 +66,14 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
         validate_all(prims)?;
         let start = Instant::now();
         let boxes: Vec<Aabb> = prims.iter().map(|p| p.bounds()).collect();
-        let centers: Vec<_> = boxes.iter().map(|b| b.center()).collect();
-        let input = build::BuildInput {
-            boxes: &boxes,
-            centers: &centers,
-            params: &params,
-        };
-        let tree = match params.builder {
-            Builder::Midpoint => build::build_tree(&input, build::midpoint::decide),
-            Builder::Sah => build::build_tree(&input, build::sah::decide),
-        };
-        let ordered: Vec<P> = tree.order.iter().map(|&i| prims[i as usize]).collect();
+        let tree = build::build_over_boxes(&boxes, &params);
+        let leaves = PrimLeaves::new(prims, tree.order);
         let build_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(Bvh {
             nodes: tree.nodes,
-            prims: ordered,
-            prim_ids: tree.order,
+            leaves,
             params,
             build_ms,
-            _intersector: PhantomData,
         })
     }
 
@@ -87,9 +83,7 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
 
     /// Bytes of the nodes, the reordered primitives and their ids.
     pub fn bytes(&self) -> usize {
-        self.nodes.len() * size_of::<Node>()
-            + self.prims.len() * size_of::<P>()
-            + self.prim_ids.len() * size_of::<u32>()
+        self.nodes.len() * size_of::<Node>() + self.leaves.bytes()
     }
 
     pub fn stats(&self) -> BvhStats {
@@ -119,13 +113,13 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
         }
         BvhStats {
             builder: self.params.builder.name(),
-            primitives: self.prims.len(),
+            primitives: self.leaves.len(),
             nodes: self.nodes.len(),
             leaves,
             max_depth,
             max_leaf_size: max_leaf,
             mean_leaf_size: if leaves > 0 {
-                self.prims.len() as f64 / leaves as f64
+                self.leaves.len() as f64 / leaves as f64
             } else {
                 0.0
             },
@@ -141,10 +135,10 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
     ///   right child after the whole left subtree), every node reached once;
     /// - parent boxes contain their children's, leaf boxes their primitives';
     /// - leaves are non-empty and tile the primitive array: every primitive
-    ///   is in exactly one leaf, and `prim_ids` is a permutation;
+    ///   is in exactly one leaf, and the leaves' ids are a permutation;
     /// - the depth is below [`MAX_DEPTH`].
     pub fn check_invariants(&self) -> Result<(), String> {
-        let n = self.prims.len();
+        let n = self.leaves.len();
         if n == 0 {
             return if self.nodes.is_empty() {
                 Ok(())
@@ -153,7 +147,7 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
             };
         }
         let mut seen_ids = vec![false; n];
-        for &id in &self.prim_ids {
+        for &id in &self.leaves.ids {
             let slot = seen_ids
                 .get_mut(id as usize)
                 .ok_or(format!("prim id {id} out of range"))?;
@@ -187,7 +181,7 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
                         "leaf {i} holds [{first}, +{count}) where {next_prim} expected"
                     ));
                 }
-                for p in &self.prims[first..first + count] {
+                for p in &self.leaves.prims[first..first + count] {
                     if !b.contains_box(&p.bounds()) {
                         return Err(format!("leaf {i} does not contain its primitive"));
                     }

@@ -404,7 +404,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             // the next node, the right one anywhere).
             if nd.is_leaf() {
                 let start = nd.index as usize;
-                for p in &self.prims[start..start + nd.count() as usize] {
+                for p in &self.leaves.prims[start..start + nd.count() as usize] {
                     crate::simd::prefetch(p);
                 }
             } else {
@@ -503,8 +503,8 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     // Primitives outer, chunks inner: each primitive's data is
                     // loaded and broadcast once for all chunks.
                     for k in start..end {
-                        let prim = &self.prims[k];
-                        let id = L::ids_splat(self.prim_ids[k]);
+                        let prim = &self.leaves.prims[k];
+                        let id = L::ids_splat(self.leaves.ids[k]);
                         let slot = L::ids_splat(k as u32);
                         let mut rest = hit;
                         while rest != 0 {
@@ -741,11 +741,11 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             let packed = I::prepare_packed(&o, &d, &columns);
             for k in prims.clone() {
                 counter.packed_prim_test(&scratch.source[..n]);
-                let h = I::intersect_lanes(&packed, &self.prims[k], &o, &d, tmin, tmax);
+                let h = I::intersect_lanes(&packed, &self.leaves.prims[k], &o, &d, tmin, tmax);
                 if h.mask.none() {
                     continue;
                 }
-                let id = L::ids_splat(self.prim_ids[k]);
+                let id = L::ids_splat(self.leaves.ids[k]);
                 let better = h.mask & valid & closer_lanes(h.t, id, tmax, best);
                 tmax = L::select(better, h.t, tmax);
                 u = L::select(better, h.u, u);
@@ -1023,7 +1023,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 let hit = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i).map(|hit| {
                     // `slot == u32::MAX`: found by the scalar kernel, already final.
                     let slot = L::ids_lane(c.slot, i) as usize;
-                    match self.prims.get(slot) {
+                    match self.leaves.prims.get(slot) {
                         Some(p) => hit.refined(|h| I::finalize(p, &ray_of(ray_index as usize), h)),
                         None => hit,
                     }

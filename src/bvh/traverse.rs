@@ -1,11 +1,14 @@
-//! Scalar BVH traversal: closest hit and any hit, child order as a
-//! compile-time policy, the query kind as a const parameter so each
-//! combination compiles to its own straight-line kernel.
+//! Scalar traversal: closest hit and any hit of one ray, over any node
+//! layout and any leaf test, the child order a compile-time policy and the
+//! query kind a const parameter, so each combination compiles to its own
+//! straight-line kernel.
 
 use super::Bvh;
-use super::build::MAX_DEPTH;
+use super::leaf::LeafTest;
 use super::order::ChildOrder;
-use crate::geometry::{Intersector, Primitive};
+use super::tree::NodeLayout;
+use crate::geometry::Intersector;
+use crate::geometry::Primitive;
 use crate::ray::{Hit, Ray};
 
 /// Counters one traversal can fill (used by stats, off in the fast path).
@@ -41,118 +44,84 @@ impl Counter for TraversalCounters {
     }
 }
 
-impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
-    /// The traversal kernel. `ANY_HIT` returns at the first hit found.
-    #[inline(always)]
-    pub(crate) fn traverse<O: ChildOrder, const ANY_HIT: bool, C: Counter>(
-        &self,
-        ray: &Ray,
-        counter: &mut C,
-    ) -> Option<Hit> {
-        let root = self.nodes.first()?;
-        // Invalid rays (NaN or infinite origin or direction, zero direction,
-        // empty or NaN interval) get the defined result "no hit".
-        if ray.validate().is_err() {
-            return None;
+/// Walks the subtree of `nodes[start]`, whose box the ray is known to hit,
+/// testing leaves with `leaves` and improving on `best` (the closest hit
+/// so far, which bounds the ray). `ANY` returns at the first hit found.
+#[inline(always)]
+pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C: Counter>(
+    nodes: &[N],
+    leaves: &T,
+    ray: &Ray,
+    pre: &T::Prepared,
+    start: usize,
+    mut best: Option<Hit>,
+    counter: &mut C,
+) -> Option<Hit> {
+    let mut tmax = best.map_or(ray.tmax, |h| h.t);
+    // Nodes still to visit, with their entry distances.
+    let mut stack = N::Stack::default();
+    let mut current = start;
+    loop {
+        let node = &nodes[current];
+        counter.node();
+        if let Some(items) = node.leaf() {
+            counter.prims(items.len() as u64);
+            if leaves.test::<ANY>(pre, ray, items, &mut best) {
+                return best;
+            }
+            tmax = best.map_or(ray.tmax, |h| h.t);
+        } else {
+            counter.boxes(N::ARITY as u64);
+            if let Some(next) = N::enter::<O>(nodes, current, ray, tmax, &mut stack) {
+                current = next;
+                continue;
+            }
         }
-        root.bounds().intersect(ray, ray.tmax)?;
-        counter.boxes(1);
-        self.walk::<O, ANY_HIT, C>(ray, &I::prepare(ray), 0, None, counter)
-    }
-
-    /// Walks the subtree of node `start`, whose box the ray is known to hit,
-    /// improving on `best` (the closest hit so far, which bounds the ray).
-    #[inline(always)]
-    pub(crate) fn walk<O: ChildOrder, const ANY_HIT: bool, C: Counter>(
-        &self,
-        ray: &Ray,
-        pre: &I::Prepared,
-        start: usize,
-        mut best: Option<Hit>,
-        counter: &mut C,
-    ) -> Option<Hit> {
-        let nodes = &self.nodes[..];
-        let mut tmax = best.map_or(ray.tmax, |h| h.t);
-        // Far children still to visit, with their entry distances.
-        let mut stack = [(0u32, 0.0f32); MAX_DEPTH];
-        let mut sp = 0usize;
-        let mut current = start;
+        // Pop the next node, culling those that start behind the closest hit.
         loop {
-            let node = &nodes[current];
-            counter.node();
-            if node.is_leaf() {
-                let first = node.index as usize;
-                let count = node.count() as usize;
-                counter.prims(count as u64);
-                for i in first..first + count {
-                    if let Some(h) = I::intersect(pre, &self.prims[i], ray, tmax) {
-                        let hit = h.of(self.prim_ids[i]);
-                        if ANY_HIT {
-                            return Some(hit);
-                        }
-                        if best.is_none_or(|b| hit.closer_than(&b)) {
-                            best = Some(hit);
-                            tmax = hit.t;
-                        }
-                    }
-                }
-            } else {
-                // Test both children; enter the one the policy picks, push the other.
-                let left = current + 1;
-                let right = node.index as usize;
-                counter.boxes(2);
-                let tl = nodes[left].bounds().intersect(ray, tmax);
-                let tr = nodes[right].bounds().intersect(ray, tmax);
-                match (tl, tr) {
-                    (Some(a), Some(b)) => {
-                        let (near, far, t_far) = if O::left_first(ray, node.axis(), a, b) {
-                            (left, right, b)
-                        } else {
-                            (right, left, a)
-                        };
-                        stack[sp] = (far as u32, t_far);
-                        sp += 1;
-                        current = near;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        current = left;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        current = right;
-                        continue;
-                    }
-                    (None, None) => {}
-                }
-            }
-            // Pop the next node, culling those that start behind the closest hit.
-            loop {
-                if sp == 0 {
-                    return best;
-                }
-                sp -= 1;
-                let (n, t_entry) = stack[sp];
-                // Padded like the box test, so tied primitives are never culled.
-                if t_entry <= tmax * crate::aabb::FAR_SCALE {
-                    current = n as usize;
-                    break;
-                }
+            let Some((n, t_entry)) = N::pop(&mut stack) else {
+                return best;
+            };
+            // Padded like the box test, so tied primitives are never culled.
+            if t_entry <= tmax * crate::aabb::FAR_SCALE {
+                current = n as usize;
+                break;
             }
         }
     }
+}
 
+/// The closest (or with `ANY`, any) hit of `ray` in the tree `nodes` with
+/// leaves `leaves`: the root's box first, then [`walk`]. Invalid rays (NaN
+/// or infinite origin or direction, zero direction, empty or NaN interval)
+/// get the defined result "no hit".
+#[inline(always)]
+pub(crate) fn traverse<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C: Counter>(
+    nodes: &[N],
+    leaves: &T,
+    ray: &Ray,
+    counter: &mut C,
+) -> Option<Hit> {
+    let root = nodes.first()?;
+    if ray.validate().is_err() {
+        return None;
+    }
+    root.bounds().intersect(ray, ray.tmax)?;
+    counter.boxes(1);
+    walk::<N, T, O, ANY, C>(nodes, leaves, ray, &leaves.prepare(ray), 0, None, counter)
+}
+
+impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
     /// The closest hit along `ray` in `(tmin, tmax]`, children visited in order `O`.
     #[inline]
     pub fn closest_hit<O: ChildOrder>(&self, ray: &Ray) -> Option<Hit> {
-        self.traverse::<O, false, NoCount>(ray, &mut NoCount)
+        traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, &mut NoCount)
     }
 
     /// Whether anything is hit in `(tmin, tmax]` (occlusion / shadow rays).
     #[inline]
     pub fn any_hit<O: ChildOrder>(&self, ray: &Ray) -> bool {
-        self.traverse::<O, true, NoCount>(ray, &mut NoCount)
-            .is_some()
+        traverse::<_, _, O, true, _>(&self.nodes, &self.leaves, ray, &mut NoCount).is_some()
     }
 
     /// [`Bvh::closest_hit`], also counting the work done.
@@ -161,6 +130,20 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
         ray: &Ray,
         counters: &mut TraversalCounters,
     ) -> Option<Hit> {
-        self.traverse::<O, false, TraversalCounters>(ray, counters)
+        traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, counters)
+    }
+
+    /// [`walk`] of this BVH's subtree `start` (the hybrid packet kernels'
+    /// scalar fallback).
+    #[inline(always)]
+    pub(crate) fn walk<O: ChildOrder, const ANY: bool, C: Counter>(
+        &self,
+        ray: &Ray,
+        pre: &I::Prepared,
+        start: usize,
+        best: Option<Hit>,
+        counter: &mut C,
+    ) -> Option<Hit> {
+        walk::<_, _, O, ANY, C>(&self.nodes, &self.leaves, ray, pre, start, best, counter)
     }
 }

@@ -64,12 +64,7 @@ impl PrimHit {
     /// The hit of primitive `prim`.
     #[inline(always)]
     pub fn of(self, prim: u32) -> crate::ray::Hit {
-        crate::ray::Hit {
-            prim,
-            t: self.t,
-            u: self.u,
-            v: self.v,
-        }
+        crate::ray::Hit::new(prim, self.t, self.u, self.v)
     }
 }
 

@@ -128,6 +128,21 @@ pub(crate) struct BuildInput<'a> {
     pub params: &'a BuildParams,
 }
 
+/// A binary tree over `boxes` (one per item), by `params.builder`: the
+/// nodes and the item order its leaves index.
+pub(crate) fn build_over_boxes(boxes: &[Aabb], params: &BuildParams) -> BuiltTree {
+    let centers: Vec<Vec3> = boxes.iter().map(|b| b.center()).collect();
+    let input = BuildInput {
+        boxes,
+        centers: &centers,
+        params,
+    };
+    match params.builder {
+        Builder::Midpoint => build_tree(&input, midpoint::decide),
+        Builder::Sah => build_tree(&input, sah::decide),
+    }
+}
+
 /// The builder's output: nodes in depth-first order and the primitive order.
 pub(crate) struct BuiltTree {
     pub nodes: Vec<Node>,

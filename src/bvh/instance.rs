@@ -1,0 +1,282 @@
+//! Two-level scenes: a top-level binary tree whose leaves are instances of
+//! other structures, each with an optional affine transform.
+//!
+//! The top level is the same tree and the same walk as a one-level BVH
+//! ([`super::traverse`]); only its leaf test differs. [`InstanceLeaves`]
+//! takes the ray into an instance's local frame (origin as a point,
+//! direction as a vector, not renormalized, so `t` means the same distance
+//! in both frames) and descends into the instance's object, bounded by the
+//! closest hit so far. Instances share objects by index, as Embree's
+//! instanced scenes and pbrt-v4's `TransformedPrimitive` do.
+//!
+//! Hits carry the instance's id ([`Hit::instance`]). The closest-hit rule
+//! across instances is the protocol's, extended: smaller `t`, then the lower
+//! instance id, then the lower primitive id ([`Hit::closer_than`]), so the
+//! answer does not depend on the order instances are visited in.
+
+use super::build::{BuildParams, build_over_boxes};
+use super::leaf::{LeafTest, PrimLeaves};
+use super::node::Node;
+use super::order::{ChildOrder, SignOrdered};
+use super::traverse::{NoCount, traverse};
+use super::{Bvh, TraversalCounters};
+use crate::aabb::Aabb;
+use crate::geometry::{Intersector, Primitive};
+use crate::ray::{Hit, Ray};
+use glam::{Affine3A, Vec3};
+use std::ops::Range;
+
+/// A structure an instance can place: traced in its own frame.
+pub trait Object: Send + Sync {
+    /// Its box, in its own frame.
+    fn bounds(&self) -> Aabb;
+    /// The closest hit of `ray` in `(tmin, tmax]` (with `ANY`, any hit).
+    fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit>;
+}
+
+/// A one-level BVH as an object, traversed in the notes' sign order.
+impl<P: Primitive, I: Intersector<P>> Object for Bvh<P, I> {
+    fn bounds(&self) -> Aabb {
+        Bvh::bounds(self)
+    }
+
+    #[inline]
+    fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
+        traverse::<Node, PrimLeaves<P, I>, SignOrdered, ANY, _>(
+            &self.nodes,
+            &self.leaves,
+            ray,
+            &mut NoCount,
+        )
+    }
+}
+
+/// An object placed in the scene: `to_world` maps its frame to the
+/// scene's (`None`: the identity, and the ray is used as it is, bit for bit).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Instance {
+    /// Index into the scene's objects.
+    pub object: u32,
+    pub to_world: Option<Affine3A>,
+}
+
+/// Why a two-level scene cannot be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum InstanceError {
+    #[error("instance {instance}: object {object} does not exist ({objects} objects)")]
+    NoSuchObject {
+        instance: usize,
+        object: u32,
+        objects: usize,
+    },
+    #[error("instance {instance}: transform has a NaN or infinite entry")]
+    NonFiniteTransform { instance: usize },
+    #[error("instance {instance}: transform is singular (determinant {determinant})")]
+    SingularTransform { instance: usize, determinant: f32 },
+    #[error("instance {instance}: its box in the scene's frame overflows f32")]
+    WorldBoundsOverflow { instance: usize },
+    #[error("scene has {count} instances, more than the 32-bit index limit")]
+    TooMany { count: usize },
+}
+
+/// An instance as the leaves keep it: its object and the map into the
+/// object's frame.
+#[derive(Clone, Copy, Debug)]
+struct Placed {
+    object: u32,
+    to_local: Option<Affine3A>,
+}
+
+/// The leaves of a two-level tree: instances in leaf order with their ids,
+/// and the objects they place.
+pub struct InstanceLeaves<S: Object> {
+    pub objects: Vec<S>,
+    placed: Vec<Placed>,
+    /// `ids[i]` is the input index of the `i`-th instance in leaf order.
+    pub ids: Vec<u32>,
+}
+
+impl<S: Object> InstanceLeaves<S> {
+    /// `ray` in instance `k`'s frame, with the interval `(tmin, tmax]`.
+    #[inline(always)]
+    fn local_ray(&self, k: usize, ray: &Ray, tmax: f32) -> Ray {
+        match self.placed[k].to_local {
+            None => Ray { tmax, ..*ray },
+            Some(m) => Ray::new(
+                m.transform_point3(ray.origin),
+                m.transform_vector3(ray.dir),
+                ray.tmin,
+                tmax,
+            ),
+        }
+    }
+}
+
+impl<S: Object> LeafTest for InstanceLeaves<S> {
+    type Prepared = ();
+
+    #[inline(always)]
+    fn prepare(&self, _: &Ray) {}
+
+    #[inline]
+    fn test<const ANY: bool>(
+        &self,
+        _: &(),
+        ray: &Ray,
+        items: Range<usize>,
+        best: &mut Option<Hit>,
+    ) -> bool {
+        for k in items {
+            let local = self.local_ray(k, ray, best.map_or(ray.tmax, |h| h.t));
+            // A transformed direction can underflow to zero or overflow:
+            // such a ray meets nothing in the instance.
+            if local.validate().is_err() {
+                continue;
+            }
+            let object = &self.objects[self.placed[k].object as usize];
+            let Some(h) = object.trace::<ANY>(&local) else {
+                continue;
+            };
+            let hit = h.in_instance(self.ids[k]);
+            if ANY {
+                *best = Some(hit);
+                return true;
+            }
+            if best.is_none_or(|b| hit.closer_than(&b)) {
+                *best = Some(hit);
+            }
+        }
+        false
+    }
+}
+
+/// A two-level scene: a binary tree over instances of objects `S`.
+pub struct TwoLevel<S: Object> {
+    /// The top-level tree, depth-first, over the instances' boxes in the
+    /// scene's frame.
+    pub nodes: Vec<Node>,
+    pub leaves: InstanceLeaves<S>,
+}
+
+impl<S: Object> TwoLevel<S> {
+    /// Builds the top level over `instances` of `objects`. Fails, naming
+    /// the instance, on an object index out of range and on a transform
+    /// that is not finite or not invertible. Objects no instance places are
+    /// kept but never traced; no instances give a scene every ray misses.
+    pub fn build(
+        objects: Vec<S>,
+        instances: &[Instance],
+        params: BuildParams,
+    ) -> Result<Self, InstanceError> {
+        if instances.len() > u32::MAX as usize {
+            return Err(InstanceError::TooMany {
+                count: instances.len(),
+            });
+        }
+        let mut boxes = Vec::with_capacity(instances.len());
+        let mut placed = Vec::with_capacity(instances.len());
+        for (i, inst) in instances.iter().enumerate() {
+            let object = objects
+                .get(inst.object as usize)
+                .ok_or(InstanceError::NoSuchObject {
+                    instance: i,
+                    object: inst.object,
+                    objects: objects.len(),
+                })?;
+            let local = object.bounds();
+            let (world, to_local) = match inst.to_world {
+                None => (local, None),
+                Some(m) => {
+                    let finite = m.matrix3.to_cols_array().iter().all(|x| x.is_finite())
+                        && m.translation.is_finite();
+                    if !finite {
+                        return Err(InstanceError::NonFiniteTransform { instance: i });
+                    }
+                    let determinant = m.matrix3.determinant();
+                    let inverse = m.inverse();
+                    let inverse_finite = inverse
+                        .matrix3
+                        .to_cols_array()
+                        .iter()
+                        .all(|x| x.is_finite())
+                        && inverse.translation.is_finite();
+                    if determinant == 0.0 || !determinant.is_finite() || !inverse_finite {
+                        return Err(InstanceError::SingularTransform {
+                            instance: i,
+                            determinant,
+                        });
+                    }
+                    (world_box(&m, &local), Some(inverse))
+                }
+            };
+            if !local.is_empty() && !(world.max - world.min).is_finite() {
+                return Err(InstanceError::WorldBoundsOverflow { instance: i });
+            }
+            boxes.push(world);
+            placed.push(Placed {
+                object: inst.object,
+                to_local,
+            });
+        }
+        let tree = build_over_boxes(&boxes, &params);
+        let placed = tree.order.iter().map(|&i| placed[i as usize]).collect();
+        Ok(TwoLevel {
+            nodes: tree.nodes,
+            leaves: InstanceLeaves {
+                objects,
+                placed,
+                ids: tree.order,
+            },
+        })
+    }
+
+    /// The closest hit along `ray`, top-level children in order `O`.
+    pub fn closest_hit<O: ChildOrder>(&self, ray: &Ray) -> Option<Hit> {
+        traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, &mut NoCount)
+    }
+
+    /// Whether anything is hit in `(tmin, tmax]`.
+    pub fn any_hit<O: ChildOrder>(&self, ray: &Ray) -> bool {
+        traverse::<_, _, O, true, _>(&self.nodes, &self.leaves, ray, &mut NoCount).is_some()
+    }
+
+    /// [`TwoLevel::closest_hit`], counting top-level work (`prims` counts
+    /// instances entered).
+    pub fn closest_hit_counted<O: ChildOrder>(
+        &self,
+        ray: &Ray,
+        counters: &mut TraversalCounters,
+    ) -> Option<Hit> {
+        traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, counters)
+    }
+
+    pub fn instances(&self) -> usize {
+        self.leaves.ids.len()
+    }
+}
+
+/// The box in the scene's frame of an object box `local` under `m`: the
+/// box of its 8 transformed corners, widened by a few ulps of its
+/// magnitude so that rounding in the corners' transform cannot shrink it
+/// below the exact image.
+fn world_box(m: &Affine3A, local: &Aabb) -> Aabb {
+    if local.is_empty() {
+        return *local;
+    }
+    let mut b = Aabb::EMPTY;
+    for k in 0..8 {
+        let pick = |bit: usize, lo: f32, hi: f32| if k >> bit & 1 == 0 { lo } else { hi };
+        let corner = Vec3::new(
+            pick(0, local.min.x, local.max.x),
+            pick(1, local.min.y, local.max.y),
+            pick(2, local.min.z, local.max.z),
+        );
+        b = b.union(&Aabb::new(
+            m.transform_point3(corner),
+            m.transform_point3(corner),
+        ));
+    }
+    let magnitude = b.min.abs().max(b.max.abs()) + (b.max - b.min);
+    let pad = magnitude * (8.0 * f32::EPSILON);
+    Aabb::new(b.min - pad, b.max + pad)
+}

@@ -1,0 +1,130 @@
+//! The tree that traversal walks, apart from what its leaves hold.
+//!
+//! A traversal kernel is generic over two things, as in madmann91's `bvh`
+//! (v2) and obvhs: the **node layout** ([`NodeLayout`]: how a node stores its
+//! box, its children and its leaf range, and in which order a ray visits
+//! its children), and the **leaf test** ([`super::leaf::LeafTest`]: a value
+//! that tests the items of a leaf range against a ray, with whatever
+//! context it carries). The same walk serves a BVH over triangles or
+//! spheres and a top-level tree whose leaves are instances of other
+//! structures ([`super::instance`]).
+
+use super::build::MAX_DEPTH;
+use super::node::Node;
+use super::order::{ChildOrder, binary_keys};
+use crate::aabb::Aabb;
+use crate::ray::Ray;
+use std::ops::Range;
+
+/// A fixed-capacity stack of nodes still to visit, with their entry
+/// distances: deep enough for the deepest tree its layout allows.
+#[derive(Clone, Copy, Debug)]
+pub struct NodeStack<const CAP: usize> {
+    items: [(u32, f32); CAP],
+    len: usize,
+}
+
+impl<const CAP: usize> Default for NodeStack<CAP> {
+    #[inline(always)]
+    fn default() -> Self {
+        NodeStack {
+            items: [(0, 0.0); CAP],
+            len: 0,
+        }
+    }
+}
+
+impl<const CAP: usize> NodeStack<CAP> {
+    #[inline(always)]
+    pub fn push(&mut self, node: u32, t_entry: f32) {
+        self.items[self.len] = (node, t_entry);
+        self.len += 1;
+    }
+
+    #[inline(always)]
+    pub fn pop(&mut self) -> Option<(u32, f32)> {
+        self.len = self.len.checked_sub(1)?;
+        Some(self.items[self.len])
+    }
+}
+
+/// How a tree's nodes are stored and entered.
+pub trait NodeLayout: Copy + Send + Sync + 'static {
+    /// The most children an inner node has (the tree's arity, `N`).
+    const ARITY: usize;
+    /// A stack deep enough for this layout's deepest tree: `ARITY - 1`
+    /// entries per level.
+    type Stack: Default;
+    /// The node's box.
+    fn bounds(&self) -> Aabb;
+    /// The leaf's item range, `None` for an inner node.
+    fn leaf(&self) -> Option<Range<usize>>;
+    /// Tests the children of inner node `nodes[index]` against `ray` within
+    /// `tmax`. Returns the child to enter next, the first of the hit ones in
+    /// the order `O` gives them, and pushes the other hit ones so that they
+    /// pop in that order.
+    fn enter<O: ChildOrder>(
+        nodes: &[Self],
+        index: usize,
+        ray: &Ray,
+        tmax: f32,
+        stack: &mut Self::Stack,
+    ) -> Option<usize>;
+    /// Pops the next node to visit with its entry distance.
+    fn pop(stack: &mut Self::Stack) -> Option<(u32, f32)>;
+}
+
+/// The binary node: the left child is the next node, the right one is
+/// `index`; the octant rank is the ray's sign bit on the split axis.
+impl NodeLayout for Node {
+    const ARITY: usize = 2;
+    type Stack = NodeStack<MAX_DEPTH>;
+
+    #[inline(always)]
+    fn bounds(&self) -> Aabb {
+        Node::bounds(self)
+    }
+
+    #[inline(always)]
+    fn leaf(&self) -> Option<Range<usize>> {
+        self.is_leaf().then(|| {
+            let first = self.index as usize;
+            first..first + self.count() as usize
+        })
+    }
+
+    #[inline(always)]
+    fn enter<O: ChildOrder>(
+        nodes: &[Self],
+        index: usize,
+        ray: &Ray,
+        tmax: f32,
+        stack: &mut Self::Stack,
+    ) -> Option<usize> {
+        let node = &nodes[index];
+        let left = index + 1;
+        let right = node.index as usize;
+        let tl = nodes[left].bounds().intersect(ray, tmax);
+        let tr = nodes[right].bounds().intersect(ray, tmax);
+        match (tl, tr) {
+            (Some(a), Some(b)) => {
+                let (kl, kr) = binary_keys(ray.sign[node.axis()], a, b);
+                let (near, far, t_far) = if O::before(kl, kr) {
+                    (left, right, b)
+                } else {
+                    (right, left, a)
+                };
+                stack.push(far as u32, t_far);
+                Some(near)
+            }
+            (Some(_), None) => Some(left),
+            (None, Some(_)) => Some(right),
+            (None, None) => None,
+        }
+    }
+
+    #[inline(always)]
+    fn pop(stack: &mut Self::Stack) -> Option<(u32, f32)> {
+        stack.pop()
+    }
+}
