@@ -141,7 +141,7 @@ fn transformed_instances_agree_with_the_f64_reference() {
             let axis = rng.unit_vector();
             let m = Affine3A::from_scale_rotation_translation(
                 Vec3::splat(rng.range(0.3, 2.0)),
-                Quat::from_axis_angle(axis, rng.range(0.0, 6.28)),
+                Quat::from_axis_angle(axis, rng.range(0.0, std::f32::consts::TAU)),
                 rng.vec3(-20.0, 20.0),
             );
             Instance {

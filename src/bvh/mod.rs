@@ -15,6 +15,7 @@ pub mod node;
 pub mod order;
 pub mod packet;
 pub mod packet_box;
+mod packet_leaf;
 mod traverse;
 pub mod tree;
 

@@ -14,12 +14,16 @@
 //!   test every chunk of the set, and primitives only against the chunks
 //!   whose box test passed, each lane's hit masked by its own box test;
 //!   with [`PacketOptions::packed_leaves`] the lanes that passed are first
-//!   compacted into full registers (`Bvh::leaf_packed`).
+//!   compacted into full registers (`PacketLeafTest::test_packed`).
 //! - **Single-register packets** (4, 8 or 16 lanes) with the hybrid fallback
 //!   of Benthin, Wald, Woop, Ernst and Mark 2012 ("Combining single and packet
 //!   ray tracing for arbitrary ray distributions on the Intel MIC
 //!   architecture"): when fewer than `threshold` lanes hit an interior
 //!   node, each of them finishes that subtree on the scalar kernel.
+//!
+//! The kernel is a function of the binary tree's nodes and a leaf test in
+//! lane form ([`PacketLeafTest`], `bvh/packet_leaf.rs`), whose scalar form
+//! the hybrid fallback's walk takes.
 //!
 //! Children are entered in the packet's order along the node's split axis
 //! ([`PacketOrder`]); there is no per-ray distance culling on the stack, as
@@ -30,13 +34,18 @@
 
 use super::Bvh;
 use super::build::MAX_DEPTH;
+use super::leaf::PrimLeaves;
+use super::node::Node;
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
 use super::packet_box::{BoxPlanes, PacketInfo};
+use super::packet_leaf::{PackScratch, PacketLeafTest};
+use super::traverse::walk;
 use super::traverse::{NoCount, TraversalCounters};
-use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
+use super::tree::NodeLayout;
+use crate::geometry::{PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
-use crate::packet::{MAX_LANES, RayChunk, RayStream};
-use crate::ray::{Hit, Ray, closer_lanes};
+use crate::packet::{RayChunk, RayStream};
+use crate::ray::{Hit, Ray};
 use crate::scene::CameraBasis;
 use crate::simd::{Lanes, Mask, V3};
 use crate::work::{RayWork, WorkBasis};
@@ -51,7 +60,7 @@ pub struct PacketOptions {
     pub hybrid_threshold: u32,
     /// Packets of several chunks only: at a leaf, pack the chunks' active
     /// lanes into full registers before the primitive tests when that saves
-    /// register tests (`Bvh::leaf_packed`, ray compaction).
+    /// register tests (`PacketLeafTest::test_packed`, ray compaction).
     pub packed_leaves: bool,
 }
 
@@ -338,264 +347,191 @@ fn lane_ray<L: Lanes>(c: &RayChunk<L>, i: usize) -> Ray {
     )
 }
 
-impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
-    /// Traces a packet of `N` chunks in place: each valid lane ends with its
-    /// closest hit in `prim` ([`NO_HIT`] for none), `tmax`, `u`, `v` (before
-    /// [`PacketIntersector::finalize`]). `opts.hybrid_threshold > 0` (single-chunk
-    /// packets only) hands subtrees to the scalar kernel when fewer lanes than
-    /// that hit an interior node.
-    ///
-    /// With `ANY` (occlusion), a lane stops at its first hit: it keeps that
-    /// primitive in `prim` and its interval is emptied, so no later box or
-    /// primitive test accepts it; chunks whose lanes are all done leave the
-    /// traversal, and the packet stops when none is left.
-    #[inline(always)]
-    pub(crate) fn trace_chunks<
-        L: Lanes,
-        O: PacketOrder,
-        const N: usize,
-        const ANY: bool,
-        C: PacketCounter,
-    >(
-        &self,
-        chunks: &mut [RayChunk<L>; N],
-        pre: &mut [I::LanePrepared<L>; N],
-        scratch: &mut PackScratch,
-        info: &PacketInfo,
-        opts: PacketOptions,
-        counter: &mut C,
-    ) {
-        let nodes = &self.nodes[..];
-        if nodes.is_empty() || info.valid == 0 {
-            return;
-        }
-        // Chunks whose per-ray constants are in `pre`: prepared on their
-        // first leaf, so chunks that reach none (background) never are.
-        let mut prepared = 0u32;
-        const { assert!(N <= 32, "chunk sets are u32 bit masks") };
-        // Chunks with a valid lane: the others can never hit anything.
-        let mut active = 0u32;
-        for (c, chunk) in chunks.iter().enumerate() {
-            active |= (chunk.valid.any() as u32) << c;
-        }
-        // Chunks with a lane still looking for a hit (any-hit only).
-        let mut alive = active;
-        // Counting only: each chunk's live lanes on the current path (the
-        // counter keeps them per stack entry).
-        let mut live = [0u32; N];
-        if C::COUNTS {
-            for (l, chunk) in live.iter_mut().zip(chunks.iter()) {
-                *l = chunk.valid.bits();
-            }
-        }
-        // Each chunk's box-test lanes at the current node, written for the
-        // chunks that hit it and read for no other (so it is not cleared from
-        // node to node: that was a 1 KB memset per node for 32 × 8 lanes).
-        let mut masks = [L::mask_splat(false); N];
-        // (node, chunks whose rays hit its parent) still to visit.
-        let mut stack = [(0u32, 0u32); MAX_DEPTH];
-        let mut sp = 0usize;
-        let mut node = 0usize;
-        loop {
-            let nd = &nodes[node];
-            counter.node(active);
-            // Start fetching what comes after the box tests: a leaf's
-            // primitives, or an interior node's children (the left one is
-            // the next node, the right one anywhere).
-            if nd.is_leaf() {
-                let start = nd.index as usize;
-                for p in &self.leaves.prims[start..start + nd.count() as usize] {
-                    crate::simd::prefetch(p);
-                }
-            } else {
-                crate::simd::prefetch(&nodes[nd.index as usize]);
-                crate::simd::prefetch(&nodes[node + 1]);
-            }
-            // Box test the chunks of the set in order: at an interior node
-            // until one hits, at a leaf all of them. Chunks that miss leave
-            // the set for the node's subtree. When the first of several
-            // misses, the interval bound may reject the whole packet first.
-            let planes = BoxPlanes::<L>::new(nd.min, nd.max, info.uniform_neg);
-            let mut hit = 0u32;
-            let mut rest = active;
-            let mut first = true;
-            while rest != 0 {
-                let c = rest.trailing_zeros() as usize;
-                rest &= rest - 1;
-                let m = chunks[c].box_mask(&planes, info.finite_inv);
-                counter.box_test(c, live[c], m.bits());
-                if C::COUNTS {
-                    live[c] &= m.bits();
-                }
-                if !first && nd.is_leaf() {
-                    // A leaf tests every chunk: no branch on each answer.
-                    masks[c] = m;
-                    hit |= (m.any() as u32) << c;
-                    continue;
-                }
-                if m.any() {
-                    hit |= 1 << c;
-                    masks[c] = m;
-                    if !nd.is_leaf() {
-                        // First-active-ray traversal: one hitting chunk is
-                        // enough to descend; the untested ones stay in the set.
-                        hit |= rest;
-                        break;
-                    }
-                } else if first
-                    && rest.count_ones() >= IA_MIN_CHUNKS
-                    && info.rejects(nd.min, nd.max)
-                {
-                    hit = 0;
-                    break;
-                }
-                first = false;
-            }
-            if hit != 0 {
-                if N == 1 && !nd.is_leaf() && masks[0].bits().count_ones() < opts.hybrid_threshold {
-                    // Hybrid: the few active lanes finish this subtree alone.
-                    // Not at a leaf, whose few primitive tests cost the packet
-                    // less than handing its lanes over.
-                    let bits = masks[0].bits();
-                    let c = &mut chunks[0];
-                    for i in (0..L::LANES).filter(|i| bits >> i & 1 != 0) {
-                        let ray = lane_ray(c, i);
-                        let best = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i);
-                        let pre = I::prepare(&ray);
-                        let found = if C::COUNTS {
-                            let mut work = TraversalCounters::default();
-                            let found = self.walk::<O, ANY, _>(&ray, &pre, node, best, &mut work);
-                            counter.scalar(0, i, work);
-                            found
-                        } else {
-                            self.walk::<O, ANY, _>(&ray, &pre, node, best, &mut NoCount)
-                        };
-                        if let Some(h) = found.filter(|h| Some(*h) != best) {
-                            c.tmax.set_lane(i, h.t);
-                            c.u.set_lane(i, h.u);
-                            c.v.set_lane(i, h.v);
-                            L::ids_set_lane(&mut c.prim, i, h.prim);
-                            // The scalar kernel's hit is already final.
-                            L::ids_set_lane(&mut c.slot, i, u32::MAX);
-                        }
-                    }
-                } else if nd.is_leaf()
-                    && !ANY
-                    && N > 1
-                    && opts.packed_leaves
-                    && packs_pay(&masks, hit, nd.count() as usize, L::LANES)
-                {
-                    prepare_chunks::<P, I, L, N>(chunks, pre, hit, &mut prepared);
-                    let start = nd.index as usize;
-                    self.leaf_packed(
-                        chunks,
-                        pre,
-                        &masks,
-                        hit,
-                        start..start + nd.count() as usize,
-                        scratch,
-                        counter,
-                    );
-                } else if nd.is_leaf() {
-                    let start = nd.index as usize;
-                    let end = start + nd.count() as usize;
-                    prepare_chunks::<P, I, L, N>(chunks, pre, hit, &mut prepared);
-                    // Primitives outer, chunks inner: each primitive's data is
-                    // loaded and broadcast once for all chunks.
-                    for k in start..end {
-                        let prim = &self.leaves.prims[k];
-                        let id = L::ids_splat(self.leaves.ids[k]);
-                        let slot = L::ids_splat(k as u32);
-                        let mut rest = hit;
-                        while rest != 0 {
-                            let c = rest.trailing_zeros() as usize;
-                            rest &= rest - 1;
-                            counter.prim_test(c, masks[c].bits());
-                            let ch = &mut chunks[c];
-                            let h = I::intersect_lanes(
-                                &pre[c], prim, &ch.origin, &ch.dir, ch.tmin, ch.tmax,
-                            );
-                            if h.mask.none() {
-                                continue;
-                            }
-                            if ANY {
-                                // The first hit is enough: record it and empty
-                                // the lane's interval.
-                                let got = h.mask & masks[c];
-                                ch.prim = L::ids_select(got, id, ch.prim);
-                                ch.slot = L::ids_select(got, slot, ch.slot);
-                                ch.tmin = L::select(got, L::splat(f32::INFINITY), ch.tmin);
-                                if ch.tmin.le(ch.tmax).none() {
-                                    alive &= !(1 << c);
-                                }
-                                continue;
-                            }
-                            // Only lanes that entered the leaf's box, as on the
-                            // scalar path (a lane outside it could otherwise take
-                            // a hit the scalar kernel never tests, where rounding
-                            // puts a hit outside the box). Smaller t wins; at an
-                            // exact tie the lower id.
-                            let better =
-                                h.mask & masks[c] & closer_lanes(h.t, id, ch.tmax, ch.prim);
-                            ch.tmax = L::select(better, h.t, ch.tmax);
-                            ch.u = L::select(better, h.u, ch.u);
-                            ch.v = L::select(better, h.v, ch.v);
-                            ch.prim = L::ids_select(better, id, ch.prim);
-                            ch.slot = L::ids_select(better, slot, ch.slot);
-                        }
-                    }
-                } else {
-                    let (left, right) = (node + 1, nd.index as usize);
-                    let (near, far) = if O::left_first_packet(info, nd.axis()) {
-                        (left, right)
-                    } else {
-                        (right, left)
-                    };
-                    stack[sp] = (far as u32, hit);
-                    counter.push_live(sp, &live);
-                    sp += 1;
-                    node = near;
-                    active = hit;
-                    continue;
-                }
-            }
-            loop {
-                if sp == 0 || (ANY && alive == 0) {
-                    return;
-                }
-                sp -= 1;
-                (node, active) = (stack[sp].0 as usize, stack[sp].1 & alive);
-                counter.pop_live(sp, &mut live);
-                if active != 0 {
-                    break;
-                }
-            }
+/// Traces a packet of `N` chunks in place through the binary tree `nodes`
+/// with the leaf test `leaves`: each valid lane ends with its closest hit
+/// in `prim` ([`NO_HIT`] for none), `tmax`, `u`, `v` (before
+/// [`PacketLeafTest::finalize`]). `opts.hybrid_threshold > 0`
+/// (single-chunk packets only) hands subtrees to the scalar walk, with the
+/// same leaf test, when fewer lanes than that hit an interior node.
+///
+/// With `ANY` (occlusion), a lane stops at its first hit: it keeps that
+/// primitive in `prim` and its interval is emptied, so no later box or
+/// primitive test accepts it; chunks whose lanes are all done leave the
+/// traversal, and the packet stops when none is left.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn trace_chunks<
+    T: PacketLeafTest,
+    L: Lanes,
+    O: PacketOrder,
+    const N: usize,
+    const ANY: bool,
+    C: PacketCounter,
+>(
+    nodes: &[Node],
+    leaves: &T,
+    chunks: &mut [RayChunk<L>; N],
+    pre: &mut [T::LanePrepared<L>; N],
+    scratch: &mut PackScratch,
+    info: &PacketInfo,
+    opts: PacketOptions,
+    counter: &mut C,
+) {
+    if nodes.is_empty() || info.valid == 0 {
+        return;
+    }
+    // Chunks whose per-ray constants are in `pre`: prepared on their
+    // first leaf, so chunks that reach none (background) never are.
+    let mut prepared = 0u32;
+    const { assert!(N <= 32, "chunk sets are u32 bit masks") };
+    // Chunks with a valid lane: the others can never hit anything.
+    let mut active = 0u32;
+    for (c, chunk) in chunks.iter().enumerate() {
+        active |= (chunk.valid.any() as u32) << c;
+    }
+    // Chunks with a lane still looking for a hit (any-hit only).
+    let mut alive = active;
+    // Counting only: each chunk's live lanes on the current path (the
+    // counter keeps them per stack entry).
+    let mut live = [0u32; N];
+    if C::COUNTS {
+        for (l, chunk) in live.iter_mut().zip(chunks.iter()) {
+            *l = chunk.valid.bits();
         }
     }
-}
-
-/// Makes the per-ray constants of the chunks `hit` not yet in `pre` (marked
-/// in `prepared`): on a chunk's first leaf, so chunks that reach none never
-/// pay for them.
-#[inline(always)]
-fn prepare_chunks<P: Primitive, I: PacketIntersector<P>, L: Lanes, const N: usize>(
-    chunks: &[RayChunk<L>; N],
-    pre: &mut [I::LanePrepared<L>; N],
-    hit: u32,
-    prepared: &mut u32,
-) {
-    let mut fresh = hit & !*prepared;
-    *prepared |= fresh;
-    while fresh != 0 {
-        let c = fresh.trailing_zeros() as usize;
-        fresh &= fresh - 1;
-        pre[c] = I::prepare_lanes(&chunks[c].origin, &chunks[c].dir);
+    // Each chunk's box-test lanes at the current node, written for the
+    // chunks that hit it and read for no other (so it is not cleared from
+    // node to node: that was a 1 KB memset per node for 32 × 8 lanes).
+    let mut masks = [L::mask_splat(false); N];
+    // (node, chunks whose rays hit its parent) still to visit.
+    let mut stack = [(0u32, 0u32); MAX_DEPTH];
+    let mut sp = 0usize;
+    let mut node = 0usize;
+    loop {
+        let nd = &nodes[node];
+        counter.node(active);
+        // Start fetching what comes after the box tests: a leaf's
+        // primitives, or an interior node's children (the left one is
+        // the next node, the right one anywhere).
+        if let Some(items) = nd.leaf() {
+            leaves.prefetch(items);
+        } else {
+            crate::simd::prefetch(&nodes[nd.index as usize]);
+            crate::simd::prefetch(&nodes[node + 1]);
+        }
+        // Box test the chunks of the set in order: at an interior node
+        // until one hits, at a leaf all of them. Chunks that miss leave
+        // the set for the node's subtree. When the first of several
+        // misses, the interval bound may reject the whole packet first.
+        let planes = BoxPlanes::<L>::new(nd.min, nd.max, info.uniform_neg);
+        let mut hit = 0u32;
+        let mut rest = active;
+        let mut first = true;
+        while rest != 0 {
+            let c = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            let m = chunks[c].box_mask(&planes, info.finite_inv);
+            counter.box_test(c, live[c], m.bits());
+            if C::COUNTS {
+                live[c] &= m.bits();
+            }
+            if !first && nd.is_leaf() {
+                // A leaf tests every chunk: no branch on each answer.
+                masks[c] = m;
+                hit |= (m.any() as u32) << c;
+                continue;
+            }
+            if m.any() {
+                hit |= 1 << c;
+                masks[c] = m;
+                if !nd.is_leaf() {
+                    // First-active-ray traversal: one hitting chunk is
+                    // enough to descend; the untested ones stay in the set.
+                    hit |= rest;
+                    break;
+                }
+            } else if first && rest.count_ones() >= IA_MIN_CHUNKS && info.rejects(nd.min, nd.max) {
+                hit = 0;
+                break;
+            }
+            first = false;
+        }
+        if hit != 0 {
+            if N == 1 && !nd.is_leaf() && masks[0].bits().count_ones() < opts.hybrid_threshold {
+                // Hybrid: the few active lanes finish this subtree alone.
+                // Not at a leaf, whose few primitive tests cost the packet
+                // less than handing its lanes over.
+                let bits = masks[0].bits();
+                let c = &mut chunks[0];
+                for i in (0..L::LANES).filter(|i| bits >> i & 1 != 0) {
+                    let ray = lane_ray(c, i);
+                    let best = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i);
+                    let pre = leaves.prepare(&ray);
+                    let found = if C::COUNTS {
+                        let mut work = TraversalCounters::default();
+                        let found = walk::<_, _, O, ANY, _>(
+                            nodes, leaves, &ray, &pre, node, best, &mut work,
+                        );
+                        counter.scalar(0, i, work);
+                        found
+                    } else {
+                        walk::<_, _, O, ANY, _>(nodes, leaves, &ray, &pre, node, best, &mut NoCount)
+                    };
+                    if let Some(h) = found.filter(|h| Some(*h) != best) {
+                        c.tmax.set_lane(i, h.t);
+                        c.u.set_lane(i, h.u);
+                        c.v.set_lane(i, h.v);
+                        L::ids_set_lane(&mut c.prim, i, h.prim);
+                        // The scalar kernel's hit is already final.
+                        L::ids_set_lane(&mut c.slot, i, u32::MAX);
+                    }
+                }
+            } else if nd.is_leaf()
+                && !ANY
+                && N > 1
+                && opts.packed_leaves
+                && packs_pay(&masks, hit, nd.count() as usize, L::LANES)
+            {
+                leaves.prepare_chunks(chunks, pre, hit, &mut prepared);
+                let items = nd.index as usize..(nd.index + nd.count()) as usize;
+                leaves.test_packed(chunks, pre, &masks, hit, items, scratch, counter);
+            } else if let Some(items) = nd.leaf() {
+                leaves.prepare_chunks(chunks, pre, hit, &mut prepared);
+                leaves.test_chunks::<L, N, ANY, C>(
+                    chunks, pre, &masks, hit, items, &mut alive, counter,
+                );
+            } else {
+                let (left, right) = (node + 1, nd.index as usize);
+                let (near, far) = if O::left_first_packet(info, nd.axis()) {
+                    (left, right)
+                } else {
+                    (right, left)
+                };
+                stack[sp] = (far as u32, hit);
+                counter.push_live(sp, &live);
+                sp += 1;
+                node = near;
+                active = hit;
+                continue;
+            }
+        }
+        loop {
+            if sp == 0 || (ANY && alive == 0) {
+                return;
+            }
+            sp -= 1;
+            (node, active) = (stack[sp].0 as usize, stack[sp].1 & alive);
+            counter.pop_live(sp, &mut live);
+            if active != 0 {
+                break;
+            }
+        }
     }
 }
 
 /// Whether a leaf of `prims` primitives is cheaper tested with the active
 /// lanes of the chunks `hit` packed into full registers
-/// (`Bvh::leaf_packed`) than chunk by chunk: when packing saves at least
+/// (`PacketLeafTest::test_packed`) than chunk by chunk: when packing saves at least
 /// one register test per primitive for every [`PACK_LANES_PER_TEST`] lanes
 /// it copies.
 #[inline(always)]
@@ -611,168 +547,10 @@ fn packs_pay<M: Mask>(masks: &[M], hit: u32, prims: usize, lanes: usize) -> bool
     saved * prims * PACK_LANES_PER_TEST > active
 }
 
-/// The lowest `k` set bits of `bits`.
-#[inline(always)]
-fn lowest_bits(bits: u32, k: usize) -> u32 {
-    if bits.count_ones() as usize <= k {
-        return bits;
-    }
-    let mut rest = bits;
-    for _ in 0..k {
-        rest &= rest - 1;
-    }
-    bits & !rest
-}
-
 /// Lanes copied into a packed register that cost about one register-wide
 /// primitive test: chosen among 2 to 16 by timing the bunny's primary rays
 /// on AVX-512.
 const PACK_LANES_PER_TEST: usize = 8;
-
-/// Column buffers of [`Bvh::leaf_packed`], made once per call of
-/// `trace_each_packet` and reused by every packet: each has
-/// room for a whole register written at any lane of a pack.
-pub(crate) struct PackScratch {
-    /// Origin, direction, tmin, tmax.
-    rays: [[f32; 2 * MAX_LANES]; 8],
-    prepared: [[f32; 2 * MAX_LANES]; MAX_PREPARED_COLUMNS],
-    prim: [u32; 2 * MAX_LANES],
-    /// Each packed lane's (chunk, lane).
-    source: [(u8, u8); MAX_LANES],
-}
-
-impl PackScratch {
-    pub(crate) fn new() -> Self {
-        PackScratch {
-            rays: [[0.0; 2 * MAX_LANES]; 8],
-            prepared: [[0.0; 2 * MAX_LANES]; MAX_PREPARED_COLUMNS],
-            prim: [0; 2 * MAX_LANES],
-            source: [(0, 0); MAX_LANES],
-        }
-    }
-}
-
-impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
-    /// Closest-hit tests of the leaf primitives `prims` against the active
-    /// lanes (`masks`) of the chunks `hit`, with those lanes packed into full
-    /// registers: the stream compaction of Wald, Gribble, Boulos and Kensler
-    /// 2007 ("SIMD ray stream tracing"; also Tsakok 2009), at the leaf, where
-    /// small primitives leave most lanes of a coherent chunk idle. Lanes are
-    /// copied in chunk order, `L::LANES` at a time (AVX-512 compress
-    /// instructions where the build has them, [`Lanes::compress`]), with
-    /// their per-ray constants, tested against every primitive in order, and
-    /// copied back where they found a closer hit. Every lane sees the same
-    /// primitives in the same order with the same arithmetic as in its own
-    /// chunk, so the hits are bit-identical.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn leaf_packed<L: Lanes, const N: usize, C: PacketCounter>(
-        &self,
-        chunks: &mut [RayChunk<L>; N],
-        pre: &[I::LanePrepared<L>; N],
-        masks: &[L::Mask; N],
-        hit: u32,
-        prims: std::ops::Range<usize>,
-        scratch: &mut PackScratch,
-        counter: &mut C,
-    ) {
-        const { assert!(L::LANES <= MAX_LANES && N <= 256) };
-        let mut rest = hit;
-        let mut bits = 0u32;
-        let mut chunk = 0usize;
-        loop {
-            // Fill one register's worth of lanes, a chunk's run of lanes at
-            // a time.
-            let mut n = 0;
-            while n < L::LANES {
-                if bits == 0 {
-                    if rest == 0 {
-                        break;
-                    }
-                    chunk = rest.trailing_zeros() as usize;
-                    rest &= rest - 1;
-                    bits = masks[chunk].bits();
-                }
-                let take = lowest_bits(bits, L::LANES - n);
-                bits &= !take;
-                let ch = &chunks[chunk];
-                let columns = [
-                    ch.origin.x,
-                    ch.origin.y,
-                    ch.origin.z,
-                    ch.dir.x,
-                    ch.dir.y,
-                    ch.dir.z,
-                    ch.tmin,
-                    ch.tmax,
-                ];
-                for (v, out) in columns.iter().zip(scratch.rays.iter_mut()) {
-                    v.compress(take, &mut out[n..]);
-                }
-                for k in 0..I::PREPARED_COLUMNS {
-                    I::prepared_column(&pre[chunk], k)
-                        .compress(take, &mut scratch.prepared[k][n..]);
-                }
-                L::ids_compress(ch.prim, take, &mut scratch.prim[n..]);
-                let mut t = take;
-                while t != 0 {
-                    scratch.source[n] = (chunk as u8, t.trailing_zeros() as u8);
-                    t &= t - 1;
-                    n += 1;
-                }
-            }
-            if n == 0 {
-                return;
-            }
-            // Lanes past `n` hold stale values: an empty interval keeps them
-            // from hitting.
-            let valid = L::mask_from_bits((1u32 << n) - 1);
-            let load = |k: usize| L::load(&scratch.rays[k][..L::LANES]);
-            let o = V3::new(load(0), load(1), load(2));
-            let d = V3::new(load(3), load(4), load(5));
-            let tmin = load(6);
-            let mut tmax = L::select(valid, load(7), L::splat(f32::NEG_INFINITY));
-            let (mut u, mut v) = (L::splat(0.0), L::splat(0.0));
-            let mut best = L::ids_load(&scratch.prim);
-            // Read back only where `found`, so no lane needs its old slot.
-            let mut best_slot = L::ids_splat(u32::MAX);
-            let mut found = L::mask_splat(false);
-            let columns = std::array::from_fn(|k| L::load(&scratch.prepared[k][..L::LANES]));
-            let packed = I::prepare_packed(&o, &d, &columns);
-            for k in prims.clone() {
-                counter.packed_prim_test(&scratch.source[..n]);
-                let h = I::intersect_lanes(&packed, &self.leaves.prims[k], &o, &d, tmin, tmax);
-                if h.mask.none() {
-                    continue;
-                }
-                let id = L::ids_splat(self.leaves.ids[k]);
-                let better = h.mask & valid & closer_lanes(h.t, id, tmax, best);
-                tmax = L::select(better, h.t, tmax);
-                u = L::select(better, h.u, u);
-                v = L::select(better, h.v, v);
-                best = L::ids_select(better, id, best);
-                best_slot = L::ids_select(better, L::ids_splat(k as u32), best_slot);
-                found = found | better;
-            }
-            let mut changed = found.bits();
-            while changed != 0 {
-                let j = changed.trailing_zeros() as usize;
-                changed &= changed - 1;
-                let (c, i) = scratch.source[j];
-                let (c, i) = (c as usize, i as usize);
-                let ch = &mut chunks[c];
-                ch.tmax.set_lane(i, tmax.lane(j));
-                ch.u.set_lane(i, u.lane(j));
-                ch.v.set_lane(i, v.lane(j));
-                L::ids_set_lane(&mut ch.prim, i, L::ids_lane(best, j));
-                L::ids_set_lane(&mut ch.slot, i, L::ids_lane(best_slot, j));
-            }
-            if rest == 0 && bits == 0 {
-                return;
-            }
-        }
-    }
-}
 
 /// Loads the rays at SoA `positions` of a stream into a packet's chunks, in
 /// place (a packet's chunks are reused from packet to packet), and returns
@@ -896,7 +674,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         let mut scratch = PackScratch::new();
         crate::packet::for_each_packet(rays, N * L::LANES, image_width, |ids, positions| {
             let info = load_packet(&mut chunks, rays, positions);
-            self.trace_chunks::<L, O, N, ANY, C>(
+            trace_chunks::<_, L, O, N, ANY, C>(
+                &self.nodes,
+                &self.leaves,
                 &mut chunks,
                 &mut pre,
                 &mut scratch,
@@ -988,7 +768,9 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     *chunk = RayChunk::primary(camera, first_row, &pixels[lo..hi]);
                 }
                 let info = PacketInfo::of(&chunks);
-                self.trace_chunks::<L, O, N, false, _>(
+                trace_chunks::<_, L, O, N, false, _>(
+                    &self.nodes,
+                    &self.leaves,
                     &mut chunks,
                     &mut pre,
                     &mut scratch,
@@ -1015,18 +797,14 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     ) {
         let lanes = ids.chunks(L::LANES).zip(positions.chunks(L::LANES));
         for (c, (lane_ids, lane_positions)) in chunks.iter().zip(lanes) {
-            if !I::FINALIZES {
+            if !<PrimLeaves<P, I> as PacketLeafTest>::FINALIZES {
                 hits.store_lanes::<L>(lane_ids, lane_positions, c.prim, c.tmax, c.u, c.v);
                 continue;
             }
             for (i, (&ray_index, &position)) in lane_ids.iter().zip(lane_positions).enumerate() {
                 let hit = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i).map(|hit| {
-                    // `slot == u32::MAX`: found by the scalar kernel, already final.
-                    let slot = L::ids_lane(c.slot, i) as usize;
-                    match self.leaves.prims.get(slot) {
-                        Some(p) => hit.refined(|h| I::finalize(p, &ray_of(ray_index as usize), h)),
-                        None => hit,
-                    }
+                    let slot = L::ids_lane(c.slot, i);
+                    self.leaves.finalize(slot, &ray_of(ray_index as usize), hit)
                 });
                 hits.set_hit(ray_index as usize, position as usize, hit);
             }

@@ -132,18 +132,4 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
     ) -> Option<Hit> {
         traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, counters)
     }
-
-    /// [`walk`] of this BVH's subtree `start` (the hybrid packet kernels'
-    /// scalar fallback).
-    #[inline(always)]
-    pub(crate) fn walk<O: ChildOrder, const ANY: bool, C: Counter>(
-        &self,
-        ray: &Ray,
-        pre: &I::Prepared,
-        start: usize,
-        best: Option<Hit>,
-        counter: &mut C,
-    ) -> Option<Hit> {
-        walk::<_, _, O, ANY, C>(&self.nodes, &self.leaves, ray, pre, start, best, counter)
-    }
 }
