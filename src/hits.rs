@@ -140,7 +140,7 @@ type LaneArrays = (
 );
 
 #[inline(always)]
-fn lane_arrays<L: Lanes>(prim: L::Ids, t: L, u: L, v: L) -> LaneArrays {
+fn lane_arrays<K: Lanes>(prim: K::Ids, t: K, u: K, v: K) -> LaneArrays {
     use crate::packet::MAX_LANES;
     let mut out: LaneArrays = (
         [0; MAX_LANES],
@@ -148,7 +148,7 @@ fn lane_arrays<L: Lanes>(prim: L::Ids, t: L, u: L, v: L) -> LaneArrays {
         [0.0; MAX_LANES],
         [0.0; MAX_LANES],
     );
-    L::ids_store(prim, &mut out.0);
+    K::ids_store(prim, &mut out.0);
     t.store(&mut out.1);
     u.store(&mut out.2);
     v.store(&mut out.3);
@@ -256,23 +256,23 @@ impl<'a> HitColumns<'a> {
     /// makes them. A full chunk of consecutive positions (a whole tile's
     /// block) is four vector stores; any other is stored lane by lane.
     #[inline(always)]
-    pub fn store_lanes<L: Lanes>(&mut self, positions: &[u32], prim: L::Ids, t: L, u: L, v: L) {
+    pub fn store_lanes<K: Lanes>(&mut self, positions: &[u32], prim: K::Ids, t: K, u: K, v: K) {
         let n = positions.len();
         if n == 0 {
             return;
         }
         debug_assert!(positions.is_sorted_by(|a, b| a < b));
         let first = positions[0] as usize;
-        if n == L::LANES && positions[n - 1] as usize == first + n - 1 {
+        if n == K::LANES && positions[n - 1] as usize == first + n - 1 {
             // Strictly increasing positions with equal ends are a run.
             let run = first..first + n;
-            L::ids_store(prim, &mut self.prim[run.clone()]);
+            K::ids_store(prim, &mut self.prim[run.clone()]);
             t.store(&mut self.t[run.clone()]);
             u.store(&mut self.u[run.clone()]);
             v.store(&mut self.v[run]);
             return;
         }
-        let (p, tt, uu, vv) = lane_arrays::<L>(prim, t, u, v);
+        let (p, tt, uu, vv) = lane_arrays::<K>(prim, t, u, v);
         for (k, &pos) in positions.iter().enumerate() {
             let pos = pos as usize;
             self.prim[pos] = p[k];
@@ -289,14 +289,14 @@ impl<'a> HitColumns<'a> {
 pub trait HitSink {
     /// Stores a chunk's lanes: lane `k` is ray `ids[k]`, at SoA position
     /// `positions[k]` (`prim` is [`NO_HIT`] for a miss).
-    fn store_lanes<L: Lanes>(
+    fn store_lanes<K: Lanes>(
         &mut self,
         ids: &[u32],
         positions: &[u32],
-        prim: L::Ids,
-        t: L,
-        u: L,
-        v: L,
+        prim: K::Ids,
+        t: K,
+        u: K,
+        v: K,
     );
     /// Stores the hit of ray `id`, at SoA position `position`.
     fn set_hit(&mut self, id: usize, position: usize, hit: Option<Hit>);
@@ -312,16 +312,16 @@ pub trait HitSink {
 
 impl HitSink for HitColumns<'_> {
     #[inline(always)]
-    fn store_lanes<L: Lanes>(
+    fn store_lanes<K: Lanes>(
         &mut self,
         _: &[u32],
         positions: &[u32],
-        prim: L::Ids,
-        t: L,
-        u: L,
-        v: L,
+        prim: K::Ids,
+        t: K,
+        u: K,
+        v: K,
     ) {
-        HitColumns::store_lanes::<L>(self, positions, prim, t, u, v)
+        HitColumns::store_lanes::<K>(self, positions, prim, t, u, v)
     }
     #[inline(always)]
     fn set_hit(&mut self, _: usize, position: usize, hit: Option<Hit>) {
@@ -335,8 +335,8 @@ impl HitSink for HitColumns<'_> {
 
 impl HitSink for [Option<Hit>] {
     #[inline(always)]
-    fn store_lanes<L: Lanes>(&mut self, ids: &[u32], _: &[u32], prim: L::Ids, t: L, u: L, v: L) {
-        let (p, tt, uu, vv) = lane_arrays::<L>(prim, t, u, v);
+    fn store_lanes<K: Lanes>(&mut self, ids: &[u32], _: &[u32], prim: K::Ids, t: K, u: K, v: K) {
+        let (p, tt, uu, vv) = lane_arrays::<K>(prim, t, u, v);
         let mut put = |k: usize| {
             self[ids[k] as usize] = Hit::from_parts(p[k], tt[k], uu[k], vv[k]);
         };
@@ -345,7 +345,7 @@ impl HitSink for [Option<Hit>] {
         // consecutive stores fill one row's run of hits in the caller's
         // row-major list instead of four rows in turn.
         let n = ids.len();
-        if n == L::LANES && n >= 8 && n.is_multiple_of(4) && ids[4] == ids[0] + 1 {
+        if n == K::LANES && n >= 8 && n.is_multiple_of(4) && ids[4] == ids[0] + 1 {
             for r in 0..4 {
                 for c in 0..n / 4 {
                     put(4 * c + r);

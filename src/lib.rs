@@ -13,7 +13,9 @@
 //!   accelerators.
 //! - [`bvh`]: flat 32-byte nodes in depth-first order, the notes' midpoint
 //!   builder and binned SAH, traversal with a compile-time child order
-//!   (left-first, sign-ordered, reversed-sign, distance-ordered).
+//!   (left-first, sign-ordered, reversed-sign, distance-ordered), a walk
+//!   generic over the node layout and the leaf test, and two-level scenes
+//!   of transformed instances.
 //! - [`reference`]: the f64 watertight closest hit every accelerator is
 //!   scored against, and [`score`]: the protocol's error columns.
 //! - [`scene`]: OBJ loading, the protocol's scenes and cameras, procedural
@@ -44,6 +46,11 @@
 //! # Ok::<(), volley::geometry::GeometryError>(())
 //! ```
 //!
+//! Widths have one name each in type parameters: `N` is a tree node's
+//! arity, `K` a lane type (a register of `K::LANES` rays, [`simd::Lanes`]),
+//! `R` the registers in a packet (`R · K::LANES` rays). In the grids, `L` is
+//! the cell layout.
+//!
 //! Comparisons on floats are often written negated (`!(x >= 0.0)`) on
 //! purpose: that form is true for NaN, which must reject.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -51,6 +58,7 @@
 pub mod aabb;
 pub mod accel;
 pub mod bvh;
+pub mod count;
 #[cfg(feature = "embree")]
 pub mod embree;
 #[cfg(feature = "cli")]

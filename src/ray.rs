@@ -213,8 +213,8 @@ impl Hit {
 
     /// Lane `i` of lane registers of hits ([`Hit::from_parts`]).
     #[inline(always)]
-    pub fn from_lane<L: Lanes>(prim: L::Ids, t: L, u: L, v: L, i: usize) -> Option<Hit> {
-        Hit::from_parts(L::ids_lane(prim, i), t.lane(i), u.lane(i), v.lane(i))
+    pub fn from_lane<K: Lanes>(prim: K::Ids, t: K, u: K, v: K, i: usize) -> Option<Hit> {
+        Hit::from_parts(K::ids_lane(prim, i), t.lane(i), u.lane(i), v.lane(i))
     }
 }
 
@@ -224,8 +224,8 @@ impl Hit {
 /// kernel, scalar and SIMD, decides by it, which makes the closest hit
 /// independent of the order primitives are tested in.
 #[inline(always)]
-pub fn closer_lanes<L: Lanes>(t: L, id: L::Ids, best_t: L, best_prim: L::Ids) -> L::Mask {
-    t.lt(best_t) | (t.eq(best_t) & L::ids_lt(id, best_prim))
+pub fn closer_lanes<K: Lanes>(t: K, id: K::Ids, best_t: K, best_prim: K::Ids) -> K::Mask {
+    t.lt(best_t) | (t.eq(best_t) & K::ids_lt(id, best_prim))
 }
 
 #[cfg(test)]

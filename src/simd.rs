@@ -28,7 +28,7 @@ pub trait Mask: Copy + BitAnd<Output = Self> + BitOr<Output = Self> + Not<Output
     }
 }
 
-/// `L::LANES` f32 lanes.
+/// `K::LANES` f32 lanes.
 pub trait Lanes:
     Copy
     + Send
@@ -146,20 +146,20 @@ pub fn prefetch_slice<T>(values: &[T]) {
     let _ = (start, end);
 }
 
-/// Reduction of `N` lanes (4, 8 or 16) by halves: the upper half is
+/// Reduction of `K` lanes (4, 8 or 16) by halves: the upper half is
 /// combined with the lower half, lane by lane, in `f32x4` quarters until
 /// four lanes are left, which are combined as `(a0 ∘ a2) ∘ (a1 ∘ a3)`.
-/// `log2 N` steps of vector operations instead of the `N - 1` dependent
+/// `log2 K` steps of vector operations instead of the `K - 1` dependent
 /// scalar operations of a left-to-right fold.
 #[inline(always)]
-fn halving_reduce<const N: usize>(
-    a: &[f32; N],
+fn halving_reduce<const K: usize>(
+    a: &[f32; K],
     vector: impl Fn(f32x4, f32x4) -> f32x4,
     f: impl Fn(f32, f32) -> f32,
 ) -> f32 {
-    const { assert!(N == 4 || N == 8 || N == 16) };
+    const { assert!(K == 4 || K == 8 || K == 16) };
     let mut quarters = [f32x4::ZERO; 4];
-    let mut n = N / 4;
+    let mut n = K / 4;
     for (i, q) in quarters.iter_mut().enumerate().take(n) {
         *q = f32x4::from([a[4 * i], a[4 * i + 1], a[4 * i + 2], a[4 * i + 3]]);
     }
@@ -564,13 +564,13 @@ wide_lanes!(f32x16, u32x16, 16);
 
 /// Three lane vectors: a 3-vector per lane.
 #[derive(Clone, Copy, Debug)]
-pub struct V3<L> {
-    pub x: L,
-    pub y: L,
-    pub z: L,
+pub struct V3<K> {
+    pub x: K,
+    pub y: K,
+    pub z: K,
 }
 
-impl<L: Lanes> Sub for V3<L> {
+impl<K: Lanes> Sub for V3<K> {
     type Output = Self;
     #[inline(always)]
     fn sub(self, o: Self) -> Self {
@@ -578,18 +578,18 @@ impl<L: Lanes> Sub for V3<L> {
     }
 }
 
-impl<L: Lanes> V3<L> {
+impl<K: Lanes> V3<K> {
     #[inline(always)]
-    pub fn new(x: L, y: L, z: L) -> Self {
+    pub fn new(x: K, y: K, z: K) -> Self {
         V3 { x, y, z }
     }
     #[inline(always)]
     pub fn splat(v: glam::Vec3) -> Self {
-        V3::new(L::splat(v.x), L::splat(v.y), L::splat(v.z))
+        V3::new(K::splat(v.x), K::splat(v.y), K::splat(v.z))
     }
     /// `x·x' + y·y' + z·z'`, summed left to right.
     #[inline(always)]
-    pub fn dot(self, o: Self) -> L {
+    pub fn dot(self, o: Self) -> K {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
     #[inline(always)]
@@ -601,7 +601,7 @@ impl<L: Lanes> V3<L> {
         )
     }
     #[inline(always)]
-    pub fn get(self, axis: usize) -> L {
+    pub fn get(self, axis: usize) -> K {
         match axis {
             0 => self.x,
             1 => self.y,
@@ -614,66 +614,66 @@ impl<L: Lanes> V3<L> {
 mod tests {
     use super::*;
 
-    fn check<L: Lanes>() {
-        let a = L::from_fn(|i| i as f32 - 1.5);
-        let nan = L::splat(f32::NAN);
-        for i in 0..L::LANES {
+    fn check<K: Lanes>() {
+        let a = K::from_fn(|i| i as f32 - 1.5);
+        let nan = K::splat(f32::NAN);
+        for i in 0..K::LANES {
             assert_eq!(a.max(nan).lane(i), a.lane(i), "max drops NaN other");
             assert_eq!(nan.max(a).lane(i), a.lane(i), "max drops NaN self");
             assert_eq!(a.min(nan).lane(i), a.lane(i), "min drops NaN other");
             assert_eq!(nan.min(a).lane(i), a.lane(i), "min drops NaN self");
         }
         assert!(nan.lt(a).none() && nan.ge(a).none(), "NaN compares false");
-        let m = L::mask_from_bits(0b1010_1010_1010_1010);
+        let m = K::mask_from_bits(0b1010_1010_1010_1010);
         assert_eq!(
             m.bits(),
-            0b1010_1010_1010_1010 & ((1u64 << L::LANES) - 1) as u32
+            0b1010_1010_1010_1010 & ((1u64 << K::LANES) - 1) as u32
         );
         assert_eq!(
-            L::sign_negative(L::splat(-0.0)).bits().count_ones() as usize,
-            L::LANES
+            K::sign_negative(K::splat(-0.0)).bits().count_ones() as usize,
+            K::LANES
         );
-        let ids = L::ids_select(m, L::ids_splat(7), L::ids_splat(u32::MAX));
-        for i in 0..L::LANES {
+        let ids = K::ids_select(m, K::ids_splat(7), K::ids_splat(u32::MAX));
+        for i in 0..K::LANES {
             let expect = if m.bits() >> i & 1 != 0 { 7 } else { u32::MAX };
-            assert_eq!(L::ids_lane(ids, i), expect);
+            assert_eq!(K::ids_lane(ids, i), expect);
         }
         assert_eq!(
-            L::ids_lt(L::ids_splat(3), L::ids_splat(u32::MAX))
+            K::ids_lt(K::ids_splat(3), K::ids_splat(u32::MAX))
                 .bits()
                 .count_ones() as usize,
-            L::LANES
+            K::LANES
         );
         // Reductions see every lane: the smallest and largest lane wherever
         // it is, NaN lanes dropped like `f32::min`/`max`, and sums of small
         // integers (exact in any order) equal to the left-to-right fold.
-        for at in 0..L::LANES {
-            let v = L::from_fn(|i| if i == at { -100.0 } else { (i * 7 % 5) as f32 });
+        for at in 0..K::LANES {
+            let v = K::from_fn(|i| if i == at { -100.0 } else { (i * 7 % 5) as f32 });
             assert_eq!(v.reduce_min(), -100.0, "min at lane {at}");
             assert_eq!((-v).reduce_max(), 100.0, "max at lane {at}");
-            let with_nan = L::from_fn(|i| if i == at { f32::NAN } else { i as f32 });
-            let finite = (0..L::LANES).filter(|&i| i != at);
+            let with_nan = K::from_fn(|i| if i == at { f32::NAN } else { i as f32 });
+            let finite = (0..K::LANES).filter(|&i| i != at);
             let (lo, hi) = (finite.clone().min(), finite.max());
             // With no other lane (one-lane `f32`) the NaN itself is left.
             let (min, max) = (with_nan.reduce_min(), with_nan.reduce_max());
             assert_eq!(lo.map(|i| i as f32), (!min.is_nan()).then_some(min));
             assert_eq!(hi.map(|i| i as f32), (!max.is_nan()).then_some(max));
         }
-        let ints = L::from_fn(|i| (i * i) as f32 - 3.0);
-        let fold: f32 = (0..L::LANES).map(|i| ints.lane(i)).sum();
+        let ints = K::from_fn(|i| (i * i) as f32 - 3.0);
+        let fold: f32 = (0..K::LANES).map(|i| ints.lane(i)).sum();
         assert_eq!(ints.reduce_add(), fold);
         // Compaction keeps the chosen lanes in lane order (for 16 lanes on
         // AVX-512, the compress instructions), for every mask of a sweep.
-        let ids = L::ids_load(&std::array::from_fn::<u32, 16, _>(|i| 100 + i as u32));
+        let ids = K::ids_load(&std::array::from_fn::<u32, 16, _>(|i| 100 + i as u32));
         // Every mask up to 8 lanes; for 16, an odd stride (both ends of
         // each lane's bit are hit) and the full mask.
-        let stride = if L::LANES > 8 { 97 } else { 1 };
-        let masks = (0u32..1 << L::LANES).step_by(stride);
-        for bits in masks.chain([((1u64 << L::LANES) - 1) as u32]) {
-            let chosen: Vec<usize> = (0..L::LANES).filter(|i| bits >> i & 1 != 0).collect();
+        let stride = if K::LANES > 8 { 97 } else { 1 };
+        let masks = (0u32..1 << K::LANES).step_by(stride);
+        for bits in masks.chain([((1u64 << K::LANES) - 1) as u32]) {
+            let chosen: Vec<usize> = (0..K::LANES).filter(|i| bits >> i & 1 != 0).collect();
             let (mut vals, mut got_ids) = ([f32::NAN; 16], [0u32; 16]);
             ints.compress(bits, &mut vals);
-            L::ids_compress(ids, bits, &mut got_ids);
+            K::ids_compress(ids, bits, &mut got_ids);
             for (k, &i) in chosen.iter().enumerate() {
                 assert_eq!(vals[k], ints.lane(i), "mask {bits:#b}, value {k}");
                 assert_eq!(got_ids[k], 100 + i as u32, "mask {bits:#b}, id {k}");

@@ -13,24 +13,24 @@ use crate::simd::Lanes;
 use crate::work::{Figure, WorkSummary};
 use std::marker::PhantomData;
 
-/// A BVH traced with packets of `N` chunks of `L` lanes, child order `O`.
+/// A BVH traced with packets of `R` chunks of `K` lanes, child order `O`.
 pub struct BvhPacketAccelerator<
     P: Primitive,
     I: PacketIntersector<P>,
     O: PacketOrder,
-    L: Lanes,
-    const N: usize,
+    K: Lanes,
+    const R: usize,
 > {
     pub bvh: Bvh<P, I>,
     name: String,
     /// The hybrid threshold (single-register packets) and packed leaves
     /// (packets of several chunks).
     pub options: PacketOptions,
-    _order: PhantomData<(O, L)>,
+    _order: PhantomData<(O, K)>,
 }
 
-impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: usize>
-    BvhPacketAccelerator<P, I, O, L, N>
+impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, K: Lanes, const R: usize>
+    BvhPacketAccelerator<P, I, O, K, R>
 {
     pub fn build(
         prims: &[P],
@@ -44,7 +44,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
     /// ([`PacketOptions::packed_leaves`]), on a tree built for them
     /// ([`BuildParams::for_packed_leaves`]); named `packet{rays}x{lanes}p`.
     pub fn build_packed_leaves(prims: &[P], params: BuildParams) -> Result<Self, GeometryError> {
-        Self::build_with(prims, params.for_packed_leaves(), None, N > 1)
+        Self::build_with(prims, params.for_packed_leaves(), None, R > 1)
     }
 
     fn build_with(
@@ -54,8 +54,8 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         packed_leaves: bool,
     ) -> Result<Self, GeometryError> {
         let bvh = Bvh::build(prims, params)?;
-        let lanes = L::LANES;
-        let (traversal, threshold) = if N == 1 {
+        let lanes = K::LANES;
+        let (traversal, threshold) = if R == 1 {
             let t = hybrid_threshold.unwrap_or(default_hybrid_threshold(lanes));
             let traversal = BvhTraversal::Packet {
                 lanes,
@@ -64,7 +64,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
             (traversal, t)
         } else {
             let traversal = BvhTraversal::LargePacket {
-                rays: N * lanes,
+                rays: R * lanes,
                 lanes,
                 packed: packed_leaves,
             };
@@ -89,8 +89,8 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
     }
 }
 
-impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: usize> Accelerator
-    for BvhPacketAccelerator<P, I, O, L, N>
+impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, K: Lanes, const R: usize> Accelerator
+    for BvhPacketAccelerator<P, I, O, K, R>
 {
     fn name(&self) -> &str {
         &self.name
@@ -121,7 +121,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         hits: &mut [Option<Hit>],
     ) {
         self.bvh
-            .trace_packets::<L, O, N>(stream, hits, image_width, self.options);
+            .trace_packets::<K, O, R>(stream, hits, image_width, self.options);
     }
 
     fn trace_stream_soa(
@@ -131,7 +131,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         hits: &mut HitColumns<'_>,
     ) {
         self.bvh
-            .trace_packets_soa::<L, O, N>(stream, hits, image_width, self.options);
+            .trace_packets_soa::<K, O, R>(stream, hits, image_width, self.options);
     }
 
     fn has_soa_kernel(&self) -> bool {
@@ -140,7 +140,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
 
     fn trace_camera(&self, camera: &CameraBasis, first_row: u32, hits: &mut [Option<Hit>]) {
         self.bvh
-            .trace_camera::<L, O, N>(camera, first_row, hits, self.options);
+            .trace_camera::<K, O, R>(camera, first_row, hits, self.options);
     }
 
     fn occluded_stream(
@@ -150,7 +150,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         occluded: &mut [bool],
     ) {
         self.bvh
-            .occluded_packets::<L, O, N>(stream, occluded, image_width);
+            .occluded_packets::<K, O, R>(stream, occluded, image_width);
     }
 
     fn build_ms(&self) -> f64 {
@@ -163,8 +163,8 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
 
     fn stats(&self) -> Vec<(&'static str, String)> {
         let mut rows = bvh_stat_rows(&self.bvh);
-        rows.push(("packet rays", (N * L::LANES).to_string()));
-        rows.push(("lanes", L::LANES.to_string()));
+        rows.push(("packet rays", (R * K::LANES).to_string()));
+        rows.push(("lanes", K::LANES.to_string()));
         rows.push((
             "hybrid threshold",
             self.options.hybrid_threshold.to_string(),
@@ -186,9 +186,9 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         stream: &RayStream,
         image_width: Option<usize>,
     ) -> Option<crate::work::RayWork> {
-        let mut c = crate::bvh::PacketCounters::per_ray(stream.len(), L::LANES);
+        let mut c = crate::bvh::PacketCounters::per_ray(stream.len(), K::LANES);
         let mut hits = vec![None; stream.len()];
-        self.bvh.trace_packets_counted::<L, O, N>(
+        self.bvh.trace_packets_counted::<K, O, R>(
             stream,
             &mut hits,
             image_width,
@@ -201,7 +201,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
     fn work(&self, stream: &RayStream, image_width: Option<usize>) -> WorkSummary {
         let mut c = crate::bvh::PacketCounters::default();
         let mut hits = vec![None; stream.len()];
-        self.bvh.trace_packets_counted::<L, O, N>(
+        self.bvh.trace_packets_counted::<K, O, R>(
             stream,
             &mut hits,
             image_width,
@@ -210,7 +210,7 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
         );
         let n = stream.len().max(1) as f64;
         let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
-        let lanes = L::LANES as u64;
+        let lanes = K::LANES as u64;
         WorkSummary {
             figures: vec![
                 ("packet nodes per ray", per_ray(c.nodes)),
@@ -218,15 +218,15 @@ impl<P: Primitive, I: PacketIntersector<P>, O: PacketOrder, L: Lanes, const N: u
                 ("prim tests per ray", per_ray(c.prim_tests * lanes)),
                 (
                     "box SIMD utilization",
-                    Figure::Share(c.box_utilization(L::LANES)),
+                    Figure::Share(c.box_utilization(K::LANES)),
                 ),
                 (
                     "box lanes that hit",
-                    Figure::Share(c.box_hit_share(L::LANES)),
+                    Figure::Share(c.box_hit_share(K::LANES)),
                 ),
                 (
                     "prim SIMD utilization",
-                    Figure::Share(c.prim_utilization(L::LANES)),
+                    Figure::Share(c.prim_utilization(K::LANES)),
                 ),
                 ("lanes to scalar", Figure::Share(c.scalar_lanes as f64 / n)),
             ],

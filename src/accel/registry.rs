@@ -444,21 +444,21 @@ fn bvh_packets<P: ScenePrimitive, I: PacketIntersector<P>, O: PacketOrder>(r: &m
     bvh_packet::<P, I, O, f32x16, 16>(r, &[]);
 }
 
-/// Packets of `N` registers of `L`: one register with the default and the
+/// Packets of `R` registers of `K`: one register with the default and the
 /// listed hybrid `thresholds`, or large packets (packed leaves too, for
 /// 256 rays).
 fn bvh_packet<
     P: ScenePrimitive,
     I: PacketIntersector<P>,
     O: PacketOrder,
-    L: Lanes,
-    const N: usize,
+    K: Lanes,
+    const R: usize,
 >(
     r: &mut Vec<Entry>,
     thresholds: &[u32],
 ) {
-    let (rays, lanes) = (N * L::LANES, L::LANES);
-    let traversals: Vec<BvhTraversal> = if N == 1 {
+    let (rays, lanes) = (R * K::LANES, K::LANES);
+    let traversals: Vec<BvhTraversal> = if R == 1 {
         let named = thresholds.iter().map(|&t| Some(t));
         std::iter::once(None)
             .chain(named)
@@ -479,11 +479,11 @@ fn bvh_packet<
             })
             .collect()
     };
-    let by_default = const { codegen::bvh_packet(I::TEST, O::ORDER, N * L::LANES, L::LANES) };
+    let by_default = const { codegen::bvh_packet(I::TEST, O::ORDER, R * K::LANES, K::LANES) };
     let build: Option<Constructor> = if const {
-        FULL_MATRIX || codegen::bvh_packet(I::TEST, O::ORDER, N * L::LANES, L::LANES)
+        FULL_MATRIX || codegen::bvh_packet(I::TEST, O::ORDER, R * K::LANES, K::LANES)
     } {
-        Some(build_bvh_packet::<P, I, O, L, N>)
+        Some(build_bvh_packet::<P, I, O, K, R>)
     } else {
         None
     };
@@ -533,24 +533,24 @@ fn build_bvh_packet<
     P: ScenePrimitive,
     I: PacketIntersector<P>,
     O: PacketOrder,
-    L: Lanes,
-    const N: usize,
+    K: Lanes,
+    const R: usize,
 >(
     spec: &AccelSpec,
     scene: &Scene,
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
     let (s, params, prims) = bvh_parts::<P>(spec, scene, params)?;
-    type Packets<P, I, O, L, const N: usize> = BvhPacketAccelerator<P, I, O, L, N>;
+    type Packets<P, I, O, K, const R: usize> = BvhPacketAccelerator<P, I, O, K, R>;
     Ok(Box::new(match s.traversal {
         BvhTraversal::Packet { threshold, .. } => {
-            Packets::<P, I, O, L, N>::build(prims, params, threshold)?
+            Packets::<P, I, O, K, R>::build(prims, params, threshold)?
         }
         BvhTraversal::LargePacket { packed: true, .. } => {
-            Packets::<P, I, O, L, N>::build_packed_leaves(prims, params)?
+            Packets::<P, I, O, K, R>::build_packed_leaves(prims, params)?
         }
         BvhTraversal::LargePacket { packed: false, .. } => {
-            Packets::<P, I, O, L, N>::build(prims, params, None)?
+            Packets::<P, I, O, K, R>::build(prims, params, None)?
         }
         BvhTraversal::Scalar => return Err(mismatch(spec)),
     }))
@@ -601,21 +601,21 @@ fn grid_scalar<P: ScenePrimitive, I: PacketIntersector<P>, L: CellLayout>(r: &mu
     add(r, grid_specs::<I, P, L>(&shapes), true, Some(build));
 }
 
-/// Packets of `N` registers of `W`: one register by the lane DDA (each ray
+/// Packets of `R` registers of `K`: one register by the lane DDA (each ray
 /// its cells, or each cell against all lanes) and by coherent grid
 /// traversal, or coherent grid traversal of larger tiles.
 fn grid_packet<
     P: ScenePrimitive,
     I: PacketIntersector<P>,
     L: CellLayout,
-    W: GridLanes,
-    const N: usize,
+    K: GridLanes,
+    const R: usize,
 >(
     r: &mut Vec<Entry>,
 ) {
-    let (rays, lanes) = (N * W::LANES, W::LANES);
+    let (rays, lanes) = (R * K::LANES, K::LANES);
     let coherent = GridTraversal::Coherent { rays, lanes };
-    let shapes: Vec<(GridTraversal, bool)> = if N == 1 {
+    let shapes: Vec<(GridTraversal, bool)> = if R == 1 {
         vec![
             (GridTraversal::Packet { lanes }, false),
             (GridTraversal::PacketUnion { lanes }, false),
@@ -624,10 +624,10 @@ fn grid_packet<
     } else {
         vec![(coherent, false)]
     };
-    let by_default = const { codegen::grid_packet(I::TEST, L::LAYOUT, N * W::LANES) };
+    let by_default = const { codegen::grid_packet(I::TEST, L::LAYOUT, R * K::LANES) };
     let build: Option<Constructor> =
-        if const { FULL_MATRIX || codegen::grid_packet(I::TEST, L::LAYOUT, N * W::LANES) } {
-            Some(build_grid_packet::<P, I, L, W, N>)
+        if const { FULL_MATRIX || codegen::grid_packet(I::TEST, L::LAYOUT, R * K::LANES) } {
+            Some(build_grid_packet::<P, I, L, K, R>)
         } else {
             None
         };
@@ -649,8 +649,8 @@ fn build_grid_packet<
     P: ScenePrimitive,
     I: PacketIntersector<P>,
     L: CellLayout,
-    W: GridLanes,
-    const N: usize,
+    K: GridLanes,
+    const R: usize,
 >(
     spec: &AccelSpec,
     scene: &Scene,
@@ -663,7 +663,7 @@ fn build_grid_packet<
         GridTraversal::Coherent { .. } => PacketWalk::Coherent,
         GridTraversal::Scalar => return Err(mismatch(spec)),
     };
-    Ok(Box::new(GridPacketAccelerator::<P, I, L, W, N>::build(
+    Ok(Box::new(GridPacketAccelerator::<P, I, L, K, R>::build(
         prims, params, walk,
     )?))
 }

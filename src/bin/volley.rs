@@ -7,15 +7,14 @@ use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use volley::accel::{
-    AccelSpec, Accelerator, BvhSpec, BvhTraversal, PrimKind, build_accelerator, parse_accelerator,
-    registry,
+    AccelSpec, BvhSpec, BvhTraversal, PrimKind, build_accelerator, parse_accelerator, registry,
 };
 use volley::bvh::{BuildParams, Builder};
 use volley::measure;
 use volley::protocol::{self, RaySet};
 use volley::ray::Ray;
 use volley::render::shade::Shade;
-use volley::report::{self, PreparedRays, Row, SceneReference};
+use volley::report::{self, Row, SceneReference, run};
 use volley::scene::{self, Scene};
 
 #[derive(Parser)]
@@ -623,25 +622,7 @@ fn write_text(path: &Path, text: &str) -> Result<()> {
 }
 
 fn cmd_report(args: &ReportArgs) -> Result<()> {
-    let ReportArgs {
-        scene: scenes,
-        rays,
-        accel: accels,
-        threads,
-        pool_start,
-        ramp_up_ms,
-        runs,
-        side_by_side,
-        json,
-        plot,
-        list,
-        ..
-    } = args;
-    let (cold_pool, ramp_up_ms, runs, side_by_side) =
-        (pool_start == "cold", *ramp_up_ms, *runs, *side_by_side);
-    let (json, plot, list) = (json.as_deref(), plot.as_deref(), *list);
-    let (scenes, rays, accels, threads) = (&scenes[..], &rays[..], &accels[..], &threads[..]);
-    let (pool_start, ramp_up) = match (cold_pool, ramp_up_ms) {
+    let (pool_start, ramp_up) = match (args.pool_start == "cold", args.ramp_up_ms) {
         (true, Some(ms)) if ms > 0 => {
             return Err(format!(
                 "--ramp-up-ms {ms}: --pool-start cold times every run as a caller meets it, with no ramp-up"
@@ -654,7 +635,7 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
             ms.map_or(measure::RAMP_UP, std::time::Duration::from_millis),
         ),
     };
-    if list {
+    if args.list {
         for (kind, what) in [
             (PrimKind::Triangle, "triangle"),
             (PrimKind::Sphere, "sphere"),
@@ -673,21 +654,11 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
         }
         return Ok(());
     }
-    if runs < 5 {
-        return Err(format!("--runs {runs}: the protocol asks for at least 5 runs").into());
-    }
-    if threads.contains(&0) {
-        return Err("--threads must be at least 1".into());
-    }
-    let side_by_side = side_by_side.unwrap_or(SIDE_BY_SIDE);
-    if side_by_side == 0 {
-        return Err("--side-by-side 0: at least one row must be measured at a time".into());
-    }
-    let mut threads = threads.to_vec();
+    let mut threads = args.threads.clone();
     let mut seen = std::collections::HashSet::new();
     threads.retain(|t| seen.insert(*t));
     let mut names: Vec<String> = Vec::new();
-    for s in scenes {
+    for s in &args.scene {
         if s == "all" {
             names.push(scene::DEFAULT_SCENE.to_string());
             names.extend(PROTOCOL_SCENES.iter().map(|s| s.to_string()));
@@ -698,7 +669,7 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
     names.dedup();
     let mut sets = Vec::new();
     let mut files = Vec::new();
-    for r in rays {
+    for r in &args.rays {
         match r.as_str() {
             "primary" => sets.push(RaySet::Primary),
             "bounce" => sets.push(RaySet::Bounce),
@@ -718,18 +689,25 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
             Ok((name, protocol::read_rays(f)?))
         })
         .collect::<Result<_>>()?;
-    for scene in &loaded {
-        for a in accels.iter().filter(|a| *a != "all") {
-            parse_accelerator(a, scene.kind())?;
-        }
-    }
+    let plan = run::Plan {
+        scenes: &loaded,
+        sets: &sets,
+        files: &file_rays,
+        accels: &args.accel,
+        threads: &threads,
+        pool_start,
+        ramp_up,
+        runs: args.runs,
+        side_by_side: args.side_by_side.unwrap_or(run::SIDE_BY_SIDE),
+    };
+    plan.validate()?;
     eprintln!(
         "volley report: built for {}; {}",
         volley::isa(),
         volley::build_profile()
     );
     eprintln!(
-        "volley report: isa {}, threads {}{}, {runs} runs each, taken in turn by up to {} rows",
+        "volley report: isa {}, threads {}{}, {} runs each, taken in turn by up to {} rows",
         volley::isa(),
         threads
             .iter()
@@ -741,131 +719,43 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
         } else {
             String::new()
         },
-        side_by_side.max(threads.len()),
+        plan.runs,
+        plan.side_by_side.max(threads.len()),
     );
-    let mut rows = Vec::new();
-    for scene in &loaded {
-        let accel_names = match accels {
-            [] => registry().report_default(scene.kind()),
-            [a] if a == "all" => registry().names(scene.kind()),
-            named => named.to_vec(),
-        };
-        eprintln!("{}: computing reference hits ...", scene.name);
-        let reference = SceneReference::new(scene);
-        let mut prepared = report::protocol_rays(scene, &reference, &sets);
-        for (name, r) in &file_rays {
-            prepared.push(PreparedRays {
-                name: name.clone(),
-                reference: reference.hits(r),
-                rays: r.clone(),
-                image_width: image_width_of(r),
-                camera: None,
-            });
-        }
-        let bar = progress(
-            (accel_names.len() * threads.len() * prepared.len()) as u64,
-            &scene.name,
-        );
-        // Accelerators are built and measured in small batches, every row of
-        // a batch (accelerator × thread count) taking its runs in turn.
-        for batch in accel_names.chunks((side_by_side / threads.len()).max(1)) {
-            bar.set_message(format!("{} {}", scene.name, batch.join(" ")));
-            let built: Vec<Box<dyn Accelerator>> = batch
-                .iter()
-                .map(|name| build_accelerator(name, scene, BuildParams::default()))
-                .collect::<std::result::Result<_, _>>()?;
-            let contenders: Vec<measure::Contender> = built
-                .iter()
-                .flat_map(|a| {
-                    threads.iter().map(move |&t| measure::Contender {
-                        accel: a.as_ref(),
-                        threads: t,
-                        pool_start,
-                        ramp_up,
-                    })
-                })
-                .collect();
-            for set in &prepared {
-                let ms = measure::measure_with_camera(
-                    &contenders,
-                    &set.rays,
-                    &set.reference,
-                    runs,
-                    set.image_width,
-                    set.camera.as_ref(),
-                );
-                if let Some((c, _)) = contenders.iter().zip(&ms).find(|(_, m)| !m.kernel_agrees) {
-                    return Err(format!(
-                        "{}: the kernel-only path's hits differ from the user path's on {} / {}",
-                        c.accel.name(),
-                        scene.name,
-                        set.name
-                    )
-                    .into());
-                }
-                let scaling = measure::scaling_over_one_thread(&contenders, &ms);
-                for ((c, m), scaling) in contenders.iter().zip(&ms).zip(scaling) {
-                    rows.push(
-                        Row::new(&scene.name, &set.name, c.accel, c.threads, m)
-                            .with_start(c.pool_start, c.ramp_up)
-                            .with_scaling(scaling),
-                    );
-                }
-                bar.inc(contenders.len() as u64);
+    let mut bar: Option<ProgressBar> = None;
+    let rows = plan.run(|p| match p {
+        run::Progress::Reference { scene } => eprintln!("{scene}: computing reference hits ..."),
+        run::Progress::Scene { scene, rows } => bar = Some(progress(rows as u64, scene)),
+        run::Progress::Batch { scene, names } => {
+            if let Some(b) = &bar {
+                b.set_message(format!("{scene} {}", names.join(" ")));
             }
         }
-        bar.finish_and_clear();
-    }
+        run::Progress::Measured { rows } => {
+            if let Some(b) = &bar {
+                b.inc(rows as u64);
+            }
+        }
+        run::Progress::SceneDone => {
+            if let Some(b) = bar.take() {
+                b.finish_and_clear();
+            }
+        }
+    })?;
     // Tables grouped by scene and ray set.
     print!("{}", report::table(&rows));
-    println!(
-        "\nisa {}; {}.\nMrays/s is the user's call (rays as held in, one hit per ray in ray order out), the median of {runs} runs; kernel: the same kernel from prepared SoA rays into SoA hit columns; camera: primary rays made in registers from the camera, hits in ray order. Errors are against the f64 watertight reference.",
-        volley::isa(),
-        volley::build_profile()
-    );
-    let several = threads.iter().any(|&t| t > 1);
-    match pool_start {
-        measure::PoolStart::Hot => {
-            if !ramp_up.is_zero() {
-                println!(
-                    "Each tracing thread spins {} ms before a timed run starts its clock (--ramp-up-ms).",
-                    ramp_up.as_millis()
-                );
-            }
-            if several {
-                println!(
-                    "Rows on several threads are timed from the moment every worker runs (--pool-start hot)."
-                );
-            }
-        }
-        measure::PoolStart::Cold if several => println!(
-            "Rows marked 2c, 4c, ... are timed from before the sleeping pool is woken (--pool-start cold)."
-        ),
-        measure::PoolStart::Cold => {}
-    }
-    if several && threads.contains(&1) {
-        println!(
-            "vs 1t: throughput over the same accelerator's one-thread row, the median of the ratios of runs taken in the same round."
-        );
-    }
-    if let Some(path) = json {
+    print!("\n{}", plan.footnotes());
+    if let Some(path) = &args.json {
         write_text(path, &report::to_json(&rows))?;
         eprintln!("wrote {} rows to {}", rows.len(), path.display());
     }
-    if let Some(path) = plot {
+    if let Some(path) = &args.plot {
         for written in report::plot::write(&rows, path)? {
             eprintln!("wrote {}", written.display());
         }
     }
     Ok(())
 }
-
-/// Rows (accelerator × thread count) that `volley report` measures side by
-/// side by default, taking their runs in turn (`--side-by-side`): enough
-/// for a few volley kernels beside obvhs's six presets on 1 and 2 threads,
-/// while a protocol mesh's structures and hits for them take a few hundred
-/// MB.
-const SIDE_BY_SIDE: usize = 24;
 
 /// `volley report --stress`: the stress cases, their table and the totals
 /// per accelerator. `ignored` holds the options that apply to scenes only.
@@ -977,22 +867,6 @@ fn cmd_rays(scene_name: &str, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Coherent when most rays share the first ray's origin (a pinhole camera's rays).
-fn looks_coherent(rays: &[Ray]) -> bool {
-    let Some(first) = rays.first() else {
-        return true;
-    };
-    let same = rays.iter().filter(|r| r.origin == first.origin).count();
-    same * 10 >= rays.len() * 9
-}
-
-/// The protocol image width when a ray file holds a whole protocol image
-/// of coherent rays (so packets can trace tiles); else none.
-fn image_width_of(rays: &[Ray]) -> Option<usize> {
-    let w = protocol::WIDTH as usize;
-    (rays.len() == w * protocol::HEIGHT as usize && looks_coherent(rays)).then_some(w)
-}
-
 fn cmd_trace(args: &TraceArgs) -> Result<()> {
     let TraceArgs {
         scene: scene_name,
@@ -1016,7 +890,7 @@ fn cmd_trace(args: &TraceArgs) -> Result<()> {
     }
     let rays = protocol::read_rays(rays_path)?;
     let name = if accel_name == "auto" {
-        let coherent = looks_coherent(&rays);
+        let coherent = run::looks_coherent(&rays);
         let kind = if coherent { "coherent" } else { "incoherent" };
         let from_report = std::fs::read_to_string(report_path)
             .ok()
@@ -1062,7 +936,7 @@ fn cmd_trace(args: &TraceArgs) -> Result<()> {
         &reference,
         runs.max(1),
         threads,
-        image_width_of(&rays),
+        run::image_width_of(&rays),
     );
     let file = rays_path.file_name().map_or_else(
         || rays_path.display().to_string(),

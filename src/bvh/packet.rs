@@ -3,7 +3,7 @@
 //! One kernel for every lane width and packet size:
 //! - **Large coherent packets** (several SIMD registers, e.g. 16 × f32x16 =
 //!   256 rays): the "first active ray" traversal of Wald, Boulos and Shirley
-//!   2007, over chunks of `L::LANES` rays. The packet carries the set of
+//!   2007, over chunks of `K::LANES` rays. The packet carries the set of
 //!   chunks that hit the node's ancestors. At an interior node the chunks of
 //!   the set are tested in order until one hits the box, which makes the
 //!   packet descend; the chunks that missed before it leave the set for the
@@ -39,9 +39,10 @@ use super::node::Node;
 use super::order::{ChildOrder, LeftFirst, ReversedSign, SignOrdered};
 use super::packet_box::{BoxPlanes, PacketInfo};
 use super::packet_leaf::{PackScratch, PacketLeafTest};
+use super::traverse::TraversalCounters;
 use super::traverse::walk;
-use super::traverse::{NoCount, TraversalCounters};
 use super::tree::NodeLayout;
+use crate::count::{NoCount, lane_share};
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
 use crate::packet::{RayChunk, RayStream};
@@ -189,15 +190,15 @@ impl PacketCounters {
     /// Share of live lanes per box test, for `lanes`-wide chunks: the SIMD
     /// utilization of the box tests.
     pub fn box_utilization(&self, lanes: usize) -> f64 {
-        self.box_live_lanes as f64 / (self.box_tests as f64 * lanes as f64).max(1.0)
+        lane_share(self.box_live_lanes, self.box_tests, lanes)
     }
     /// Share of lanes that hit per box test (at most the utilization).
     pub fn box_hit_share(&self, lanes: usize) -> f64 {
-        self.box_lanes as f64 / (self.box_tests as f64 * lanes as f64).max(1.0)
+        lane_share(self.box_lanes, self.box_tests, lanes)
     }
     /// Share of active lanes per primitive test.
     pub fn prim_utilization(&self, lanes: usize) -> f64 {
-        self.prim_lanes as f64 / (self.prim_tests as f64 * lanes as f64).max(1.0)
+        lane_share(self.prim_lanes, self.prim_tests, lanes)
     }
 }
 
@@ -214,7 +215,7 @@ fn bits_of(mut mask: u32) -> impl Iterator<Item = usize> {
 
 /// What packet traversal reports to its counter. Lane sets are bit masks
 /// of one chunk's lanes; `chunk` is the chunk's place in the packet.
-pub(crate) trait PacketCounter {
+pub(crate) trait TreePacketCount {
     /// Whether the counts are kept (the live-lane bookkeeping is skipped
     /// otherwise).
     const COUNTS: bool = false;
@@ -244,10 +245,9 @@ pub(crate) trait PacketCounter {
     fn packet_done(&mut self, _ids: &[u32]) {}
 }
 
-pub(crate) struct NoPacketCount;
-impl PacketCounter for NoPacketCount {}
+impl TreePacketCount for NoCount {}
 
-impl PacketCounter for PacketCounters {
+impl TreePacketCount for PacketCounters {
     const COUNTS: bool = true;
     fn box_test(&mut self, _chunk: usize, live: u32, hit: u32) {
         self.box_tests += 1;
@@ -336,8 +336,8 @@ impl PacketCounter for PacketCounters {
 /// chunk's reciprocals are the same IEEE divisions as [`Ray::new`]'s, so
 /// they are taken as they are, bit for bit.
 #[inline]
-fn lane_ray<L: Lanes>(c: &RayChunk<L>, i: usize) -> Ray {
-    let lane = |v: &V3<L>| Vec3::new(v.x.lane(i), v.y.lane(i), v.z.lane(i));
+fn lane_ray<K: Lanes>(c: &RayChunk<K>, i: usize) -> Ray {
+    let lane = |v: &V3<K>| Vec3::new(v.x.lane(i), v.y.lane(i), v.z.lane(i));
     Ray::with_reciprocal(
         lane(&c.origin),
         lane(&c.dir),
@@ -347,7 +347,7 @@ fn lane_ray<L: Lanes>(c: &RayChunk<L>, i: usize) -> Ray {
     )
 }
 
-/// Traces a packet of `N` chunks in place through the binary tree `nodes`
+/// Traces a packet of `R` chunks in place through the binary tree `nodes`
 /// with the leaf test `leaves`: each valid lane ends with its closest hit
 /// in `prim` ([`NO_HIT`] for none), `tmax`, `u`, `v` (before
 /// [`PacketLeafTest::finalize`]). `opts.hybrid_threshold > 0`
@@ -362,16 +362,16 @@ fn lane_ray<L: Lanes>(c: &RayChunk<L>, i: usize) -> Ray {
 #[inline(always)]
 pub(crate) fn trace_chunks<
     T: PacketLeafTest,
-    L: Lanes,
+    K: Lanes,
     O: PacketOrder,
-    const N: usize,
+    const R: usize,
     const ANY: bool,
-    C: PacketCounter,
+    C: TreePacketCount,
 >(
     nodes: &[Node],
     leaves: &T,
-    chunks: &mut [RayChunk<L>; N],
-    pre: &mut [T::LanePrepared<L>; N],
+    chunks: &mut [RayChunk<K>; R],
+    pre: &mut [T::LanePrepared<K>; R],
     scratch: &mut PackScratch,
     info: &PacketInfo,
     opts: PacketOptions,
@@ -383,7 +383,7 @@ pub(crate) fn trace_chunks<
     // Chunks whose per-ray constants are in `pre`: prepared on their
     // first leaf, so chunks that reach none (background) never are.
     let mut prepared = 0u32;
-    const { assert!(N <= 32, "chunk sets are u32 bit masks") };
+    const { assert!(R <= 32, "chunk sets are u32 bit masks") };
     // Chunks with a valid lane: the others can never hit anything.
     let mut active = 0u32;
     for (c, chunk) in chunks.iter().enumerate() {
@@ -393,7 +393,7 @@ pub(crate) fn trace_chunks<
     let mut alive = active;
     // Counting only: each chunk's live lanes on the current path (the
     // counter keeps them per stack entry).
-    let mut live = [0u32; N];
+    let mut live = [0u32; R];
     if C::COUNTS {
         for (l, chunk) in live.iter_mut().zip(chunks.iter()) {
             *l = chunk.valid.bits();
@@ -402,7 +402,7 @@ pub(crate) fn trace_chunks<
     // Each chunk's box-test lanes at the current node, written for the
     // chunks that hit it and read for no other (so it is not cleared from
     // node to node: that was a 1 KB memset per node for 32 × 8 lanes).
-    let mut masks = [L::mask_splat(false); N];
+    let mut masks = [K::mask_splat(false); R];
     // (node, chunks whose rays hit its parent) still to visit.
     let mut stack = [(0u32, 0u32); MAX_DEPTH];
     let mut sp = 0usize;
@@ -423,7 +423,7 @@ pub(crate) fn trace_chunks<
         // until one hits, at a leaf all of them. Chunks that miss leave
         // the set for the node's subtree. When the first of several
         // misses, the interval bound may reject the whole packet first.
-        let planes = BoxPlanes::<L>::new(nd.min, nd.max, info.uniform_neg);
+        let planes = BoxPlanes::<K>::new(nd.min, nd.max, info.uniform_neg);
         let mut hit = 0u32;
         let mut rest = active;
         let mut first = true;
@@ -457,13 +457,13 @@ pub(crate) fn trace_chunks<
             first = false;
         }
         if hit != 0 {
-            if N == 1 && !nd.is_leaf() && masks[0].bits().count_ones() < opts.hybrid_threshold {
+            if R == 1 && !nd.is_leaf() && masks[0].bits().count_ones() < opts.hybrid_threshold {
                 // Hybrid: the few active lanes finish this subtree alone.
                 // Not at a leaf, whose few primitive tests cost the packet
                 // less than handing its lanes over.
                 let bits = masks[0].bits();
                 let c = &mut chunks[0];
-                for i in (0..L::LANES).filter(|i| bits >> i & 1 != 0) {
+                for i in (0..K::LANES).filter(|i| bits >> i & 1 != 0) {
                     let ray = lane_ray(c, i);
                     let best = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i);
                     let pre = leaves.prepare(&ray);
@@ -481,23 +481,23 @@ pub(crate) fn trace_chunks<
                         c.tmax.set_lane(i, h.t);
                         c.u.set_lane(i, h.u);
                         c.v.set_lane(i, h.v);
-                        L::ids_set_lane(&mut c.prim, i, h.prim);
+                        K::ids_set_lane(&mut c.prim, i, h.prim);
                         // The scalar kernel's hit is already final.
-                        L::ids_set_lane(&mut c.slot, i, u32::MAX);
+                        K::ids_set_lane(&mut c.slot, i, u32::MAX);
                     }
                 }
             } else if nd.is_leaf()
                 && !ANY
-                && N > 1
+                && R > 1
                 && opts.packed_leaves
-                && packs_pay(&masks, hit, nd.count() as usize, L::LANES)
+                && packs_pay(&masks, hit, nd.count() as usize, K::LANES)
             {
                 leaves.prepare_chunks(chunks, pre, hit, &mut prepared);
                 let items = nd.index as usize..(nd.index + nd.count()) as usize;
                 leaves.test_packed(chunks, pre, &masks, hit, items, scratch, counter);
             } else if let Some(items) = nd.leaf() {
                 leaves.prepare_chunks(chunks, pre, hit, &mut prepared);
-                leaves.test_chunks::<L, N, ANY, C>(
+                leaves.test_chunks::<K, R, ANY, C>(
                     chunks, pre, &masks, hit, items, &mut alive, counter,
                 );
             } else {
@@ -556,14 +556,14 @@ const PACK_LANES_PER_TEST: usize = 8;
 /// place (a packet's chunks are reused from packet to packet), and returns
 /// its whole-packet data.
 #[inline(always)]
-fn load_packet<L: Lanes, const N: usize>(
-    chunks: &mut [RayChunk<L>; N],
+fn load_packet<K: Lanes, const R: usize>(
+    chunks: &mut [RayChunk<K>; R],
     rays: &RayStream,
     positions: &[u32],
 ) -> PacketInfo {
     for (c, chunk) in chunks.iter_mut().enumerate() {
-        let lo = (c * L::LANES).min(positions.len());
-        let hi = ((c + 1) * L::LANES).min(positions.len());
+        let lo = (c * K::LANES).min(positions.len());
+        let hi = ((c + 1) * K::LANES).min(positions.len());
         *chunk = RayChunk::load(rays, &positions[lo..hi]);
     }
     // Image tiles follow each other in the SoA columns: start fetching the
@@ -581,12 +581,12 @@ fn load_packet<L: Lanes, const N: usize>(
 const IA_MIN_CHUNKS: u32 = 2;
 
 impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
-    /// Closest hits of `rays` traced in packets of `N · L::LANES` rays:
+    /// Closest hits of `rays` traced in packets of `R · K::LANES` rays:
     /// image tiles when `image_width` is given (the rays are a row-major
     /// image), else octant groups, with `opts` ([`PacketOptions`]).
     /// Each hit is written at its ray's SoA position in `hits` (see
     /// [`crate::hits`]), a whole chunk with vector stores.
-    pub fn trace_packets_soa<L: Lanes, O: PacketOrder, const N: usize>(
+    pub fn trace_packets_soa<K: Lanes, O: PacketOrder, const R: usize>(
         &self,
         rays: &RayStream,
         hits: &mut HitColumns<'_>,
@@ -594,13 +594,13 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         opts: PacketOptions,
     ) {
         assert!(hits.len() >= rays.len(), "a hit position per ray");
-        self.trace_packets_impl::<L, O, N, _, _>(rays, hits, image_width, opts, &mut NoPacketCount)
+        self.trace_packets_impl::<K, O, R, _, _>(rays, hits, image_width, opts, &mut NoCount)
     }
 
     /// [`Bvh::trace_packets_soa`] with one `Option<Hit>` per ray, in ray
     /// order: each chunk's hits are scattered from its registers to their
     /// rays' entries, with no buffer in between.
-    pub fn trace_packets<L: Lanes, O: PacketOrder, const N: usize>(
+    pub fn trace_packets<K: Lanes, O: PacketOrder, const R: usize>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -608,11 +608,11 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         opts: PacketOptions,
     ) {
         assert_eq!(rays.len(), hits.len(), "one hit per ray");
-        self.trace_packets_impl::<L, O, N, _, _>(rays, hits, image_width, opts, &mut NoPacketCount)
+        self.trace_packets_impl::<K, O, R, _, _>(rays, hits, image_width, opts, &mut NoCount)
     }
 
     /// [`Bvh::trace_packets`], also counting SIMD utilization.
-    pub fn trace_packets_counted<L: Lanes, O: PacketOrder, const N: usize>(
+    pub fn trace_packets_counted<K: Lanes, O: PacketOrder, const R: usize>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -621,28 +621,28 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         counters: &mut PacketCounters,
     ) {
         assert_eq!(rays.len(), hits.len(), "one hit per ray");
-        self.trace_packets_impl::<L, O, N, _, _>(rays, hits, image_width, opts, counters)
+        self.trace_packets_impl::<K, O, R, _, _>(rays, hits, image_width, opts, counters)
     }
 
-    /// Occlusion for `rays` in packets of `N · L::LANES` rays: `occluded[i]`
+    /// Occlusion for `rays` in packets of `R · K::LANES` rays: `occluded[i]`
     /// is whether ray `i` hits anything in its interval, exactly
     /// [`Bvh::any_hit`] per ray. Packets as in [`Bvh::trace_packets`].
-    pub fn occluded_packets<L: Lanes, O: PacketOrder, const N: usize>(
+    pub fn occluded_packets<K: Lanes, O: PacketOrder, const R: usize>(
         &self,
         rays: &RayStream,
         occluded: &mut [bool],
         image_width: Option<usize>,
     ) {
         assert_eq!(rays.len(), occluded.len(), "one answer per ray");
-        self.trace_each_packet::<L, O, N, true, _>(
+        self.trace_each_packet::<K, O, R, true, _>(
             rays,
             image_width,
             PacketOptions::default(),
-            &mut NoPacketCount,
+            &mut NoCount,
             |chunks, ids, _| {
-                for (c, lane_ids) in chunks.iter().zip(ids.chunks(L::LANES)) {
+                for (c, lane_ids) in chunks.iter().zip(ids.chunks(K::LANES)) {
                     for (i, &ray) in lane_ids.iter().enumerate() {
-                        occluded[ray as usize] = L::ids_lane(c.prim, i) != NO_HIT;
+                        occluded[ray as usize] = K::ids_lane(c.prim, i) != NO_HIT;
                     }
                 }
             },
@@ -655,26 +655,26 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// One packet's chunks and per-ray constants are reused, in place, for
     /// every packet.
     fn trace_each_packet<
-        L: Lanes,
+        K: Lanes,
         O: PacketOrder,
-        const N: usize,
+        const R: usize,
         const ANY: bool,
-        C: PacketCounter,
+        C: TreePacketCount,
     >(
         &self,
         rays: &RayStream,
         image_width: Option<usize>,
         opts: PacketOptions,
         counter: &mut C,
-        mut done: impl FnMut(&[RayChunk<L>; N], &[u32], &[u32]),
+        mut done: impl FnMut(&[RayChunk<K>; R], &[u32], &[u32]),
     ) {
-        let mut chunks: [RayChunk<L>; N] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
-        let mut pre: [I::LanePrepared<L>; N] =
+        let mut chunks: [RayChunk<K>; R] = std::array::from_fn(|_| RayChunk::load(rays, &[]));
+        let mut pre: [I::LanePrepared<K>; R] =
             std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
         let mut scratch = PackScratch::new();
-        crate::packet::for_each_packet(rays, N * L::LANES, image_width, |ids, positions| {
+        crate::packet::for_each_packet(rays, R * K::LANES, image_width, |ids, positions| {
             let info = load_packet(&mut chunks, rays, positions);
-            trace_chunks::<_, L, O, N, ANY, C>(
+            trace_chunks::<_, K, O, R, ANY, C>(
                 &self.nodes,
                 &self.leaves,
                 &mut chunks,
@@ -690,11 +690,11 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     }
 
     fn trace_packets_impl<
-        L: Lanes,
+        K: Lanes,
         O: PacketOrder,
-        const N: usize,
+        const R: usize,
         S: HitSink + ?Sized,
-        C: PacketCounter,
+        C: TreePacketCount,
     >(
         &self,
         rays: &RayStream,
@@ -703,7 +703,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
         opts: PacketOptions,
         counter: &mut C,
     ) {
-        self.trace_each_packet::<L, O, N, false, C>(
+        self.trace_each_packet::<K, O, R, false, C>(
             rays,
             image_width,
             opts,
@@ -720,7 +720,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                 {
                     // Rays alone: the hits of the tile to the right (the next
                     // one, or close), a row each in the caller's list.
-                    let (tw, th) = crate::packet::tile_shape(N * L::LANES);
+                    let (tw, th) = crate::packet::tile_shape(R * K::LANES);
                     let (x, y) = (first as usize % w + tw, first as usize / w);
                     let h = rays.len() / w;
                     hits.prefetch_pixels(w, (x, y), ((x + tw).min(w), (y + th).min(h)));
@@ -731,11 +731,11 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
 
     /// Closest hits of the primary rays of `camera` for its rows from
     /// `first_row` on (as many as `hits` holds, `width` hits a row), in
-    /// image tiles of `N · L::LANES` rays whose lanes are made in registers
+    /// image tiles of `R · K::LANES` rays whose lanes are made in registers
     /// from the camera basis ([`RayChunk::primary`]): no ray is ever stored.
     /// Hits land in ray order (`(y - first_row) · width + x`), the same,
     /// bit for bit, as tracing [`CameraBasis::rays`].
-    pub fn trace_camera<L: Lanes, O: PacketOrder, const N: usize>(
+    pub fn trace_camera<K: Lanes, O: PacketOrder, const R: usize>(
         &self,
         camera: &CameraBasis,
         first_row: u32,
@@ -748,14 +748,14 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             "whole rows of the camera's image"
         );
         let rows = hits.len() / w;
-        let mut chunks: [RayChunk<L>; N] =
+        let mut chunks: [RayChunk<K>; R] =
             std::array::from_fn(|_| RayChunk::primary(camera, first_row, &[]));
-        let mut pre: [I::LanePrepared<L>; N] =
+        let mut pre: [I::LanePrepared<K>; R] =
             std::array::from_fn(|c| I::prepare_lanes(&chunks[c].origin, &chunks[c].dir));
         let mut scratch = PackScratch::new();
-        let (tw, _) = crate::packet::tile_shape(N * L::LANES);
+        let (tw, _) = crate::packet::tile_shape(R * K::LANES);
         let ray_of = |i: usize| camera.ray((i % w) as u32, first_row + (i / w) as u32);
-        let size = N * L::LANES;
+        let size = R * K::LANES;
         crate::packet::for_each_tile_pixels(
             w,
             rows,
@@ -763,12 +763,12 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
             true,
             |ids, pixels, (_, ty), (x1, y1)| {
                 for (c, chunk) in chunks.iter_mut().enumerate() {
-                    let lo = (c * L::LANES).min(ids.len());
-                    let hi = ((c + 1) * L::LANES).min(ids.len());
+                    let lo = (c * K::LANES).min(ids.len());
+                    let hi = ((c + 1) * K::LANES).min(ids.len());
                     *chunk = RayChunk::primary(camera, first_row, &pixels[lo..hi]);
                 }
                 let info = PacketInfo::of(&chunks);
-                trace_chunks::<_, L, O, N, false, _>(
+                trace_chunks::<_, K, O, R, false, _>(
                     &self.nodes,
                     &self.leaves,
                     &mut chunks,
@@ -776,7 +776,7 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
                     &mut scratch,
                     &info,
                     opts,
-                    &mut NoPacketCount,
+                    &mut NoCount,
                 );
                 self.store_hits(&chunks, ray_of, ids, ids, hits);
                 hits.prefetch_pixels(w, (x1, ty), ((x1 + tw).min(w), y1));
@@ -787,23 +787,23 @@ impl<P: Primitive, I: PacketIntersector<P>> Bvh<P, I> {
     /// Writes a traced packet's hits at their rays' SoA `positions` (the
     /// rays `ids`, of which `ray_of` gives the ray).
     #[inline(always)]
-    fn store_hits<L: Lanes, const N: usize, S: HitSink + ?Sized>(
+    fn store_hits<K: Lanes, const R: usize, S: HitSink + ?Sized>(
         &self,
-        chunks: &[RayChunk<L>; N],
+        chunks: &[RayChunk<K>; R],
         ray_of: impl Fn(usize) -> Ray,
         ids: &[u32],
         positions: &[u32],
         hits: &mut S,
     ) {
-        let lanes = ids.chunks(L::LANES).zip(positions.chunks(L::LANES));
+        let lanes = ids.chunks(K::LANES).zip(positions.chunks(K::LANES));
         for (c, (lane_ids, lane_positions)) in chunks.iter().zip(lanes) {
             if !<PrimLeaves<P, I> as PacketLeafTest>::FINALIZES {
-                hits.store_lanes::<L>(lane_ids, lane_positions, c.prim, c.tmax, c.u, c.v);
+                hits.store_lanes::<K>(lane_ids, lane_positions, c.prim, c.tmax, c.u, c.v);
                 continue;
             }
             for (i, (&ray_index, &position)) in lane_ids.iter().zip(lane_positions).enumerate() {
                 let hit = Hit::from_lane(c.prim, c.tmax, c.u, c.v, i).map(|hit| {
-                    let slot = L::ids_lane(c.slot, i);
+                    let slot = K::ids_lane(c.slot, i);
                     self.leaves.finalize(slot, &ray_of(ray_index as usize), hit)
                 });
                 hits.set_hit(ray_index as usize, position as usize, hit);

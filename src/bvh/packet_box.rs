@@ -10,7 +10,7 @@
 use crate::packet::RayChunk;
 use crate::simd::{Lanes, Mask};
 
-impl<L: Lanes> RayChunk<L> {
+impl<K: Lanes> RayChunk<K> {
     /// The lanes whose `[tmin, tmax]` overlaps the box of `planes`: the
     /// Williams et al. slab test per lane, planes chosen by each lane's sign
     /// bits (or once per box, in [`BoxPlanes::new`], when the packet's lanes
@@ -21,15 +21,15 @@ impl<L: Lanes> RayChunk<L> {
     /// distance can be `0 · ∞ = NaN`) selects the one-instruction min/max;
     /// with no NaN about, both give the same values.
     #[inline(always)]
-    pub fn box_mask(&self, planes: &BoxPlanes<L>, finite_inv: bool) -> L::Mask {
-        let slab = |a: usize| -> (L, L) {
+    pub fn box_mask(&self, planes: &BoxPlanes<K>, finite_inv: bool) -> K::Mask {
+        let slab = |a: usize| -> (K, K) {
             let (lo, hi) = (planes.near[a], planes.far[a]);
             if planes.ordered {
                 (lo, hi)
             } else {
                 (
-                    L::select(self.neg[a], hi, lo),
-                    L::select(self.neg[a], lo, hi),
+                    K::select(self.neg[a], hi, lo),
+                    K::select(self.neg[a], lo, hi),
                 )
             }
         };
@@ -44,15 +44,15 @@ impl<L: Lanes> RayChunk<L> {
         let ty1 = (y1 - o.y) * inv.y;
         let tz0 = (z0 - o.z) * inv.z;
         let tz1 = (z1 - o.z) * inv.z;
-        let scale = L::splat(crate::aabb::FAR_SCALE);
+        let scale = K::splat(crate::aabb::FAR_SCALE);
         if finite_inv {
             let near = tx0.fast_max(ty0).fast_max(tz0).fast_max(self.tmin);
             let far = tx1.fast_min(ty1).fast_min(tz1).fast_min(self.tmax) * scale;
             return near.le(far);
         }
         // Same operand order as the scalar test: NaN plane distances drop out.
-        let near = L::splat(f32::NEG_INFINITY).max(tx0).max(ty0).max(tz0);
-        let far = L::splat(f32::INFINITY).min(tx1).min(ty1).min(tz1);
+        let near = K::splat(f32::NEG_INFINITY).max(tx0).max(ty0).max(tz0);
+        let far = K::splat(f32::INFINITY).min(tx1).min(ty1).min(tz1);
         let t0 = near.max(self.tmin);
         let t1 = far.min(self.tmax) * scale;
         t0.le(t1)
@@ -65,14 +65,14 @@ impl<L: Lanes> RayChunk<L> {
 /// the Williams et al. test does with the ray's sign bits; otherwise each
 /// chunk picks them per lane.
 #[derive(Clone, Copy, Debug)]
-pub struct BoxPlanes<L> {
+pub struct BoxPlanes<K> {
     /// Per axis: the near and far plane (`ordered`), else `min` and `max`.
-    near: [L; 3],
-    far: [L; 3],
+    near: [K; 3],
+    far: [K; 3],
     ordered: bool,
 }
 
-impl<L: Lanes> BoxPlanes<L> {
+impl<K: Lanes> BoxPlanes<K> {
     /// The planes of the box `min`–`max`; `uniform_neg`: the packet's shared
     /// direction signs ([`PacketInfo::uniform_neg`]).
     #[inline(always)]
@@ -80,7 +80,7 @@ impl<L: Lanes> BoxPlanes<L> {
         match uniform_neg {
             Some(neg) => {
                 let pick =
-                    |a: usize, near: bool| L::splat(if neg[a] == near { max[a] } else { min[a] });
+                    |a: usize, near: bool| K::splat(if neg[a] == near { max[a] } else { min[a] });
                 BoxPlanes {
                     near: std::array::from_fn(|a| pick(a, true)),
                     far: std::array::from_fn(|a| pick(a, false)),
@@ -88,8 +88,8 @@ impl<L: Lanes> BoxPlanes<L> {
                 }
             }
             None => BoxPlanes {
-                near: min.map(L::splat),
-                far: max.map(L::splat),
+                near: min.map(K::splat),
+                far: max.map(K::splat),
                 ordered: false,
             },
         }
@@ -125,10 +125,10 @@ pub struct PacketInfo {
 }
 
 impl PacketInfo {
-    pub fn of<L: Lanes>(chunks: &[RayChunk<L>]) -> Self {
-        let inf = L::splat(f32::INFINITY);
-        let ninf = L::splat(f32::NEG_INFINITY);
-        let zero = L::splat(0.0);
+    pub fn of<K: Lanes>(chunks: &[RayChunk<K>]) -> Self {
+        let inf = K::splat(f32::INFINITY);
+        let ninf = K::splat(f32::NEG_INFINITY);
+        let zero = K::splat(0.0);
         let mut lo = [inf; 3];
         let mut hi = [ninf; 3];
         let mut ilo = [inf; 3];
@@ -136,9 +136,9 @@ impl PacketInfo {
         // Per axis, lane by lane over the chunks: some valid lane negative,
         // every valid lane negative, every valid reciprocal finite. Kept as
         // masks and read once at the end.
-        let mut some_neg = [L::mask_splat(false); 3];
-        let mut all_neg = [L::mask_splat(true); 3];
-        let mut finite = [L::mask_splat(true); 3];
+        let mut some_neg = [K::mask_splat(false); 3];
+        let mut all_neg = [K::mask_splat(true); 3];
+        let mut finite = [K::mask_splat(true); 3];
         let mut tmin_lo = inf;
         let mut tmax_hi = ninf;
         let mut valid = 0u32;
@@ -164,19 +164,19 @@ impl PacketInfo {
                 continue;
             }
             for a in 0..3 {
-                lo[a] = lo[a].min(L::select(m, o[a], inf));
-                hi[a] = hi[a].max(L::select(m, o[a], ninf));
-                ilo[a] = ilo[a].min(L::select(m, inv[a], inf));
-                ihi[a] = ihi[a].max(L::select(m, inv[a], ninf));
+                lo[a] = lo[a].min(K::select(m, o[a], inf));
+                hi[a] = hi[a].max(K::select(m, o[a], ninf));
+                ilo[a] = ilo[a].min(K::select(m, inv[a], inf));
+                ihi[a] = ihi[a].max(K::select(m, inv[a], ninf));
                 some_neg[a] = some_neg[a] | (c.neg[a] & m);
                 all_neg[a] = all_neg[a] & (c.neg[a] | !m);
                 finite[a] = finite[a] & (inv[a].abs().lt(inf) | !m);
             }
-            tmin_lo = tmin_lo.min(L::select(m, c.tmin, inf));
-            tmax_hi = tmax_hi.max(L::select(m, c.tmax, ninf));
+            tmin_lo = tmin_lo.min(K::select(m, c.tmin, inf));
+            tmax_hi = tmax_hi.max(K::select(m, c.tmax, ninf));
         }
         let valid = valid as usize;
-        let every = |m: L::Mask| (!m).none();
+        let every = |m: K::Mask| (!m).none();
         let agree = |a: usize| some_neg[a].none() || every(all_neg[a]);
         let finite = finite.map(every);
         let uniform_neg =
@@ -184,7 +184,7 @@ impl PacketInfo {
         // Only where the lanes disagree: the sign of the summed directions.
         let summed_negative = |a: usize| {
             let sum = chunks.iter().fold(zero, |sum, c| {
-                sum + L::select(c.valid, [c.dir.x, c.dir.y, c.dir.z][a], zero)
+                sum + K::select(c.valid, [c.dir.x, c.dir.y, c.dir.z][a], zero)
             });
             sum.reduce_add() < 0.0
         };
@@ -198,10 +198,10 @@ impl PacketInfo {
         PacketInfo {
             uniform_neg,
             order_neg,
-            origin_lo: lo.map(L::reduce_min),
-            origin_hi: hi.map(L::reduce_max),
-            inv_lo: ilo.map(L::reduce_min),
-            inv_hi: ihi.map(L::reduce_max),
+            origin_lo: lo.map(K::reduce_min),
+            origin_hi: hi.map(K::reduce_max),
+            inv_lo: ilo.map(K::reduce_min),
+            inv_hi: ihi.map(K::reduce_max),
             ia_axis: std::array::from_fn(|a| finite[a] && agree(a) && valid > 0),
             tmin_lo: tmin_lo.reduce_min(),
             tmax_hi: tmax_hi.reduce_max(),
@@ -265,10 +265,10 @@ mod tests {
 
     /// `PacketInfo::of` as it was first written (per-chunk popcounts and an
     /// unconditional direction sum): the oracle for the mask form.
-    fn reference_info<L: Lanes>(chunks: &[RayChunk<L>]) -> PacketInfo {
-        let inf = L::splat(f32::INFINITY);
-        let ninf = L::splat(f32::NEG_INFINITY);
-        let zero = L::splat(0.0);
+    fn reference_info<K: Lanes>(chunks: &[RayChunk<K>]) -> PacketInfo {
+        let inf = K::splat(f32::INFINITY);
+        let ninf = K::splat(f32::NEG_INFINITY);
+        let zero = K::splat(0.0);
         let mut lo = [inf; 3];
         let mut hi = [ninf; 3];
         let mut ilo = [inf; 3];
@@ -286,16 +286,16 @@ mod tests {
             let d = [c.dir.x, c.dir.y, c.dir.z];
             let inv = [c.inv_dir.x, c.inv_dir.y, c.inv_dir.z];
             for a in 0..3 {
-                lo[a] = lo[a].min(L::select(m, o[a], inf));
-                hi[a] = hi[a].max(L::select(m, o[a], ninf));
-                ilo[a] = ilo[a].min(L::select(m, inv[a], inf));
-                ihi[a] = ihi[a].max(L::select(m, inv[a], ninf));
-                sum[a] = sum[a] + L::select(m, d[a], zero);
+                lo[a] = lo[a].min(K::select(m, o[a], inf));
+                hi[a] = hi[a].max(K::select(m, o[a], ninf));
+                ilo[a] = ilo[a].min(K::select(m, inv[a], inf));
+                ihi[a] = ihi[a].max(K::select(m, inv[a], ninf));
+                sum[a] = sum[a] + K::select(m, d[a], zero);
                 negs[a] += (c.neg[a] & m).bits().count_ones();
-                finite[a] &= (inv[a].abs().lt(inf) | !m).bits().count_ones() as usize == L::LANES;
+                finite[a] &= (inv[a].abs().lt(inf) | !m).bits().count_ones() as usize == K::LANES;
             }
-            tmin_lo = tmin_lo.min(L::select(m, c.tmin, inf));
-            tmax_hi = tmax_hi.max(L::select(m, c.tmax, ninf));
+            tmin_lo = tmin_lo.min(K::select(m, c.tmin, inf));
+            tmax_hi = tmax_hi.max(K::select(m, c.tmax, ninf));
         }
         let valid = valid as usize;
         let agree = |a: usize| negs[a] == 0 || negs[a] as usize == valid;
@@ -311,10 +311,10 @@ mod tests {
         PacketInfo {
             uniform_neg,
             order_neg,
-            origin_lo: lo.map(L::reduce_min),
-            origin_hi: hi.map(L::reduce_max),
-            inv_lo: ilo.map(L::reduce_min),
-            inv_hi: ihi.map(L::reduce_max),
+            origin_lo: lo.map(K::reduce_min),
+            origin_hi: hi.map(K::reduce_max),
+            inv_lo: ilo.map(K::reduce_min),
+            inv_hi: ihi.map(K::reduce_max),
             ia_axis: std::array::from_fn(|a| finite[a] && agree(a) && valid > 0),
             tmin_lo: tmin_lo.reduce_min(),
             tmax_hi: tmax_hi.reduce_max(),
@@ -334,19 +334,19 @@ mod tests {
             (state >> 33) as u32
         };
         let pick = |choices: &[f32], r: u32| choices[r as usize % choices.len()];
-        fn check<L: Lanes>(rays: &[Ray]) {
+        fn check<K: Lanes>(rays: &[Ray]) {
             let soa = RaySoA::new(rays, None);
             let stream = RayStream::new(rays, &soa);
             let positions: Vec<u32> = (0..rays.len() as u32).collect();
-            let chunks: Vec<RayChunk<L>> = positions
-                .chunks(L::LANES)
+            let chunks: Vec<RayChunk<K>> = positions
+                .chunks(K::LANES)
                 .map(|p| RayChunk::load(&stream, p))
                 .collect();
             assert_eq!(
                 format!("{:?}", PacketInfo::of(&chunks)),
                 format!("{:?}", reference_info(&chunks)),
                 "{} lanes, rays {rays:?}",
-                L::LANES
+                K::LANES
             );
         }
         for trial in 0..400 {

@@ -1,9 +1,9 @@
 //! What packet traversal does at a leaf: the lane form of the leaf test
-//! ([`PacketLeafTest`]), for chunks of `L::LANES` rays, chunk by chunk or
+//! ([`PacketLeafTest`]), for chunks of `K::LANES` rays, chunk by chunk or
 //! with the active lanes packed into full registers.
 
 use super::leaf::{LeafTest, PrimLeaves};
-use super::packet::PacketCounter;
+use super::packet::TreePacketCount;
 use crate::geometry::{MAX_PREPARED_COLUMNS, PacketIntersector, Primitive};
 use crate::packet::{MAX_LANES, RayChunk};
 use crate::ray::{Hit, Ray, closer_lanes};
@@ -15,18 +15,18 @@ use std::ops::Range;
 /// bit, under the same closest-hit rule.
 pub(crate) trait PacketLeafTest: LeafTest {
     /// Per-ray constants, per lane.
-    type LanePrepared<L: Lanes>: Copy;
+    type LanePrepared<K: Lanes>: Copy;
     /// `true` when [`PacketLeafTest::finalize`] does work.
     const FINALIZES: bool;
-    fn prepare_lanes<L: Lanes>(&self, origin: &V3<L>, dir: &V3<L>) -> Self::LanePrepared<L>;
+    fn prepare_lanes<K: Lanes>(&self, origin: &V3<K>, dir: &V3<K>) -> Self::LanePrepared<K>;
     /// Makes the per-ray constants of the chunks `hit` not yet in `pre`
     /// (marked in `prepared`): on a chunk's first leaf, so chunks that
     /// reach none never pay for them.
     #[inline(always)]
-    fn prepare_chunks<L: Lanes, const N: usize>(
+    fn prepare_chunks<K: Lanes, const R: usize>(
         &self,
-        chunks: &[RayChunk<L>; N],
-        pre: &mut [Self::LanePrepared<L>; N],
+        chunks: &[RayChunk<K>; R],
+        pre: &mut [Self::LanePrepared<K>; R],
         hit: u32,
         prepared: &mut u32,
     ) {
@@ -45,11 +45,11 @@ pub(crate) trait PacketLeafTest: LeafTest {
     /// in `slot`). With `ANY`, a lane's first hit empties its interval, and
     /// chunks left with no live lane leave `alive`.
     #[allow(clippy::too_many_arguments)]
-    fn test_chunks<L: Lanes, const N: usize, const ANY: bool, C: PacketCounter>(
+    fn test_chunks<K: Lanes, const R: usize, const ANY: bool, C: TreePacketCount>(
         &self,
-        chunks: &mut [RayChunk<L>; N],
-        pre: &[Self::LanePrepared<L>; N],
-        masks: &[L::Mask; N],
+        chunks: &mut [RayChunk<K>; R],
+        pre: &[Self::LanePrepared<K>; R],
+        masks: &[K::Mask; R],
         hit: u32,
         items: Range<usize>,
         alive: &mut u32,
@@ -58,11 +58,11 @@ pub(crate) trait PacketLeafTest: LeafTest {
     /// The closest-hit test of [`PacketLeafTest::test_chunks`], with the
     /// active lanes packed into full registers first.
     #[allow(clippy::too_many_arguments)]
-    fn test_packed<L: Lanes, const N: usize, C: PacketCounter>(
+    fn test_packed<K: Lanes, const R: usize, C: TreePacketCount>(
         &self,
-        chunks: &mut [RayChunk<L>; N],
-        pre: &[Self::LanePrepared<L>; N],
-        masks: &[L::Mask; N],
+        chunks: &mut [RayChunk<K>; R],
+        pre: &[Self::LanePrepared<K>; R],
+        masks: &[K::Mask; R],
         hit: u32,
         items: Range<usize>,
         scratch: &mut PackScratch,
@@ -74,11 +74,11 @@ pub(crate) trait PacketLeafTest: LeafTest {
 }
 
 impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> {
-    type LanePrepared<L: Lanes> = I::LanePrepared<L>;
+    type LanePrepared<K: Lanes> = I::LanePrepared<K>;
     const FINALIZES: bool = I::FINALIZES;
 
     #[inline(always)]
-    fn prepare_lanes<L: Lanes>(&self, origin: &V3<L>, dir: &V3<L>) -> I::LanePrepared<L> {
+    fn prepare_lanes<K: Lanes>(&self, origin: &V3<K>, dir: &V3<K>) -> I::LanePrepared<K> {
         I::prepare_lanes(origin, dir)
     }
 
@@ -90,11 +90,11 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
     }
 
     #[inline(always)]
-    fn test_chunks<L: Lanes, const N: usize, const ANY: bool, C: PacketCounter>(
+    fn test_chunks<K: Lanes, const R: usize, const ANY: bool, C: TreePacketCount>(
         &self,
-        chunks: &mut [RayChunk<L>; N],
-        pre: &[I::LanePrepared<L>; N],
-        masks: &[L::Mask; N],
+        chunks: &mut [RayChunk<K>; R],
+        pre: &[I::LanePrepared<K>; R],
+        masks: &[K::Mask; R],
         hit: u32,
         items: Range<usize>,
         alive: &mut u32,
@@ -104,8 +104,8 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
         // loaded and broadcast once for all chunks.
         for k in items {
             let prim = &self.prims[k];
-            let id = L::ids_splat(self.ids[k]);
-            let slot = L::ids_splat(k as u32);
+            let id = K::ids_splat(self.ids[k]);
+            let slot = K::ids_splat(k as u32);
             let mut rest = hit;
             while rest != 0 {
                 let c = rest.trailing_zeros() as usize;
@@ -120,9 +120,9 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
                     // The first hit is enough: record it and empty
                     // the lane's interval.
                     let got = h.mask & masks[c];
-                    ch.prim = L::ids_select(got, id, ch.prim);
-                    ch.slot = L::ids_select(got, slot, ch.slot);
-                    ch.tmin = L::select(got, L::splat(f32::INFINITY), ch.tmin);
+                    ch.prim = K::ids_select(got, id, ch.prim);
+                    ch.slot = K::ids_select(got, slot, ch.slot);
+                    ch.tmin = K::select(got, K::splat(f32::INFINITY), ch.tmin);
                     if ch.tmin.le(ch.tmax).none() {
                         *alive &= !(1 << c);
                     }
@@ -134,11 +134,11 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
                 // puts a hit outside the box). Smaller t wins; at an
                 // exact tie the lower id.
                 let better = h.mask & masks[c] & closer_lanes(h.t, id, ch.tmax, ch.prim);
-                ch.tmax = L::select(better, h.t, ch.tmax);
-                ch.u = L::select(better, h.u, ch.u);
-                ch.v = L::select(better, h.v, ch.v);
-                ch.prim = L::ids_select(better, id, ch.prim);
-                ch.slot = L::ids_select(better, slot, ch.slot);
+                ch.tmax = K::select(better, h.t, ch.tmax);
+                ch.u = K::select(better, h.u, ch.u);
+                ch.v = K::select(better, h.v, ch.v);
+                ch.prim = K::ids_select(better, id, ch.prim);
+                ch.slot = K::ids_select(better, slot, ch.slot);
             }
         }
     }
@@ -148,24 +148,24 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
     /// registers: the stream compaction of Wald, Gribble, Boulos and Kensler
     /// 2007 ("SIMD ray stream tracing"; also Tsakok 2009), at the leaf, where
     /// small primitives leave most lanes of a coherent chunk idle. Lanes are
-    /// copied in chunk order, `L::LANES` at a time (AVX-512 compress
+    /// copied in chunk order, `K::LANES` at a time (AVX-512 compress
     /// instructions where the build has them, [`Lanes::compress`]), with
     /// their per-ray constants, tested against every primitive in order, and
     /// copied back where they found a closer hit. Every lane sees the same
     /// primitives in the same order with the same arithmetic as in its own
     /// chunk, so the hits are bit-identical.
     #[inline(always)]
-    fn test_packed<L: Lanes, const N: usize, C: PacketCounter>(
+    fn test_packed<K: Lanes, const R: usize, C: TreePacketCount>(
         &self,
-        chunks: &mut [RayChunk<L>; N],
-        pre: &[I::LanePrepared<L>; N],
-        masks: &[L::Mask; N],
+        chunks: &mut [RayChunk<K>; R],
+        pre: &[I::LanePrepared<K>; R],
+        masks: &[K::Mask; R],
         hit: u32,
         items: Range<usize>,
         scratch: &mut PackScratch,
         counter: &mut C,
     ) {
-        const { assert!(L::LANES <= MAX_LANES && N <= 256) };
+        const { assert!(K::LANES <= MAX_LANES && R <= 256) };
         let mut rest = hit;
         let mut bits = 0u32;
         let mut chunk = 0usize;
@@ -173,7 +173,7 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
             // Fill one register's worth of lanes, a chunk's run of lanes at
             // a time.
             let mut n = 0;
-            while n < L::LANES {
+            while n < K::LANES {
                 if bits == 0 {
                     if rest == 0 {
                         break;
@@ -182,7 +182,7 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
                     rest &= rest - 1;
                     bits = masks[chunk].bits();
                 }
-                let take = lowest_bits(bits, L::LANES - n);
+                let take = lowest_bits(bits, K::LANES - n);
                 bits &= !take;
                 let ch = &chunks[chunk];
                 let columns = [
@@ -202,7 +202,7 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
                     I::prepared_column(&pre[chunk], k)
                         .compress(take, &mut scratch.prepared[k][n..]);
                 }
-                L::ids_compress(ch.prim, take, &mut scratch.prim[n..]);
+                K::ids_compress(ch.prim, take, &mut scratch.prim[n..]);
                 let mut t = take;
                 while t != 0 {
                     scratch.source[n] = (chunk as u8, t.trailing_zeros() as u8);
@@ -215,18 +215,18 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
             }
             // Lanes past `n` hold stale values: an empty interval keeps them
             // from hitting.
-            let valid = L::mask_from_bits((1u32 << n) - 1);
-            let load = |k: usize| L::load(&scratch.rays[k][..L::LANES]);
+            let valid = K::mask_from_bits((1u32 << n) - 1);
+            let load = |k: usize| K::load(&scratch.rays[k][..K::LANES]);
             let o = V3::new(load(0), load(1), load(2));
             let d = V3::new(load(3), load(4), load(5));
             let tmin = load(6);
-            let mut tmax = L::select(valid, load(7), L::splat(f32::NEG_INFINITY));
-            let (mut u, mut v) = (L::splat(0.0), L::splat(0.0));
-            let mut best = L::ids_load(&scratch.prim);
+            let mut tmax = K::select(valid, load(7), K::splat(f32::NEG_INFINITY));
+            let (mut u, mut v) = (K::splat(0.0), K::splat(0.0));
+            let mut best = K::ids_load(&scratch.prim);
             // Read back only where `found`, so no lane needs its old slot.
-            let mut best_slot = L::ids_splat(u32::MAX);
-            let mut found = L::mask_splat(false);
-            let columns = std::array::from_fn(|k| L::load(&scratch.prepared[k][..L::LANES]));
+            let mut best_slot = K::ids_splat(u32::MAX);
+            let mut found = K::mask_splat(false);
+            let columns = std::array::from_fn(|k| K::load(&scratch.prepared[k][..K::LANES]));
             let packed = I::prepare_packed(&o, &d, &columns);
             for k in items.clone() {
                 counter.packed_prim_test(&scratch.source[..n]);
@@ -234,13 +234,13 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
                 if h.mask.none() {
                     continue;
                 }
-                let id = L::ids_splat(self.ids[k]);
+                let id = K::ids_splat(self.ids[k]);
                 let better = h.mask & valid & closer_lanes(h.t, id, tmax, best);
-                tmax = L::select(better, h.t, tmax);
-                u = L::select(better, h.u, u);
-                v = L::select(better, h.v, v);
-                best = L::ids_select(better, id, best);
-                best_slot = L::ids_select(better, L::ids_splat(k as u32), best_slot);
+                tmax = K::select(better, h.t, tmax);
+                u = K::select(better, h.u, u);
+                v = K::select(better, h.v, v);
+                best = K::ids_select(better, id, best);
+                best_slot = K::ids_select(better, K::ids_splat(k as u32), best_slot);
                 found = found | better;
             }
             let mut changed = found.bits();
@@ -253,8 +253,8 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
                 ch.tmax.set_lane(i, tmax.lane(j));
                 ch.u.set_lane(i, u.lane(j));
                 ch.v.set_lane(i, v.lane(j));
-                L::ids_set_lane(&mut ch.prim, i, L::ids_lane(best, j));
-                L::ids_set_lane(&mut ch.slot, i, L::ids_lane(best_slot, j));
+                K::ids_set_lane(&mut ch.prim, i, K::ids_lane(best, j));
+                K::ids_set_lane(&mut ch.slot, i, K::ids_lane(best_slot, j));
             }
             if rest == 0 && bits == 0 {
                 return;

@@ -7,6 +7,7 @@ use super::Bvh;
 use super::leaf::LeafTest;
 use super::order::ChildOrder;
 use super::tree::NodeLayout;
+use crate::count::{Count, NoCount};
 use crate::geometry::Intersector;
 use crate::geometry::Primitive;
 use crate::ray::{Hit, Ray};
@@ -19,17 +20,7 @@ pub struct TraversalCounters {
     pub prims: u64,
 }
 
-pub(crate) trait Counter {
-    fn node(&mut self) {}
-    fn boxes(&mut self, _n: u64) {}
-    fn prims(&mut self, _n: u64) {}
-}
-
-/// Counting compiled out.
-pub(crate) struct NoCount;
-impl Counter for NoCount {}
-
-impl Counter for TraversalCounters {
+impl Count for TraversalCounters {
     #[inline(always)]
     fn node(&mut self) {
         self.nodes += 1;
@@ -48,7 +39,7 @@ impl Counter for TraversalCounters {
 /// testing leaves with `leaves` and improving on `best` (the closest hit
 /// so far, which bounds the ray). `ANY` returns at the first hit found.
 #[inline(always)]
-pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C: Counter>(
+pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C: Count>(
     nodes: &[N],
     leaves: &T,
     ray: &Ray,
@@ -96,7 +87,7 @@ pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C
 /// or infinite origin or direction, zero direction, empty or NaN interval)
 /// get the defined result "no hit".
 #[inline(always)]
-pub(crate) fn traverse<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C: Counter>(
+pub(crate) fn traverse<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C: Count>(
     nodes: &[N],
     leaves: &T,
     ray: &Ray,

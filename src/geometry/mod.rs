@@ -81,37 +81,37 @@ pub trait Intersector<P: Primitive>: Copy + Send + Sync + Default + 'static {
     fn intersect(pre: &Self::Prepared, prim: &P, ray: &Ray, tmax: f32) -> Option<PrimHit>;
 }
 
-/// Lane results of one primitive test against `L::LANES` rays.
+/// Lane results of one primitive test against `K::LANES` rays.
 #[derive(Clone, Copy, Debug)]
-pub struct LaneHit<L: Lanes> {
+pub struct LaneHit<K: Lanes> {
     /// Lanes with a hit in `(tmin, tmax]`.
-    pub mask: L::Mask,
-    pub t: L,
-    pub u: L,
-    pub v: L,
+    pub mask: K::Mask,
+    pub t: K,
+    pub u: K,
+    pub v: K,
 }
 
 /// The most per-ray constant columns ray compaction carries
 /// ([`PacketIntersector::PREPARED_COLUMNS`]).
 pub const MAX_PREPARED_COLUMNS: usize = 3;
 
-/// An [`Intersector`] that also tests `L::LANES` rays at once, for any lane
+/// An [`Intersector`] that also tests `K::LANES` rays at once, for any lane
 /// type. Implementations run one kernel source for every width, and their
 /// scalar [`Intersector::intersect`] is its one-lane case, so a SIMD lane
 /// computes bit for bit the scalar result.
 pub trait PacketIntersector<P: Primitive>: Intersector<P> {
     /// Per-ray constants, per lane.
-    type LanePrepared<L: Lanes>: Copy;
-    fn prepare_lanes<L: Lanes>(origin: &V3<L>, dir: &V3<L>) -> Self::LanePrepared<L>;
-    fn intersect_lanes<L: Lanes>(
-        pre: &Self::LanePrepared<L>,
+    type LanePrepared<K: Lanes>: Copy;
+    fn prepare_lanes<K: Lanes>(origin: &V3<K>, dir: &V3<K>) -> Self::LanePrepared<K>;
+    fn intersect_lanes<K: Lanes>(
+        pre: &Self::LanePrepared<K>,
         prim: &P,
-        origin: &V3<L>,
-        dir: &V3<L>,
-        tmin: L,
-        tmax: L,
-    ) -> LaneHit<L>;
-    /// How many `L` columns of [`PacketIntersector::LanePrepared`] ray
+        origin: &V3<K>,
+        dir: &V3<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K>;
+    /// How many `K` columns of [`PacketIntersector::LanePrepared`] ray
     /// compaction copies along with a lane's ray (at most
     /// [`MAX_PREPARED_COLUMNS`]); the rest is remade from the packed rays by
     /// [`PacketIntersector::prepare_packed`]. Copying is for constants that
@@ -119,17 +119,17 @@ pub trait PacketIntersector<P: Primitive>: Intersector<P> {
     const PREPARED_COLUMNS: usize = 0;
     /// Column `k < PREPARED_COLUMNS` of a chunk's per-ray constants.
     #[inline(always)]
-    fn prepared_column<L: Lanes>(_pre: &Self::LanePrepared<L>, _k: usize) -> L {
-        L::splat(0.0)
+    fn prepared_column<K: Lanes>(_pre: &Self::LanePrepared<K>, _k: usize) -> K {
+        K::splat(0.0)
     }
     /// Per-ray constants of packed lanes, from their rays and their copied
     /// columns: the same values [`PacketIntersector::prepare_lanes`] gives.
     #[inline(always)]
-    fn prepare_packed<L: Lanes>(
-        origin: &V3<L>,
-        dir: &V3<L>,
-        _columns: &[L; MAX_PREPARED_COLUMNS],
-    ) -> Self::LanePrepared<L> {
+    fn prepare_packed<K: Lanes>(
+        origin: &V3<K>,
+        dir: &V3<K>,
+        _columns: &[K; MAX_PREPARED_COLUMNS],
+    ) -> Self::LanePrepared<K> {
         Self::prepare_lanes(origin, dir)
     }
     /// `true` when [`PacketIntersector::finalize`] does work, so traversal

@@ -67,29 +67,29 @@ impl Intersector<Sphere> for SphereIntersector {
 
 impl PacketIntersector<Sphere> for SphereIntersector {
     const FINALIZES: bool = true;
-    type LanePrepared<L: Lanes> = ();
+    type LanePrepared<K: Lanes> = ();
 
     #[inline(always)]
-    fn prepare_lanes<L: Lanes>(_: &V3<L>, _: &V3<L>) {}
+    fn prepare_lanes<K: Lanes>(_: &V3<K>, _: &V3<K>) {}
 
     /// Returns `t` only; `u`, `v` come from [`Self::finalize`].
     #[inline(always)]
-    fn intersect_lanes<L: Lanes>(
+    fn intersect_lanes<K: Lanes>(
         _: &(),
         s: &Sphere,
-        o: &V3<L>,
-        d: &V3<L>,
-        tmin: L,
-        tmax: L,
-    ) -> LaneHit<L> {
-        let zero = L::splat(0.0);
+        o: &V3<K>,
+        d: &V3<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K> {
+        let zero = K::splat(0.0);
         let f = *o - V3::splat(s.center);
         let a = d.dot(*d);
         let b = -f.dot(*d);
         // Vector from the centre to the point of the line closest to it.
         let ba = b / a;
         let l = V3::new(f.x + d.x * ba, f.y + d.y * ba, f.z + d.z * ba);
-        let r2 = L::splat(s.radius * s.radius);
+        let r2 = K::splat(s.radius * s.radius);
         let disc = r2 - l.dot(l);
         let ok = disc.ge(zero);
         if ok.none() {
@@ -103,15 +103,15 @@ impl PacketIntersector<Sphere> for SphereIntersector {
         let c = f.dot(f) - r2;
         // b + signum(b)·sqrt(a·disc), signum from the sign bit as f32::signum.
         let root = (a * disc).sqrt();
-        let q = b + L::select(b.sign_negative(), -root, root);
+        let q = b + K::select(b.sign_negative(), -root, root);
         let (x, y) = (c / q, q / a);
         let swap = x.gt(y);
-        let (t0, t1) = (L::select(swap, y, x), L::select(swap, x, y));
+        let (t0, t1) = (K::select(swap, y, x), K::select(swap, x, y));
         let in0 = t0.gt(tmin) & t0.le(tmax);
         let in1 = t1.gt(tmin) & t1.le(tmax);
         LaneHit {
             mask: ok & (in0 | in1),
-            t: L::select(in0, t0, t1),
+            t: K::select(in0, t0, t1),
             u: zero,
             v: zero,
         }

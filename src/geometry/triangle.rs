@@ -101,35 +101,35 @@ impl Intersector<Triangle> for MollerTrumbore {
 }
 
 impl PacketIntersector<Triangle> for MollerTrumbore {
-    type LanePrepared<L: Lanes> = ();
+    type LanePrepared<K: Lanes> = ();
 
     #[inline(always)]
-    fn prepare_lanes<L: Lanes>(_: &V3<L>, _: &V3<L>) {}
+    fn prepare_lanes<K: Lanes>(_: &V3<K>, _: &V3<K>) {}
 
     #[inline(always)]
-    fn intersect_lanes<L: Lanes>(
+    fn intersect_lanes<K: Lanes>(
         _: &(),
         tri: &Triangle,
-        o: &V3<L>,
-        d: &V3<L>,
-        tmin: L,
-        tmax: L,
-    ) -> LaneHit<L> {
+        o: &V3<K>,
+        d: &V3<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K> {
         let miss = LaneHit {
-            mask: L::mask_splat(false),
+            mask: K::mask_splat(false),
             t: tmax,
             u: tmin,
             v: tmin,
         };
-        let v0 = V3::<L>::splat(tri.v0);
-        let e1 = V3::<L>::splat(tri.v1 - tri.v0);
-        let e2 = V3::<L>::splat(tri.v2 - tri.v0);
+        let v0 = V3::<K>::splat(tri.v0);
+        let e1 = V3::<K>::splat(tri.v1 - tri.v0);
+        let e2 = V3::<K>::splat(tri.v2 - tri.v0);
         let p = d.cross(e2);
         let det = e1.dot(p);
         // Exactly parallel (or degenerate) only: a fixed epsilon here would
         // drop every hit on small triangles.
-        let zero = L::splat(0.0);
-        let one = L::splat(1.0);
+        let zero = K::splat(0.0);
+        let one = K::splat(1.0);
         let inv_det = one / det;
         let s = *o - v0;
         let u = s.dot(p) * inv_det;
@@ -149,7 +149,7 @@ impl PacketIntersector<Triangle> for MollerTrumbore {
         let t = e2.dot(q) * inv_det;
         // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
         // fuzzing: coordinates near f32::MAX gave hits at t = inf).
-        m = m & t.gt(tmin) & t.le(tmax) & t.lt(L::splat(f32::INFINITY));
+        m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
         LaneHit { mask: m, t, u, v }
     }
 }
@@ -166,27 +166,27 @@ pub struct Watertight;
 /// always for a coherent packet) it is applied by index; otherwise lane by
 /// lane with selects. Both give the same values.
 #[derive(Clone, Copy, Debug)]
-pub struct WatertightLanes<L: Lanes> {
-    pub sx: L,
-    pub sy: L,
-    pub sz: L,
+pub struct WatertightLanes<K: Lanes> {
+    pub sx: K,
+    pub sy: K,
+    pub sz: K,
     /// `[kx, ky, kz]` when all lanes agree.
     pub uniform: Option<[usize; 3]>,
     /// Per-lane masks: `k?_is0`, `k?_is1` (else axis 2), for kx, ky, kz.
-    pub is0: [L::Mask; 3],
-    pub is1: [L::Mask; 3],
+    pub is0: [K::Mask; 3],
+    pub is1: [K::Mask; 3],
 }
 
-impl<L: Lanes> WatertightLanes<L> {
+impl<K: Lanes> WatertightLanes<K> {
     #[inline(always)]
-    pub fn new(d: &V3<L>) -> Self {
+    pub fn new(d: &V3<K>) -> Self {
         let axes = Self::axes(d);
-        let pick = |i: usize| L::select(axes.is0[i], d.x, L::select(axes.is1[i], d.y, d.z));
+        let pick = |i: usize| K::select(axes.is0[i], d.x, K::select(axes.is1[i], d.y, d.z));
         let (dx, dy, dz) = (pick(0), pick(1), pick(2));
         WatertightLanes {
             sx: dx / dz,
             sy: dy / dz,
-            sz: L::splat(1.0) / dz,
+            sz: K::splat(1.0) / dz,
             ..axes
         }
     }
@@ -194,7 +194,7 @@ impl<L: Lanes> WatertightLanes<L> {
     /// The permutation of `new` with the given shear and scale (copied from
     /// the lanes' own `new`, as ray compaction does).
     #[inline(always)]
-    pub fn with_shear(d: &V3<L>, sx: L, sy: L, sz: L) -> Self {
+    pub fn with_shear(d: &V3<K>, sx: K, sy: K, sz: K) -> Self {
         WatertightLanes {
             sx,
             sy,
@@ -205,15 +205,15 @@ impl<L: Lanes> WatertightLanes<L> {
 
     /// The lanes' axis permutation; the shear and scale are left zero.
     #[inline(always)]
-    fn axes(d: &V3<L>) -> Self {
+    fn axes(d: &V3<K>) -> Self {
         let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
         // Dominant axis; ties broken towards the higher axis like the paper's max_dim.
         let kz0 = ax.gt(ay) & ax.gt(az);
         let kz1 = !kz0 & ay.gt(az);
         let kz2 = !kz0 & !kz1;
-        let dkz = L::select(kz0, d.x, L::select(kz1, d.y, d.z));
+        let dkz = K::select(kz0, d.x, K::select(kz1, d.y, d.z));
         // Keep winding consistent (irrelevant for a double-sided test, kept for fidelity).
-        let neg = dkz.lt(L::splat(0.0));
+        let neg = dkz.lt(K::splat(0.0));
         let pos = !neg;
         let kx0 = (kz1 & neg) | (kz2 & pos);
         let kx1 = (kz0 & pos) | (kz2 & neg);
@@ -221,10 +221,10 @@ impl<L: Lanes> WatertightLanes<L> {
         let ky1 = (kz2 & pos) | (kz0 & neg);
         let is0 = [kx0, ky0, kz0];
         let is1 = [kx1, ky1, kz1];
-        let full = if L::LANES == 32 {
+        let full = if K::LANES == 32 {
             u32::MAX
         } else {
-            (1u32 << L::LANES) - 1
+            (1u32 << K::LANES) - 1
         };
         let lane_axis = |i: usize| -> Option<usize> {
             match (is0[i].bits(), is1[i].bits()) {
@@ -239,9 +239,9 @@ impl<L: Lanes> WatertightLanes<L> {
             _ => None,
         };
         WatertightLanes {
-            sx: L::splat(0.0),
-            sy: L::splat(0.0),
-            sz: L::splat(0.0),
+            sx: K::splat(0.0),
+            sy: K::splat(0.0),
+            sz: K::splat(0.0),
             uniform,
             is0,
             is1,
@@ -250,11 +250,11 @@ impl<L: Lanes> WatertightLanes<L> {
 
     /// `(v[kx], v[ky], v[kz])` per lane.
     #[inline(always)]
-    pub fn permute(&self, v: V3<L>) -> (L, L, L) {
+    pub fn permute(&self, v: V3<K>) -> (K, K, K) {
         match self.uniform {
             Some([x, y, z]) => (v.get(x), v.get(y), v.get(z)),
             None => {
-                let pick = |i: usize| L::select(self.is0[i], v.x, L::select(self.is1[i], v.y, v.z));
+                let pick = |i: usize| K::select(self.is0[i], v.x, K::select(self.is1[i], v.y, v.z));
                 (pick(0), pick(1), pick(2))
             }
         }
@@ -283,10 +283,10 @@ impl Intersector<Triangle> for Watertight {
 }
 
 impl PacketIntersector<Triangle> for Watertight {
-    type LanePrepared<L: Lanes> = WatertightLanes<L>;
+    type LanePrepared<K: Lanes> = WatertightLanes<K>;
 
     #[inline(always)]
-    fn prepare_lanes<L: Lanes>(_: &V3<L>, d: &V3<L>) -> WatertightLanes<L> {
+    fn prepare_lanes<K: Lanes>(_: &V3<K>, d: &V3<K>) -> WatertightLanes<K> {
         WatertightLanes::new(d)
     }
 
@@ -294,33 +294,33 @@ impl PacketIntersector<Triangle> for Watertight {
     const PREPARED_COLUMNS: usize = 3;
 
     #[inline(always)]
-    fn prepared_column<L: Lanes>(pre: &WatertightLanes<L>, k: usize) -> L {
+    fn prepared_column<K: Lanes>(pre: &WatertightLanes<K>, k: usize) -> K {
         [pre.sx, pre.sy, pre.sz][k]
     }
 
     #[inline(always)]
-    fn prepare_packed<L: Lanes>(
-        _: &V3<L>,
-        d: &V3<L>,
-        [sx, sy, sz]: &[L; MAX_PREPARED_COLUMNS],
-    ) -> WatertightLanes<L> {
+    fn prepare_packed<K: Lanes>(
+        _: &V3<K>,
+        d: &V3<K>,
+        [sx, sy, sz]: &[K; MAX_PREPARED_COLUMNS],
+    ) -> WatertightLanes<K> {
         WatertightLanes::with_shear(d, *sx, *sy, *sz)
     }
 
     #[inline(always)]
-    fn intersect_lanes<L: Lanes>(
-        w: &WatertightLanes<L>,
+    fn intersect_lanes<K: Lanes>(
+        w: &WatertightLanes<K>,
         tri: &Triangle,
-        o: &V3<L>,
-        _d: &V3<L>,
-        tmin: L,
-        tmax: L,
-    ) -> LaneHit<L> {
-        let zero = L::splat(0.0);
+        o: &V3<K>,
+        _d: &V3<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K> {
+        let zero = K::splat(0.0);
         // Vertices relative to the origin, permuted to (kx, ky, kz).
-        let (a0, a1, a2) = w.permute(V3::<L>::splat(tri.v0) - *o);
-        let (b0, b1, b2) = w.permute(V3::<L>::splat(tri.v1) - *o);
-        let (c0, c1, c2) = w.permute(V3::<L>::splat(tri.v2) - *o);
+        let (a0, a1, a2) = w.permute(V3::<K>::splat(tri.v0) - *o);
+        let (b0, b1, b2) = w.permute(V3::<K>::splat(tri.v1) - *o);
+        let (c0, c1, c2) = w.permute(V3::<K>::splat(tri.v2) - *o);
         // Shear and scale into ray space.
         let ax = a0 - w.sx * a2;
         let ay = a1 - w.sy * a2;
@@ -338,8 +338,8 @@ impl PacketIntersector<Triangle> for Watertight {
         let exact_zero = u.eq(zero) | v.eq(zero) | ww.eq(zero);
         if exact_zero.any() {
             let bits = exact_zero.bits();
-            for i in (0..L::LANES).filter(|i| bits >> i & 1 != 0) {
-                let f = |x: L| x.lane(i) as f64;
+            for i in (0..K::LANES).filter(|i| bits >> i & 1 != 0) {
+                let f = |x: K| x.lane(i) as f64;
                 let (ax, ay, bx, by, cx, cy) = (f(ax), f(ay), f(bx), f(by), f(cx), f(cy));
                 u.set_lane(i, (cx * by - cy * bx) as f32);
                 v.set_lane(i, (ax * cy - ay * cx) as f32);
@@ -356,7 +356,7 @@ impl PacketIntersector<Triangle> for Watertight {
         // tested once per triangle, only when some lane passed the signs.
         if m.none() || tri.is_degenerate() {
             return LaneHit {
-                mask: L::mask_splat(false),
+                mask: K::mask_splat(false),
                 t: tmax,
                 u: zero,
                 v: zero,
@@ -366,11 +366,11 @@ impl PacketIntersector<Triangle> for Watertight {
         let bz = w.sz * b2;
         let cz = w.sz * c2;
         let t_scaled = u * az + v * bz + ww * cz;
-        let inv_det = L::splat(1.0) / det;
+        let inv_det = K::splat(1.0) / det;
         let t = t_scaled * inv_det;
         // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
         // fuzzing: coordinates near f32::MAX gave hits at t = inf).
-        m = m & t.gt(tmin) & t.le(tmax) & t.lt(L::splat(f32::INFINITY));
+        m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
         LaneHit {
             mask: m,
             t,

@@ -2,7 +2,7 @@
 //! ([`GridAccelerator`]) and in packets ([`GridPacketAccelerator`]). Their
 //! names are [`GridSpec`]s ([`crate::accel::spec`]); other build parameters
 //! are the [`GridParams`] defaults (λ = [`DEFAULT_LAMBDA`](super::DEFAULT_LAMBDA),
-//! K = 16, two nested levels).
+//! nesting cells of more than 16 objects, two nested levels).
 
 use super::layout::CellLayout;
 use super::overlap::CellOverlap;
@@ -129,7 +129,7 @@ fn grid_stat_rows<P: Primitive, I: Intersector<P>, L: CellLayout>(
             "nesting",
             if p.nested {
                 format!(
-                    "cells over K={} objects, depth <= {}",
+                    "cells over {} objects, depth <= {}",
                     p.max_cell_objects, p.max_nested_depth
                 )
             } else {
@@ -153,32 +153,32 @@ fn grid_stat_rows<P: Primitive, I: Intersector<P>, L: CellLayout>(
     ]
 }
 
-/// A grid traced with packets of `N` registers of `W::LANES` rays by the
+/// A grid traced with packets of `R` registers of `K::LANES` rays by the
 /// lane-parallel DDA or by coherent grid traversal ([`PacketWalk`]).
 pub struct GridPacketAccelerator<
     P: Primitive,
     I: PacketIntersector<P>,
     L: CellLayout,
-    W: GridLanes,
-    const N: usize,
+    K: GridLanes,
+    const R: usize,
 > {
     pub grid: Grid<P, I, L>,
     pub walk: PacketWalk,
     name: String,
-    _lanes: PhantomData<W>,
+    _lanes: PhantomData<K>,
 }
 
-impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N: usize>
-    GridPacketAccelerator<P, I, L, W, N>
+impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, K: GridLanes, const R: usize>
+    GridPacketAccelerator<P, I, L, K, R>
 {
     pub fn build(prims: &[P], params: GridParams, walk: PacketWalk) -> Result<Self, GeometryError> {
         let grid = Grid::build(prims, params)?;
-        let lanes = W::LANES;
+        let lanes = K::LANES;
         let traversal = match walk {
             PacketWalk::Lanes => GridTraversal::Packet { lanes },
             PacketWalk::LanesUnion => GridTraversal::PacketUnion { lanes },
             PacketWalk::Coherent => GridTraversal::Coherent {
-                rays: N * lanes,
+                rays: R * lanes,
                 lanes,
             },
         };
@@ -200,8 +200,8 @@ impl<P: CellOverlap, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const
     }
 }
 
-impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N: usize> Accelerator
-    for GridPacketAccelerator<P, I, L, W, N>
+impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, K: GridLanes, const R: usize> Accelerator
+    for GridPacketAccelerator<P, I, L, K, R>
 {
     fn name(&self) -> &str {
         &self.name
@@ -232,7 +232,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
         hits: &mut [Option<Hit>],
     ) {
         self.grid
-            .trace_packets::<W, N>(stream, hits, image_width, self.walk);
+            .trace_packets::<K, R>(stream, hits, image_width, self.walk);
     }
 
     /// The grid packet kernels give hits by ray; they are stored at their
@@ -262,8 +262,8 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
 
     fn stats(&self) -> Vec<(&'static str, String)> {
         let mut rows = grid_stat_rows(&self.grid, false);
-        rows.push(("packet rays", (N * W::LANES).to_string()));
-        rows.push(("lanes", W::LANES.to_string()));
+        rows.push(("packet rays", (R * K::LANES).to_string()));
+        rows.push(("lanes", K::LANES.to_string()));
         rows.push((
             "walk",
             match self.walk {
@@ -284,7 +284,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
         let mut hits = vec![None; stream.len()];
         Some(
             self.grid
-                .trace_packets_work::<W, N>(stream, &mut hits, image_width, self.walk),
+                .trace_packets_work::<K, R>(stream, &mut hits, image_width, self.walk),
         )
     }
 
@@ -292,10 +292,10 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout, W: GridLanes, const N
         let mut c = GridPacketCounters::default();
         let mut hits = vec![None; stream.len()];
         self.grid
-            .trace_packets_counted::<W, N>(stream, &mut hits, image_width, self.walk, &mut c);
+            .trace_packets_counted::<K, R>(stream, &mut hits, image_width, self.walk, &mut c);
         let n = stream.len().max(1) as f64;
         let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
-        let lanes = W::LANES;
+        let lanes = K::LANES;
         let fallback = c.fallback_packets as f64 / (c.packets as f64).max(1.0);
         WorkSummary {
             figures: vec![

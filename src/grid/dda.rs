@@ -49,6 +49,7 @@
 use super::layout::CellLayout;
 use super::{CHILD, Grid, GridHeader};
 use crate::aabb::FAR_SCALE;
+use crate::count::{Count, NoCount};
 use crate::geometry::{Intersector, Primitive};
 use crate::ray::{Hit, Ray};
 
@@ -66,17 +67,7 @@ pub struct GridCounters {
     pub prims: u64,
 }
 
-pub(crate) trait Counter {
-    fn grid(&mut self) {}
-    fn cell(&mut self) {}
-    fn prim(&mut self) {}
-}
-
-/// Counting compiled out.
-pub(crate) struct NoCount;
-impl Counter for NoCount {}
-
-impl Counter for GridCounters {
+impl Count for GridCounters {
     #[inline(always)]
     fn grid(&mut self) {
         self.grids += 1;
@@ -86,8 +77,8 @@ impl Counter for GridCounters {
         self.cells += 1;
     }
     #[inline(always)]
-    fn prim(&mut self) {
-        self.prims += 1;
+    fn prims(&mut self, n: u64) {
+        self.prims += n;
     }
 }
 
@@ -231,7 +222,7 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
     /// The query kernel. `ANY_HIT` returns at the first hit found, `MAILBOX`
     /// turns the mailbox on.
     #[inline(always)]
-    pub(crate) fn query<const ANY_HIT: bool, const MBOX: bool, C: Counter>(
+    pub(crate) fn query<const ANY_HIT: bool, const MBOX: bool, C: Count>(
         &self,
         ray: &Ray,
         counter: &mut C,
@@ -257,7 +248,7 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
     /// Walks grid `g` over `[t0, t1]`. Returns `true` when the query is
     /// finished (an any-hit query found a hit).
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn walk<const ANY_HIT: bool, const MBOX: bool, C: Counter>(
+    pub(super) fn walk<const ANY_HIT: bool, const MBOX: bool, C: Count>(
         &self,
         g: usize,
         ray: &Ray,
@@ -315,7 +306,7 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
                             }
                             st.mailbox[slot] = id;
                         }
-                        counter.prim();
+                        counter.prims(1);
                         if let Some(ph) = I::intersect(pre, &self.prims[id as usize], ray, st.tmax)
                         {
                             let hit = ph.of(id);

@@ -1,4 +1,4 @@
-//! Ray packets: structure-of-arrays chunks of `L::LANES` rays, and packets of
+//! Ray packets: structure-of-arrays chunks of `K::LANES` rays, and packets of
 //! up to `CHUNKS` such chunks for large coherent packets.
 //!
 //! Every lane carries its own `tmax` (shrinking as it hits), best primitive

@@ -233,21 +233,21 @@ impl<'a> RayStream<'a> {
     }
 }
 
-/// The SoA columns of the rays `ids` of `rays` (at most `L::LANES`): the
+/// The SoA columns of the rays `ids` of `rays` (at most `K::LANES`): the
 /// transpose into SoA form fused into a chunk's load, for streams of rays
 /// alone ([`RayStream::of_rays`]). Lanes past `ids` and invalid rays become
 /// inert padding, exactly as [`RaySoA::new`] makes them: the validity test
 /// is [`Ray::validate`]'s, lane by lane (NaN fails every comparison, so a
 /// NaN anywhere invalidates the ray).
 #[inline(always)]
-pub(super) fn gather_rays<L: Lanes>(rays: &[Ray], ids: &[u32]) -> [L; 8] {
+pub(super) fn gather_rays<K: Lanes>(rays: &[Ray], ids: &[u32]) -> [K; 8] {
     // Each ray's columns are its first 8 values (`Ray` is laid out so), one
     // row each, transposed in registers.
-    let col: [L; 8] =
-        L::transpose_rows(|k| ids.get(k).map_or(PAD, |&i| rays[i as usize].soa_row()));
-    let inf = L::splat(f32::INFINITY);
-    let zero = L::splat(0.0);
-    let finite = |x: L| x.abs().lt(inf);
+    let col: [K; 8] =
+        K::transpose_rows(|k| ids.get(k).map_or(PAD, |&i| rays[i as usize].soa_row()));
+    let inf = K::splat(f32::INFINITY);
+    let zero = K::splat(0.0);
+    let finite = |x: K| x.abs().lt(inf);
     let mut ok = col[6].le(col[7]) & col[7].ge(zero);
     for x in &col[..6] {
         ok = ok & finite(*x);
@@ -256,5 +256,5 @@ pub(super) fn gather_rays<L: Lanes>(rays: &[Ray], ids: &[u32]) -> [L; 8] {
     if (!ok).none() {
         return col;
     }
-    std::array::from_fn(|c| L::select(ok, col[c], L::splat(PAD[c])))
+    std::array::from_fn(|c| K::select(ok, col[c], K::splat(PAD[c])))
 }

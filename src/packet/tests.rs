@@ -10,17 +10,17 @@ fn camera_lanes_are_the_camera_rays_bit_for_bit() {
     let cam = Camera::new(Vec3::new(0.3, 1.7, -4.0), Vec3::new(-0.2, 0.9, 1.0), 61.0);
     let basis = cam.basis(37, 23);
     let bits = |v: Vec3| v.to_array().map(f32::to_bits);
-    fn check<L: Lanes>(basis: &CameraBasis, first_row: u32, bits: impl Fn(Vec3) -> [u32; 3]) {
+    fn check<K: Lanes>(basis: &CameraBasis, first_row: u32, bits: impl Fn(Vec3) -> [u32; 3]) {
         let rows = basis.height - first_row;
         let ids: Vec<(u32, u32)> = (0..basis.width * rows)
             .map(|i| (i % basis.width, i / basis.width))
             .collect();
-        for lane_ids in ids.chunks(L::LANES) {
-            let c = RayChunk::<L>::primary(basis, first_row, lane_ids);
+        for lane_ids in ids.chunks(K::LANES) {
+            let c = RayChunk::<K>::primary(basis, first_row, lane_ids);
             assert_eq!(c.valid.bits().count_ones() as usize, lane_ids.len());
             for (k, &(x, y)) in lane_ids.iter().enumerate() {
                 let (i, r) = ((x, y), basis.ray(x, first_row + y));
-                let lane = |v: &V3<L>| Vec3::new(v.x.lane(k), v.y.lane(k), v.z.lane(k));
+                let lane = |v: &V3<K>| Vec3::new(v.x.lane(k), v.y.lane(k), v.z.lane(k));
                 assert_eq!(bits(lane(&c.origin)), bits(r.origin), "ray {i:?}");
                 assert_eq!(bits(lane(&c.dir)), bits(r.dir), "ray {i:?}");
                 assert_eq!(bits(lane(&c.inv_dir)), bits(r.inv_dir), "ray {i:?}");

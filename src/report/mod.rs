@@ -3,6 +3,7 @@
 //! can be read against run time (PROTOCOL.md, "Scores" and "Report rows").
 
 pub mod plot;
+pub mod run;
 pub mod stress;
 
 use crate::accel::{AccelSpec, Accelerator};

@@ -2,12 +2,12 @@
 //! tracing animated scenes using coherent grid traversal" (ACM TOG 25(3),
 //! SIGGRAPH 2006).
 //!
-//! A packet of `N` registers of rays (one register, or a 64- or 256-ray
+//! A packet of `R` registers of rays (one register, or a 64- or 256-ray
 //! image tile as in the paper) whose lanes all travel the same way along one
-//! axis `K` (the dominant axis of their summed direction) walks the grid
+//! axis `k` (the dominant axis of their summed direction) walks the grid
 //! slice by slice
-//! along `K`. In each slice it takes the rectangle of cells, in the other two
-//! axes `U` and `V`, that the lanes' segments inside the slice overlap, and
+//! along `k`. In each slice it takes the rectangle of cells, in the other two
+//! axes `u` and `v`, that the lanes' segments inside the slice overlap, and
 //! visits every cell of it: each primitive is tested once per packet (a
 //! packet mailbox, as in the paper) against every register with a lane still running. The
 //! walk ends when every lane's candidate is closer than the next slice's
@@ -20,7 +20,7 @@
 //! which is never larger for a tile of camera rays and needs no frustum
 //! construction. The paper's SIMD frustum culling of triangles is not done.
 //!
-//! A packet qualifies when every valid lane has the same sign of the `K`
+//! A packet qualifies when every valid lane has the same sign of the `k`
 //! component and a finite reciprocal of it, and the lanes' slopes across
 //! the slices (`d_U / d_K`, `d_V / d_K`) spread by at most
 //! [`MAX_SPREAD`] cells per slice, so the rectangles stay small; others are
@@ -33,7 +33,7 @@
 use super::super::dda::root_span;
 use super::super::layout::CellLayout;
 use super::super::{CHILD, Grid};
-use super::{Candidates, GridLanes, PacketCount};
+use super::{Candidates, GridLanes, GridPacketCount};
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::packet::MAX_LANES;
 use crate::ray::Ray;
@@ -42,26 +42,26 @@ use crate::simd::{Lanes, Mask};
 /// Widening of every slice interval, in cells (see the module docs).
 pub const MARGIN: f32 = 1.0 / 256.0;
 
-/// Largest spread of the lanes' slopes, in cells of `U` plus cells of `V`
-/// per slice along `K`, for a packet to be traced slice by slice.
+/// Largest spread of the lanes' slopes, in cells of `u` plus cells of `v`
+/// per slice along `k`, for a packet to be traced slice by slice.
 pub const MAX_SPREAD: f32 = 1.0;
 
 /// Entries of the per-packet mailbox (direct-mapped by `id mod MBOX`).
 const MBOX: usize = 256;
 
 /// One register's lanes by axis.
-struct Reg<W: Lanes> {
-    o: [W; 3],
-    d: [W; 3],
-    inv_k: W,
+struct Reg<K: Lanes> {
+    o: [K; 3],
+    d: [K; 3],
+    inv_k: K,
     /// Each lane's span in the root grid (empty for lanes that miss it).
-    t0: W,
-    t1: W,
+    t0: K,
+    t1: K,
 }
 
 /// What a slice walk reads: the packet's registers and its axes.
-struct Frame<W: Lanes, const N: usize> {
-    regs: [Reg<W>; N],
+struct Frame<K: Lanes, const R: usize> {
+    regs: [Reg<K>; R],
     /// The dominant axis and the other two.
     k: usize,
     u: usize,
@@ -70,23 +70,23 @@ struct Frame<W: Lanes, const N: usize> {
 }
 
 /// The packet's shared state: the lanes still running per register.
-struct Run<'a, 'b, W: Lanes, P, I: PacketIntersector<P>, const N: usize>
+struct Run<'a, 'b, K: Lanes, P, I: PacketIntersector<P>, const R: usize>
 where
     P: Primitive,
 {
-    cands: &'a mut [Candidates<'b, W>; N],
-    pre: [I::LanePrepared<W>; N],
-    live: [u32; N],
+    cands: &'a mut [Candidates<'b, K>; R],
+    pre: [I::LanePrepared<K>; R],
+    live: [u32; R],
     mbox: [u32; MBOX],
 }
 
 impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
-    /// Traces a packet of `N` registers of rays (lane `i` of register `r` is
-    /// `rays[ids[r · W::LANES + i]]`) slice by slice, updating the candidates
+    /// Traces a packet of `R` registers of rays (lane `i` of register `r` is
+    /// `rays[ids[r · K::LANES + i]]`) slice by slice, updating the candidates
     /// in place; `false` (nothing done) if the packet does not qualify.
-    pub(super) fn coherent_walk<W: GridLanes, const N: usize, C: PacketCount>(
+    pub(super) fn coherent_walk<K: GridLanes, const R: usize, C: GridPacketCount>(
         &self,
-        cands: &mut [Candidates<W>; N],
+        cands: &mut [Candidates<K>; R],
         rays: &[Ray],
         ids: &[u32],
         counter: &mut C,
@@ -94,16 +94,16 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         let Some(root) = self.grids.first() else {
             return true;
         };
-        let inf = W::splat(f32::INFINITY);
-        let ninf = W::splat(f32::NEG_INFINITY);
-        let zero = W::splat(0.0);
-        let mut valid = [0u32; N];
+        let inf = K::splat(f32::INFINITY);
+        let ninf = K::splat(f32::NEG_INFINITY);
+        let zero = K::splat(0.0);
+        let mut valid = [0u32; R];
         let mut sum = [0.0f32; 3];
         for (r, c) in cands.iter().enumerate() {
             valid[r] = c.chunk.valid.bits();
             let d = [c.chunk.dir.x, c.chunk.dir.y, c.chunk.dir.z];
             for a in 0..3 {
-                sum[a] += W::select(c.chunk.valid, d[a], zero).reduce_add();
+                sum[a] += K::select(c.chunk.valid, d[a], zero).reduce_add();
             }
         }
         if valid.iter().all(|&v| v == 0) {
@@ -118,7 +118,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             2
         };
         let (u, v) = ((k + 1) % 3, (k + 2) % 3);
-        // Every valid lane: the same sign along K and a finite reciprocal;
+        // Every valid lane: the same sign along k and a finite reciprocal;
         // and the slopes' spread, in cells per slice, small.
         let (mut negs, mut count) = (0u32, 0u32);
         let mut slope_lo = [f32::INFINITY; 3];
@@ -134,8 +134,8 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             count += valid[r].count_ones();
             for a in [u, v] {
                 let slope = ch.dir.get(a) * inv_k;
-                slope_lo[a] = slope_lo[a].min(W::select(vm, slope, inf).reduce_min());
-                slope_hi[a] = slope_hi[a].max(W::select(vm, slope, ninf).reduce_max());
+                slope_lo[a] = slope_lo[a].min(K::select(vm, slope, inf).reduce_min());
+                slope_hi[a] = slope_hi[a].max(K::select(vm, slope, ninf).reduce_max());
             }
         }
         if negs != 0 && negs != count {
@@ -147,13 +147,13 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             return false;
         }
         // Each lane's span in the root grid, as the scalar walk clips it.
-        let mut live = [0u32; N];
-        let regs: [Reg<W>; N] = std::array::from_fn(|r| {
+        let mut live = [0u32; R];
+        let regs: [Reg<K>; R] = std::array::from_fn(|r| {
             let ch = &*cands[r].chunk;
             let mut t0 = [f32::INFINITY; MAX_LANES];
             let mut t1 = [f32::NEG_INFINITY; MAX_LANES];
-            let lo = (r * W::LANES).min(ids.len());
-            let hi = ((r + 1) * W::LANES).min(ids.len());
+            let lo = (r * K::LANES).min(ids.len());
+            let hi = ((r + 1) * K::LANES).min(ids.len());
             for (i, &id) in ids[lo..hi].iter().enumerate() {
                 if valid[r] >> i & 1 == 0 {
                     continue;
@@ -168,8 +168,8 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 o: [ch.origin.x, ch.origin.y, ch.origin.z],
                 d: [ch.dir.x, ch.dir.y, ch.dir.z],
                 inv_k: ch.inv_dir.get(k),
-                t0: W::load(&t0),
-                t1: W::load(&t1),
+                t0: K::load(&t0),
+                t1: K::load(&t1),
             }
         });
         if live.iter().all(|&l| l == 0) {
@@ -186,27 +186,27 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             let ch = &*cands[r].chunk;
             I::prepare_lanes(&ch.origin, &ch.dir)
         });
-        let mut run = Run::<W, P, I, N> {
+        let mut run = Run::<K, P, I, R> {
             cands,
             pre,
             live,
             mbox: [u32::MAX; MBOX],
         };
-        let spans: [(W, W); N] = std::array::from_fn(|r| (frame.regs[r].t0, frame.regs[r].t1));
-        self.slices::<W, N, C>(0, &frame, &spans, true, &mut run, counter);
+        let spans: [(K, K); R] = std::array::from_fn(|r| (frame.regs[r].t0, frame.regs[r].t1));
+        self.slices::<K, R, C>(0, &frame, &spans, true, &mut run, counter);
         true
     }
 
     /// Walks grid `g` slice by slice over the lanes' spans `[t0, t1]` (per
     /// register). At the root (`root`), lanes that stop are removed from
     /// `run.live`; primitives are always tested against all live lanes.
-    fn slices<W: GridLanes, const N: usize, C: PacketCount>(
+    fn slices<K: GridLanes, const R: usize, C: GridPacketCount>(
         &self,
         g: usize,
-        f: &Frame<W, N>,
-        spans: &[(W, W); N],
+        f: &Frame<K, R>,
+        spans: &[(K, K); R],
         root: bool,
-        run: &mut Run<W, P, I, N>,
+        run: &mut Run<K, P, I, R>,
         counter: &mut C,
     ) {
         let h = &self.grids[g];
@@ -214,24 +214,24 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         let (k, u, v) = (f.k, f.u, f.v);
         let n = h.res[k] as i32;
         let (kmin, cs, ics) = (h.bounds.min[k], h.cell_size[k], h.inv_cell_size[k]);
-        let inf = W::splat(f32::INFINITY);
-        let ninf = W::splat(f32::NEG_INFINITY);
+        let inf = K::splat(f32::INFINITY);
+        let ninf = K::splat(f32::NEG_INFINITY);
         // Lanes with a non-empty span here; the others only take part in tests.
-        let mut walking = [0u32; N];
+        let mut walking = [0u32; R];
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        for r in 0..N {
+        for r in 0..R {
             let (t0, t1) = spans[r];
             walking[r] = run.live[r] & t0.le(t1).bits();
             if walking[r] == 0 {
                 continue;
             }
-            // First and last slice: the K coordinate at the spans' ends.
+            // First and last slice: the k coordinate at the spans' ends.
             let reg = &f.regs[r];
-            let kc = |t: W| (reg.o[k] + t * reg.d[k] - W::splat(kmin)) * W::splat(ics);
+            let kc = |t: K| (reg.o[k] + t * reg.d[k] - K::splat(kmin)) * K::splat(ics);
             let (ka, kb) = (kc(t0), kc(t1));
-            let wm = W::mask_from_bits(walking[r]);
-            lo = lo.min(W::select(wm, ka.min(kb), inf).reduce_min());
-            hi = hi.max(W::select(wm, ka.max(kb), ninf).reduce_max());
+            let wm = K::mask_from_bits(walking[r]);
+            lo = lo.min(K::select(wm, ka.min(kb), inf).reduce_min());
+            hi = hi.max(K::select(wm, ka.max(kb), ninf).reduce_max());
         }
         if walking.iter().all(|&w| w == 0) {
             return;
@@ -248,8 +248,8 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         // Slice `s`'s widened entry and exit distances in register `r`.
         let bounds = |r: usize, s: i32| {
             let reg = &f.regs[r];
-            let ta = (W::splat(kmin + (s as f32 - MARGIN) * cs) - reg.o[k]) * reg.inv_k;
-            let tb = (W::splat(kmin + (s as f32 + 1.0 + MARGIN) * cs) - reg.o[k]) * reg.inv_k;
+            let ta = (K::splat(kmin + (s as f32 - MARGIN) * cs) - reg.o[k]) * reg.inv_k;
+            let tb = (K::splat(kmin + (s as f32 + 1.0 + MARGIN) * cs) - reg.o[k]) * reg.inv_k;
             (ta.min(tb), ta.max(tb))
         };
         let (umin, uics, un) = (h.bounds.min[u], h.inv_cell_size[u], h.res[u] as i32);
@@ -258,13 +258,13 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             (((x - min) * ics + w).floor() as i32).clamp(0, n - 1)
         };
         // The lanes' segments in the current slice, ending at their candidates.
-        let mut seg: [(W, W); N] = [(inf, ninf); N];
-        let mut in_slice = [0u32; N];
+        let mut seg: [(K, K); R] = [(inf, ninf); R];
+        let mut in_slice = [0u32; R];
         loop {
             let (mut ulo, mut uhi) = (f32::INFINITY, f32::NEG_INFINITY);
             let (mut vlo, mut vhi) = (f32::INFINITY, f32::NEG_INFINITY);
             let mut lanes = 0;
-            for r in 0..N {
+            for r in 0..R {
                 in_slice[r] = 0;
                 if walking[r] == 0 {
                     continue;
@@ -278,7 +278,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 // outside the padded box) leaves the span's first cell,
                 // where a tie of lower id may be, as in the scalar walk.
                 let b = t1.min(run.cands[r].chunk.tmax.max(t0)).min(t_out);
-                let m = W::mask_from_bits(walking[r]) & a.le(b);
+                let m = K::mask_from_bits(walking[r]) & a.le(b);
                 in_slice[r] = m.bits();
                 if m.none() {
                     continue;
@@ -286,12 +286,12 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 seg[r] = (a, b);
                 lanes += in_slice[r].count_ones();
                 let reg = &f.regs[r];
-                let at = |t: W, ax: usize| reg.o[ax] + t * reg.d[ax];
+                let at = |t: K, ax: usize| reg.o[ax] + t * reg.d[ax];
                 let (ua, ub, va, vb) = (at(a, u), at(b, u), at(a, v), at(b, v));
-                ulo = ulo.min(W::select(m, ua.min(ub), inf).reduce_min());
-                uhi = uhi.max(W::select(m, ua.max(ub), ninf).reduce_max());
-                vlo = vlo.min(W::select(m, va.min(vb), inf).reduce_min());
-                vhi = vhi.max(W::select(m, va.max(vb), ninf).reduce_max());
+                ulo = ulo.min(K::select(m, ua.min(ub), inf).reduce_min());
+                uhi = uhi.max(K::select(m, ua.max(ub), ninf).reduce_max());
+                vlo = vlo.min(K::select(m, va.min(vb), inf).reduce_min());
+                vhi = vhi.max(K::select(m, va.max(vb), ninf).reduce_max());
             }
             if lanes > 0 {
                 let (u0, u1) = (
@@ -320,11 +320,11 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                         if head & CHILD != 0 {
                             // The child grid over the lanes' segments in this slice.
                             let child = (head & !CHILD) as usize;
-                            let sub: [(W, W); N] = std::array::from_fn(|r| {
-                                let m = W::mask_from_bits(in_slice[r]);
-                                (W::select(m, seg[r].0, inf), W::select(m, seg[r].1, ninf))
+                            let sub: [(K, K); R] = std::array::from_fn(|r| {
+                                let m = K::mask_from_bits(in_slice[r]);
+                                (K::select(m, seg[r].0, inf), K::select(m, seg[r].1, ninf))
                             });
-                            self.slices::<W, N, C>(child, f, &sub, false, run, counter);
+                            self.slices::<K, R, C>(child, f, &sub, false, run, counter);
                             continue;
                         }
                         for &id in &self.items[first..end] {
@@ -334,7 +334,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                             }
                             *e = id;
                             let prim = &self.prims[id as usize];
-                            for r in 0..N {
+                            for r in 0..R {
                                 let live = run.live[r];
                                 if live == 0 {
                                     continue;
@@ -344,7 +344,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                                     &run.pre[r],
                                     prim,
                                     id,
-                                    W::mask_from_bits(live),
+                                    K::mask_from_bits(live),
                                 );
                             }
                         }
@@ -358,7 +358,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             // Lanes go on while the next slice starts before their candidate
             // and within their span (NaN stops), as in the scalar walk.
             let mut any = false;
-            for r in 0..N {
+            for r in 0..R {
                 if walking[r] == 0 {
                     continue;
                 }

@@ -26,7 +26,7 @@
 use super::super::dda::{MAILBOX, State, root_span, start_axes};
 use super::super::layout::CellLayout;
 use super::super::{CHILD, Grid};
-use super::{Candidates, GridLanes, PacketCount};
+use super::{Candidates, GridLanes, GridPacketCount};
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::packet::MAX_LANES;
 use crate::ray::Ray;
@@ -35,26 +35,26 @@ use crate::simd::{Lanes, Mask};
 /// One axis of every lane's walk: the scalar [`Axis`](super::super::dda)
 /// fields in lanes (indices as exact floats).
 #[derive(Clone, Copy)]
-struct AxisLanes<W> {
-    cell: W,
-    step: W,
-    out: W,
-    k: W,
-    base: W,
-    delta: W,
-    t_next: W,
+struct AxisLanes<K> {
+    cell: K,
+    step: K,
+    out: K,
+    k: K,
+    base: K,
+    delta: K,
+    t_next: K,
 }
 
-impl<W: GridLanes> AxisLanes<W> {
+impl<K: GridLanes> AxisLanes<K> {
     /// Steps the lanes of `m` one cell; returns the lanes that left the grid.
     #[inline(always)]
-    fn advance(&mut self, m: W::Mask) -> W::Mask {
+    fn advance(&mut self, m: K::Mask) -> K::Mask {
         let next = self.cell + self.step;
         let left = m & next.eq(self.out);
         let stay = m & !left;
-        self.cell = W::select(m, next, self.cell);
-        self.k = W::select(stay, self.k + self.step, self.k);
-        self.t_next = W::select(stay, self.k.dda_mul_add(self.delta, self.base), self.t_next);
+        self.cell = K::select(m, next, self.cell);
+        self.k = K::select(stay, self.k + self.step, self.k);
+        self.t_next = K::select(stay, self.k.dda_mul_add(self.delta, self.base), self.t_next);
         left
     }
 }
@@ -81,8 +81,8 @@ impl AxisInit {
         v[5][i] = a.delta;
         v[6][i] = a.t_next;
     }
-    fn load<W: Lanes>(&self) -> AxisLanes<W> {
-        let l = |j: usize| W::load(&self.v[j]);
+    fn load<K: Lanes>(&self) -> AxisLanes<K> {
+        let l = |j: usize| K::load(&self.v[j]);
         AxisLanes {
             cell: l(0),
             step: l(1),
@@ -100,9 +100,9 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
     /// DDA, updating the candidates in place. `UNION`: each cell's
     /// primitives are tested against every active lane, not only the lanes
     /// in the cell (the ablation of the module docs).
-    pub(super) fn lane_walk<W: GridLanes, const UNION: bool, C: PacketCount>(
+    pub(super) fn lane_walk<K: GridLanes, const UNION: bool, C: GridPacketCount>(
         &self,
-        st: &mut Candidates<W>,
+        st: &mut Candidates<K>,
         rays: &[Ray],
         ids: &[u32],
         counter: &mut C,
@@ -134,14 +134,14 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         if active == 0 {
             return;
         }
-        let (mut x, mut y, mut z) = (ix.load::<W>(), iy.load::<W>(), iz.load::<W>());
-        let mut t_entry = W::load(&entry);
-        let t1 = W::load(&span_end);
+        let (mut x, mut y, mut z) = (ix.load::<K>(), iy.load::<K>(), iz.load::<K>());
+        let mut t_entry = K::load(&entry);
+        let t1 = K::load(&span_end);
         let pre = I::prepare_lanes(&st.chunk.origin, &st.chunk.dir);
         let mut lane_pre: [Option<I::Prepared>; MAX_LANES] = [None; MAX_LANES];
         let base = root.offsets_base as usize;
         let max_cells = (root.res[0] + root.res[1] + root.res[2]) as usize;
-        let mut act = W::mask_from_bits(active);
+        let mut act = K::mask_from_bits(active);
         let (mut cx, mut cy, mut cz) = ([0i32; MAX_LANES], [0; MAX_LANES], [0; MAX_LANES]);
         let mut slot = [0usize; MAX_LANES];
         let (mut tn_a, mut te_a, mut t1_a) =
@@ -158,7 +158,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
             let pick_x = x_lt_y & x.t_next.lt(z.t_next);
             let pick_y = !x_lt_y & y.t_next.lt(z.t_next);
             let pick_z = !(pick_x | pick_y);
-            let tn = W::select(pick_x, x.t_next, W::select(pick_y, y.t_next, z.t_next));
+            let tn = K::select(pick_x, x.t_next, K::select(pick_y, y.t_next, z.t_next));
 
             // Storage slots of the lanes' cells; lanes in empty cells have
             // nothing to test.
@@ -234,7 +234,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                         }
                     }
                 } else {
-                    let mask = if UNION { act } else { W::mask_from_bits(m) };
+                    let mask = if UNION { act } else { K::mask_from_bits(m) };
                     for &id in &self.items[first..end] {
                         counter.prim(mask.bits().count_ones());
                         st.test::<P, I>(&pre, &self.prims[id as usize], id, mask);

@@ -23,8 +23,9 @@ mod cgt;
 mod lanes;
 
 use super::Grid;
-use super::dda::{Counter, GridCounters, NoCount};
+use super::dda::GridCounters;
 use super::layout::CellLayout;
+use crate::count::{Count, NoCount, lane_share};
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::packet::{MAX_LANES, RayChunk, RayStream, group_rays};
 use crate::ray::{Hit, Ray, closer_lanes};
@@ -104,16 +105,16 @@ pub struct GridPacketCounters {
 impl GridPacketCounters {
     /// Share of active lanes per step, for `lanes`-wide registers.
     pub fn step_utilization(&self, lanes: usize) -> f64 {
-        self.step_lanes as f64 / (self.steps as f64 * lanes as f64).max(1.0)
+        lane_share(self.step_lanes, self.steps, lanes)
     }
     /// Share of active lanes per primitive test.
     pub fn prim_utilization(&self, lanes: usize) -> f64 {
-        self.prim_lanes as f64 / (self.prim_tests as f64 * lanes as f64).max(1.0)
+        lane_share(self.prim_lanes, self.prim_tests, lanes)
     }
 }
 
-pub(crate) trait PacketCount {
-    type Scalar: Counter;
+pub(crate) trait GridPacketCount {
+    type Scalar: Count;
     fn scalar(&mut self) -> &mut Self::Scalar;
     #[inline(always)]
     fn packet(&mut self) {}
@@ -132,18 +133,15 @@ pub(crate) trait PacketCount {
     fn scalar_walk(&mut self) {}
 }
 
-/// Counting compiled out.
-pub(crate) struct NoPacketCount(NoCount);
-
-impl PacketCount for NoPacketCount {
+impl GridPacketCount for NoCount {
     type Scalar = NoCount;
     #[inline(always)]
     fn scalar(&mut self) -> &mut NoCount {
-        &mut self.0
+        self
     }
 }
 
-impl PacketCount for GridPacketCounters {
+impl GridPacketCount for GridPacketCounters {
     type Scalar = GridCounters;
     #[inline(always)]
     fn scalar(&mut self) -> &mut GridCounters {
@@ -176,35 +174,35 @@ impl PacketCount for GridPacketCounters {
 
 /// The per-lane result state of a packet: the chunk's `tmax`, `prim`, `u`,
 /// `v`, plus which lanes' hits came from the scalar kernel (already final).
-pub(super) struct Candidates<'a, W: Lanes> {
-    pub chunk: &'a mut RayChunk<W>,
+pub(super) struct Candidates<'a, K: Lanes> {
+    pub chunk: &'a mut RayChunk<K>,
     /// Bit `i`: lane `i`'s hit was found by the scalar walk.
     pub scalar_found: u32,
 }
 
-impl<W: Lanes> Candidates<'_, W> {
+impl<K: Lanes> Candidates<'_, K> {
     /// Tests primitive `id` against the lanes of `mask` (their current
     /// `tmax`) and keeps the closer hits.
     #[inline(always)]
     pub fn test<P: Primitive, I: PacketIntersector<P>>(
         &mut self,
-        pre: &I::LanePrepared<W>,
+        pre: &I::LanePrepared<K>,
         prim: &P,
         id: u32,
-        mask: W::Mask,
+        mask: K::Mask,
     ) {
         let c = &mut *self.chunk;
-        let tmax = W::select(mask, c.tmax, W::splat(f32::NEG_INFINITY));
+        let tmax = K::select(mask, c.tmax, K::splat(f32::NEG_INFINITY));
         let h = I::intersect_lanes(pre, prim, &c.origin, &c.dir, c.tmin, tmax);
         if h.mask.none() {
             return;
         }
-        let idv = W::ids_splat(id);
+        let idv = K::ids_splat(id);
         let better = h.mask & closer_lanes(h.t, idv, c.tmax, c.prim);
-        c.tmax = W::select(better, h.t, c.tmax);
-        c.u = W::select(better, h.u, c.u);
-        c.v = W::select(better, h.v, c.v);
-        c.prim = W::ids_select(better, idv, c.prim);
+        c.tmax = K::select(better, h.t, c.tmax);
+        c.u = K::select(better, h.u, c.u);
+        c.v = K::select(better, h.v, c.v);
+        c.prim = K::ids_select(better, idv, c.prim);
         self.scalar_found &= !better.bits();
     }
 
@@ -222,29 +220,29 @@ impl<W: Lanes> Candidates<'_, W> {
         c.tmax.set_lane(i, hit.t);
         c.u.set_lane(i, hit.u);
         c.v.set_lane(i, hit.v);
-        let m = W::mask_from_bits(1 << i);
-        c.prim = W::ids_select(m, W::ids_splat(hit.prim), c.prim);
+        let m = K::mask_from_bits(1 << i);
+        c.prim = K::ids_select(m, K::ids_splat(hit.prim), c.prim);
         self.scalar_found |= 1 << i;
     }
 }
 
 impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
-    /// Closest hits of `rays` traced in packets of `N` registers of
-    /// `W::LANES` rays (image tiles when `image_width` is given, else octant
+    /// Closest hits of `rays` traced in packets of `R` registers of
+    /// `K::LANES` rays (image tiles when `image_width` is given, else octant
     /// groups), by `walk`. The lane DDA walks each register on its own.
-    pub fn trace_packets<W: GridLanes, const N: usize>(
+    pub fn trace_packets<K: GridLanes, const R: usize>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
         image_width: Option<usize>,
         walk: PacketWalk,
     ) {
-        let mut c = NoPacketCount(NoCount);
-        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, &mut c, |_, _| {})
+        let mut c = NoCount;
+        self.trace_packets_impl::<K, R, _>(rays, hits, image_width, walk, &mut c, |_, _| {})
     }
 
     /// [`Grid::trace_packets`], also counting the work and SIMD utilization.
-    pub fn trace_packets_counted<W: GridLanes, const N: usize>(
+    pub fn trace_packets_counted<K: GridLanes, const R: usize>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -252,14 +250,14 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         walk: PacketWalk,
         counters: &mut GridPacketCounters,
     ) {
-        self.trace_packets_impl::<W, N, _>(rays, hits, image_width, walk, counters, |_, _| {})
+        self.trace_packets_impl::<K, R, _>(rays, hits, image_width, walk, counters, |_, _| {})
     }
 
     /// [`Grid::trace_packets_counted`], also giving each ray its packet's
     /// work: lane-cells and lane primitive tests (scalar nested walks
     /// included) over the packet's rays, and the packet's step utilization
     /// ([`crate::work`]).
-    pub fn trace_packets_work<W: GridLanes, const N: usize>(
+    pub fn trace_packets_work<K: GridLanes, const R: usize>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -269,7 +267,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         let mut work = RayWork::zeros(rays.len(), "cells", WorkBasis::PacketMean, true);
         let mut before = GridPacketCounters::default();
         let mut counters = GridPacketCounters::default();
-        self.trace_packets_impl::<W, N, _>(
+        self.trace_packets_impl::<K, R, _>(
             rays,
             hits,
             image_width,
@@ -286,7 +284,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 let share = if steps == 0 {
                     f32::NAN
                 } else {
-                    step_lanes as f32 / (steps as f32 * W::LANES as f32)
+                    step_lanes as f32 / (steps as f32 * K::LANES as f32)
                 };
                 for &r in ids {
                     work.steps[r as usize] = cells as f32 / n;
@@ -301,7 +299,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         work
     }
 
-    fn trace_packets_impl<W: GridLanes, const N: usize, C: PacketCount>(
+    fn trace_packets_impl<K: GridLanes, const R: usize, C: GridPacketCount>(
         &self,
         rays: &RayStream,
         hits: &mut [Option<Hit>],
@@ -310,16 +308,16 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
         counter: &mut C,
         mut after_packet: impl FnMut(&C, &[u32]),
     ) {
-        let packets = group_rays(rays, N * W::LANES, image_width);
+        let packets = group_rays(rays, R * K::LANES, image_width);
         for &(start, len) in &packets.groups {
             let range = start as usize..(start + len) as usize;
             let (ids, positions) = (&packets.order[range.clone()], &packets.positions[range]);
             let lanes =
-                |r: usize| (r * W::LANES).min(ids.len())..((r + 1) * W::LANES).min(ids.len());
+                |r: usize| (r * K::LANES).min(ids.len())..((r + 1) * K::LANES).min(ids.len());
             let lane_ids = |r: usize| &ids[lanes(r)];
-            let mut chunks: [RayChunk<W>; N] =
+            let mut chunks: [RayChunk<K>; R] =
                 std::array::from_fn(|r| RayChunk::load(rays, &positions[lanes(r)]));
-            let mut found = [0u32; N];
+            let mut found = [0u32; R];
             {
                 let mut cands = chunks.each_mut().map(|chunk| Candidates {
                     chunk,
@@ -327,16 +325,16 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
                 });
                 counter.packet();
                 let coherent = walk == PacketWalk::Coherent
-                    && self.coherent_walk::<W, N, C>(&mut cands, rays.rays, ids, counter);
+                    && self.coherent_walk::<K, R, C>(&mut cands, rays.rays, ids, counter);
                 if !coherent {
                     if walk == PacketWalk::Coherent {
                         counter.fallback();
                     }
                     for (r, c) in cands.iter_mut().enumerate() {
                         if walk == PacketWalk::LanesUnion {
-                            self.lane_walk::<W, true, C>(c, rays.rays, lane_ids(r), counter);
+                            self.lane_walk::<K, true, C>(c, rays.rays, lane_ids(r), counter);
                         } else {
-                            self.lane_walk::<W, false, C>(c, rays.rays, lane_ids(r), counter);
+                            self.lane_walk::<K, false, C>(c, rays.rays, lane_ids(r), counter);
                         }
                     }
                 }
@@ -353,9 +351,9 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
 
     /// Writes a traced packet's hits by ray index, finalizing those found by
     /// the lane kernels.
-    fn store_lane_hits<W: Lanes>(
+    fn store_lane_hits<K: Lanes>(
         &self,
-        c: &RayChunk<W>,
+        c: &RayChunk<K>,
         scalar_found: u32,
         rays: &[Ray],
         ids: &[u32],
@@ -363,7 +361,7 @@ impl<P: Primitive, I: PacketIntersector<P>, L: CellLayout> Grid<P, I, L> {
     ) {
         let mut prim = [0u32; MAX_LANES];
         let (mut t, mut u, mut v) = ([0.0f32; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
-        W::ids_store(c.prim, &mut prim);
+        K::ids_store(c.prim, &mut prim);
         c.tmax.store(&mut t);
         c.u.store(&mut u);
         c.v.store(&mut v);
