@@ -82,9 +82,10 @@ impl<P: Primitive, I: Intersector<P>> LeafTest for PrimLeaves<P, I> {
         best: &mut Option<Hit>,
     ) -> bool {
         let mut tmax = best.map_or(ray.tmax, |h| h.t);
-        for i in items {
-            if let Some(h) = I::intersect(pre, &self.prims[i], ray, tmax) {
-                let hit = h.of(self.ids[i]);
+        let (prims, ids) = (&self.prims[items.clone()], &self.ids[items]);
+        for (prim, &id) in prims.iter().zip(ids) {
+            if let Some(h) = I::intersect(pre, prim, ray, tmax) {
+                let hit = h.of(id);
                 if ANY {
                     *best = Some(hit);
                     return true;

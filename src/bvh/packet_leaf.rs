@@ -102,10 +102,11 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
     ) {
         // Primitives outer, chunks inner: each primitive's data is
         // loaded and broadcast once for all chunks.
-        for k in items {
-            let prim = &self.prims[k];
-            let id = K::ids_splat(self.ids[k]);
-            let slot = K::ids_splat(k as u32);
+        let first = items.start;
+        let (prims, ids) = (&self.prims[items.clone()], &self.ids[items]);
+        for (k, (prim, &id)) in prims.iter().zip(ids).enumerate() {
+            let id = K::ids_splat(id);
+            let slot = K::ids_splat((first + k) as u32);
             let mut rest = hit;
             while rest != 0 {
                 let c = rest.trailing_zeros() as usize;
@@ -166,6 +167,8 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
         counter: &mut C,
     ) {
         const { assert!(K::LANES <= MAX_LANES && R <= 256) };
+        let first = items.start;
+        let (prims, ids) = (&self.prims[items.clone()], &self.ids[items]);
         let mut rest = hit;
         let mut bits = 0u32;
         let mut chunk = 0usize;
@@ -228,19 +231,19 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketLeafTest for PrimLeaves<P, I> 
             let mut found = K::mask_splat(false);
             let columns = std::array::from_fn(|k| K::load(&scratch.prepared[k][..K::LANES]));
             let packed = I::prepare_packed(&o, &d, &columns);
-            for k in items.clone() {
+            for (k, (prim, &id)) in prims.iter().zip(ids).enumerate() {
                 counter.packed_prim_test(&scratch.source[..n]);
-                let h = I::intersect_lanes(&packed, &self.prims[k], &o, &d, tmin, tmax);
+                let h = I::intersect_lanes(&packed, prim, &o, &d, tmin, tmax);
                 if h.mask.none() {
                     continue;
                 }
-                let id = K::ids_splat(self.ids[k]);
+                let id = K::ids_splat(id);
                 let better = h.mask & valid & closer_lanes(h.t, id, tmax, best);
                 tmax = K::select(better, h.t, tmax);
                 u = K::select(better, h.u, u);
                 v = K::select(better, h.v, v);
                 best = K::ids_select(better, id, best);
-                best_slot = K::ids_select(better, K::ids_splat(k as u32), best_slot);
+                best_slot = K::ids_select(better, K::ids_splat((first + k) as u32), best_slot);
                 found = found | better;
             }
             let mut changed = found.bits();
