@@ -126,9 +126,10 @@ impl<S: Object> LeafTest for InstanceLeaves<S> {
         ray: &Ray,
         items: Range<usize>,
         best: &mut Option<Hit>,
+        tmax: &mut f32,
     ) -> bool {
         for k in items {
-            let local = self.local_ray(k, ray, best.map_or(ray.tmax, |h| h.t));
+            let local = self.local_ray(k, ray, *tmax);
             // A transformed direction can underflow to zero or overflow:
             // such a ray meets nothing in the instance.
             if local.validate().is_err() {
@@ -145,6 +146,7 @@ impl<S: Object> LeafTest for InstanceLeaves<S> {
             }
             if best.is_none_or(|b| hit.closer_than(&b)) {
                 *best = Some(hit);
+                *tmax = hit.t;
             }
         }
         false

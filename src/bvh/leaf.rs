@@ -17,16 +17,18 @@ pub trait LeafTest: Send + Sync {
     /// Per-ray constants made once before traversal.
     type Prepared: Copy;
     fn prepare(&self, ray: &Ray) -> Self::Prepared;
-    /// Tests the items `items` against `ray` in `(ray.tmin, t]`, where `t` is
-    /// `best`'s distance (or `ray.tmax` with no hit yet), and replaces `best`
-    /// with every closer hit under [`Hit::closer_than`]. With `ANY`, returns
-    /// `true` at the first hit (left in `best`), which ends the traversal.
+    /// Tests the items `items` against `ray` in `(ray.tmin, tmax]`, where
+    /// `tmax` is `best`'s distance (or `ray.tmax` with no hit yet), and
+    /// replaces `best` with every closer hit under [`Hit::closer_than`],
+    /// `tmax` with its distance. With `ANY`, returns `true` at the first hit
+    /// (left in `best`), which ends the traversal.
     fn test<const ANY: bool>(
         &self,
         pre: &Self::Prepared,
         ray: &Ray,
         items: Range<usize>,
         best: &mut Option<Hit>,
+        tmax: &mut f32,
     ) -> bool;
 }
 
@@ -80,11 +82,11 @@ impl<P: Primitive, I: Intersector<P>> LeafTest for PrimLeaves<P, I> {
         ray: &Ray,
         items: Range<usize>,
         best: &mut Option<Hit>,
+        tmax: &mut f32,
     ) -> bool {
-        let mut tmax = best.map_or(ray.tmax, |h| h.t);
         let (prims, ids) = (&self.prims[items.clone()], &self.ids[items]);
         for (prim, &id) in prims.iter().zip(ids) {
-            if let Some(h) = I::intersect(pre, prim, ray, tmax) {
+            if let Some(h) = I::intersect(pre, prim, ray, *tmax) {
                 let hit = h.of(id);
                 if ANY {
                     *best = Some(hit);
@@ -92,7 +94,7 @@ impl<P: Primitive, I: Intersector<P>> LeafTest for PrimLeaves<P, I> {
                 }
                 if best.is_none_or(|b| hit.closer_than(&b)) {
                     *best = Some(hit);
-                    tmax = hit.t;
+                    *tmax = hit.t;
                 }
             }
         }

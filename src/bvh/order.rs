@@ -109,18 +109,20 @@ pub fn sort_children<O: ChildOrder>(hits: &mut [(ChildKey, u32)]) {
 }
 
 /// The binary node's keys of its left and right child, hit at `t_left` and
-/// `t_right` by a ray whose sign bit on the split axis is `sign`.
+/// `t_right` by a ray whose direction is `negative` on the split axis (its
+/// sign bit is set): the near child, the left one for a positive direction,
+/// ranks first.
 #[inline(always)]
-pub fn binary_keys(sign: u8, t_left: f32, t_right: f32) -> (ChildKey, ChildKey) {
+pub fn binary_keys(negative: bool, t_left: f32, t_right: f32) -> (ChildKey, ChildKey) {
     (
         ChildKey {
             slot: 0,
-            octant_rank: sign,
+            octant_rank: negative as u8,
             t: t_left,
         },
         ChildKey {
             slot: 1,
-            octant_rank: 1 - sign,
+            octant_rank: !negative as u8,
             t: t_right,
         },
     )
@@ -143,7 +145,7 @@ mod tests {
     fn check<O: ChildOrder>() {
         for sign in [0u8, 1] {
             for (tl, tr) in [(1.0, 2.0), (2.0, 1.0), (1.5, 1.5), (0.0, -0.0)] {
-                let (l, r) = binary_keys(sign, tl, tr);
+                let (l, r) = binary_keys(sign != 0, tl, tr);
                 let want = notes_left_first(O::ORDER, sign, tl, tr);
                 assert_eq!(O::before(l, r), want, "{} sign {sign} {tl} {tr}", O::NAME);
                 assert_ne!(O::before(l, r), O::before(r, l), "strict and total on two");

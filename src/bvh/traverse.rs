@@ -57,10 +57,9 @@ pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C
         counter.node();
         if let Some(items) = node.leaf() {
             counter.prims(items.len() as u64);
-            if leaves.test::<ANY>(pre, ray, items, &mut best) {
+            if leaves.test::<ANY>(pre, ray, items, &mut best, &mut tmax) {
                 return best;
             }
-            tmax = best.map_or(ray.tmax, |h| h.t);
         } else {
             counter.boxes(N::ARITY as u64);
             if let Some(next) = N::enter::<O>(nodes, current, ray, tmax, &mut stack) {

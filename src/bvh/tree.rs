@@ -108,7 +108,9 @@ impl NodeLayout for Node {
         let tr = nodes[right].bounds().intersect(ray, tmax);
         match (tl, tr) {
             (Some(a), Some(b)) => {
-                let (kl, kr) = binary_keys(ray.sign[node.axis()], a, b);
+                // As a 0/1 value the compiler can fold `O::before` on.
+                let negative = ray.sign[node.axis()] != 0;
+                let (kl, kr) = binary_keys(negative, a, b);
                 let (near, far, t_far) = if O::before(kl, kr) {
                     (left, right, b)
                 } else {
