@@ -347,3 +347,19 @@ fn an_unknown_accelerator_name_suggests_the_closest_valid_ones() {
          (`volley report --list` prints all)"
     );
 }
+
+#[test]
+fn node_boxes_are_tight_and_a_loose_one_is_named() {
+    let tris = soup(300, 10.0, 21);
+    for builder in [Builder::Midpoint, Builder::Sah] {
+        let mut bvh = Bvh::<Triangle, Watertight>::build(&tris, params(builder, 4)).unwrap();
+        bvh.check_invariants().unwrap();
+        // A root box wider than its children's union is no longer tight.
+        bvh.nodes[0].max[0] += 1.0;
+        let err = bvh.check_invariants().unwrap_err();
+        assert!(
+            err.starts_with("inner node 0 box") && err.contains("is not its children's union"),
+            "{builder:?}: {err}"
+        );
+    }
+}

@@ -21,13 +21,15 @@ use volley::ray::{Hit, Ray};
 use volley::reference::Reference;
 use volley::stress::{Expect, StressCase};
 
-/// The accelerators with the watertight test: every lane width (4, 8, 16),
+/// The accelerators with the watertight test: wide trees, every lane width (4, 8, 16),
 /// single-register, hybrid, large and packed-leaf packets, and the grids'
 /// scalar, lane-parallel and coherent traversals on flat and nested, linear
 /// and bricked grids. All agree with the reference, and bit for bit with
 /// the first.
-const WATERTIGHT: [&str; 11] = [
+const WATERTIGHT: [&str; 13] = [
     "bvh2-sah-sign-scalar-wt",
+    "bvh8-sah-dist-scalar-wt",
+    "bvh16-sah-sign-scalar-wt",
     "bvh2-sah-sign-packet4-wt",
     "bvh2-sah-sign-packet8-wt",
     "bvh2-sah-sign-packet16-wt",
@@ -152,24 +154,34 @@ fn key(h: &Option<Hit>) -> Option<(u32, u32)> {
     h.map(|h| (h.prim, h.t.to_bits()))
 }
 
-proptest! {
+/// The largest share of the watertight rows' rays, over all cases of a
+/// run, that may need an excuse (see `check_agreement`). A case of one or
+/// two rays aimed at a shared edge may need it for all of them, so the cap
+/// is on the run's total. Three runs of 400 cases measured 10.2%, 11.2% and
+/// 10.5%: most rays are aimed at the lattice's vertices.
+const MAX_EXCUSED_SHARE: f64 = 0.2;
+
+#[test]
+fn scalar_packet_and_grid_agree_with_each_other_and_the_reference() {
     // The saved cases are read (and new failures written) by path, as
     // proptest cannot find a source root for an integration test.
     // `PROPTEST_CASES` searches longer (README).
-    #![proptest_config(ProptestConfig {
-        cases: std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(96),
+    let config = ProptestConfig {
+        cases: std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(96),
         failure_persistence: Some(Box::new(
             proptest::test_runner::FileFailurePersistence::Direct(
                 "tests/properties.proptest-regressions",
             ),
         )),
         ..ProptestConfig::default()
-    })]
-
-    #[test]
-    fn scalar_packet_and_grid_agree_with_each_other_and_the_reference(
-        (tris, rays) in scene().prop_flat_map(rays)
-    ) {
+    };
+    // (excused, checked) over the watertight rows of every case.
+    let totals = std::cell::Cell::new((0usize, 0usize));
+    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let result = runner.run(&scene().prop_flat_map(rays), |(tris, rays)| {
         let mut case = StressCase::new("property", tris.clone());
         for r in &rays {
             case.push(*r, Expect::Any);
@@ -181,82 +193,117 @@ proptest! {
         // range the stated tolerances are argued for; they must agree
         // between accelerators, not with the reference.
         let tame: Vec<usize> = (0..rays.len())
-            .filter(|&i| rays[i].origin.abs().max_element() < 1e6
-                && rays[i].dir.abs().max_element() < 1e6
-                && rays[i].dir.abs().max_element() > 1e-6)
+            .filter(|&i| {
+                rays[i].origin.abs().max_element() < 1e6
+                    && rays[i].dir.abs().max_element() < 1e6
+                    && rays[i].dir.abs().max_element() > 1e-6
+            })
             .collect();
         for accels in [&WATERTIGHT[..], &MOLLER_TRUMBORE[..]] {
-        let mut all = Vec::new();
-        for &name in accels {
-            let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
-            let mut hits = vec![None; rays.len()];
-            a.trace(&rays, &mut hits);
-            for (r, h) in rays.iter().zip(&hits) {
-                if r.validate().is_err() {
-                    prop_assert!(h.is_none(), "{name}: invalid ray {r:?} hit {h:?}");
+            let mut all = Vec::new();
+            for &name in accels {
+                let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+                let mut hits = vec![None; rays.len()];
+                a.trace(&rays, &mut hits);
+                for (r, h) in rays.iter().zip(&hits) {
+                    if r.validate().is_err() {
+                        prop_assert!(h.is_none(), "{name}: invalid ray {r:?} hit {h:?}");
+                    }
+                    if let Some(h) = h {
+                        prop_assert!(
+                            h.t.is_finite() && h.u.is_finite() && h.v.is_finite(),
+                            "{name}: {h:?}"
+                        );
+                        prop_assert!(
+                            !tris[h.prim as usize].is_degenerate(),
+                            "{name}: degenerate hit"
+                        );
+                    }
                 }
-                if let Some(h) = h {
-                    prop_assert!(h.t.is_finite() && h.u.is_finite() && h.v.is_finite(), "{name}: {h:?}");
-                    prop_assert!(!tris[h.prim as usize].is_degenerate(), "{name}: degenerate hit");
+                let pick_rays: Vec<Ray> = tame.iter().map(|&i| rays[i]).collect();
+                let pick_hits: Vec<_> = tame.iter().map(|&i| hits[i]).collect();
+                let pick_refs: Vec<_> = tame.iter().map(|&i| refs[i]).collect();
+                if is_watertight(name) {
+                    // No cap within one case: these rays are aimed at the
+                    // lattice's shared edges and vertices, and a set of two such
+                    // rays may need the excuse for both (seen in 1,500 cases).
+                    // Each excuse is itself bounded (within EDGE_EPS plus the
+                    // watertight bound of an edge, or at the origin), and the
+                    // run's total is capped by MAX_EXCUSED_SHARE.
+                    let excused =
+                        check_agreement(name, &tris, &pick_rays, &pick_hits, &pick_refs, 1.0);
+                    let (e, n) = totals.get();
+                    totals.set((e + excused, n + pick_rays.len()));
+                }
+                all.push(hits);
+            }
+            for (name, hits) in accels.iter().zip(&all).skip(1) {
+                for (i, (a, b)) in all[0].iter().zip(hits).enumerate() {
+                    // The grid's insertion pad covers rays starting within about
+                    // 5000 cells of the grid (src/grid/mod.rs); a ray from 10⁷
+                    // away can lose a hit exactly on a vertex there.
+                    let far = rays[i].origin.abs().max_element() > 1e3;
+                    if spec_of(name).family() == Family::Grid && far {
+                        continue;
+                    }
+                    // Outside the tame range, the f32 test can round a near miss
+                    // onto an edge (a barycentric exactly 0): a BVH's box test may
+                    // then cull it while the grid, which tests a cell's triangles
+                    // without their boxes, or the packed-leaf BVH, whose larger
+                    // leaves have larger boxes, takes it (found with d = (-1e30,
+                    // 0, 1e-30) along an edge; the f64 reference misses it too).
+                    // The third barycentric is not stored: `1 − u − v` from the
+                    // rounded u and v is zero only to within their ulps (found
+                    // with u = 0.6666667, v = 0.33333334).
+                    // Möller–Trumbore rounds near misses onto edges at any
+                    // scale, and its three barycentrics are not computed as one
+                    // partition of unity: there `EDGE_EPS` of `tests/common`
+                    // counts as the edge (found: a ray 10⁻³⁰ above the plane of
+                    // a triangle's edge, which the BVH's box culls and the grid
+                    // hits with 1 − u − v = 3.5e-7).
+                    let mt = spec_of(name).test() == Some(volley::accel::Test::MollerTrumbore);
+                    let edge = if mt {
+                        EDGE_EPS
+                    } else {
+                        2.0 * f32::EPSILON as f64
+                    };
+                    let on_edge = |h: &Option<Hit>| {
+                        h.is_some_and(|h| {
+                            let (u, v) = (h.u as f64, h.v as f64);
+                            u.min(v).min(1.0 - u - v) <= edge
+                        })
+                    };
+                    // Only a different triangle or hit/miss is excused: two
+                    // hits on one triangle must have the same t bits.
+                    let rounds = !tame.contains(&i) || mt;
+                    let other_prim = a.map(|h| h.prim) != b.map(|h| h.prim);
+                    if other_structure(name) && rounds && other_prim && (on_edge(a) || on_edge(b)) {
+                        continue;
+                    }
+                    prop_assert_eq!(
+                        key(a),
+                        key(b),
+                        "{} vs {}: ray {} {:?}: {:?} vs {:?}",
+                        accels[0],
+                        name,
+                        i,
+                        rays[i],
+                        a,
+                        b
+                    );
                 }
             }
-            let pick_rays: Vec<Ray> = tame.iter().map(|&i| rays[i]).collect();
-            let pick_hits: Vec<_> = tame.iter().map(|&i| hits[i]).collect();
-            let pick_refs: Vec<_> = tame.iter().map(|&i| refs[i]).collect();
-            if is_watertight(name) {
-                // No cap on the share of excused rays: these rays are aimed
-                // at the lattice's shared edges and vertices, and a set of
-                // two such rays may need the excuse for both (seen in 1,500
-                // cases). Each excuse is itself bounded: within EDGE_EPS
-                // plus the watertight bound of an edge, or at the origin.
-                check_agreement(name, &tris, &pick_rays, &pick_hits, &pick_refs, 1.0);
-            }
-            all.push(hits);
         }
-        for (name, hits) in accels.iter().zip(&all).skip(1) {
-            for (i, (a, b)) in all[0].iter().zip(hits).enumerate() {
-                // The grid's insertion pad covers rays starting within about
-                // 5000 cells of the grid (src/grid/mod.rs); a ray from 10⁷
-                // away can lose a hit exactly on a vertex there.
-                let far = rays[i].origin.abs().max_element() > 1e3;
-                if spec_of(name).family() == Family::Grid && far {
-                    continue;
-                }
-                // Outside the tame range, the f32 test can round a near miss
-                // onto an edge (a barycentric exactly 0): a BVH's box test may
-                // then cull it while the grid, which tests a cell's triangles
-                // without their boxes, or the packed-leaf BVH, whose larger
-                // leaves have larger boxes, takes it (found with d = (-1e30,
-                // 0, 1e-30) along an edge; the f64 reference misses it too).
-                // The third barycentric is not stored: `1 − u − v` from the
-                // rounded u and v is zero only to within their ulps (found
-                // with u = 0.6666667, v = 0.33333334).
-                // Möller–Trumbore rounds near misses onto edges at any
-                // scale, and its three barycentrics are not computed as one
-                // partition of unity: there `EDGE_EPS` of `tests/common`
-                // counts as the edge (found: a ray 10⁻³⁰ above the plane of
-                // a triangle's edge, which the BVH's box culls and the grid
-                // hits with 1 − u − v = 3.5e-7).
-                let mt = spec_of(name).test() == Some(volley::accel::Test::MollerTrumbore);
-                let edge = if mt { EDGE_EPS } else { 2.0 * f32::EPSILON as f64 };
-                let on_edge = |h: &Option<Hit>| {
-                    h.is_some_and(|h| {
-                        let (u, v) = (h.u as f64, h.v as f64);
-                        u.min(v).min(1.0 - u - v) <= edge
-                    })
-                };
-                // Only a different triangle or hit/miss is excused: two
-                // hits on one triangle must have the same t bits.
-                let rounds = !tame.contains(&i) || mt;
-                let other_prim = a.map(|h| h.prim) != b.map(|h| h.prim);
-                if other_structure(name) && rounds && other_prim && (on_edge(a) || on_edge(b)) {
-                    continue;
-                }
-                prop_assert_eq!(key(a), key(b), "{} vs {}: ray {} {:?}: {:?} vs {:?}", accels[0], name, i, rays[i], a, b);
-            }
-        }
-        }
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
     }
+    let (excused, checked) = totals.get();
+    assert!(
+        excused as f64 <= MAX_EXCUSED_SHARE * checked as f64,
+        "{excused} of {checked} watertight hits needed an excuse"
+    );
 }
 
 /// The case a fresh-clone run found: the origin on a vertex of triangle 3,

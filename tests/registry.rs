@@ -66,11 +66,13 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // The grammar's full matrix: 3 scalar (test, primitive) pairs × 4
     // orders × 2 builders; packets in 3 orders × 2 builders × (1 + 3 + 4
     // single-register names + 6 large ones); grids: 2 layouts × 2
-    // insertions × 2 nestings × (2 scalar + 11 packet names); 3 lists.
+    // insertions × 2 nestings × (2 scalar + 11 packet names); wide BVHs in
+    // 3 arities × 4 orders × 2 builders × 3 tests; 3 lists.
     let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6);
+    let wide = 3 * 4 * 2 * 3;
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
-    assert_eq!(volley.count(), bvh + grid + 3);
+    assert_eq!(volley.count(), bvh + wide + grid + 3);
 }
 
 /// Every built entry over a small triangle or sphere scene: the
@@ -238,6 +240,7 @@ fn type_key(spec: &AccelSpec) -> String {
             };
             format!("bvh {} {} {shape:?}", b.order, b.test)
         }
+        AccelSpec::Wide(w) => format!("wide {} {} {} {}", w.arity, w.order, w.traversal, w.test),
         AccelSpec::Grid(g) => {
             let shape = match g.traversal {
                 GridTraversal::Scalar => (1, 1),
@@ -252,11 +255,11 @@ fn type_key(spec: &AccelSpec) -> String {
     }
 }
 
-/// The full matrix has 111 accelerator types of BVHs and grids (each its
-/// own monomorphized kernels) and 3 lists; a default build compiles 43 of
-/// the 111.
+/// The full matrix has 111 accelerator types of binary BVHs and grids and
+/// 36 of wide BVHs (each its own monomorphized kernels), and 3 lists; a
+/// default build compiles 43 of the 111 and 12 of the 36.
 #[test]
-fn a_default_build_compiles_a_third_of_the_accelerator_types() {
+fn a_default_build_compiles_58_of_the_150_accelerator_types() {
     let volley: Vec<_> = registry()
         .entries()
         .iter()
@@ -268,6 +271,13 @@ fn a_default_build_compiles_a_third_of_the_accelerator_types() {
             .collect::<HashSet<_>>()
             .len()
     };
-    assert_eq!(types(false), 111 + 3);
-    assert_eq!(types(true), if FULL_MATRIX { 111 + 3 } else { 43 + 3 });
+    assert_eq!(types(false), 111 + 36 + 3);
+    assert_eq!(
+        types(true),
+        if FULL_MATRIX {
+            111 + 36 + 3
+        } else {
+            43 + 12 + 3
+        }
+    );
 }

@@ -3,7 +3,7 @@
 
 use super::spec::{AccelSpec, BvhSpec, BvhTraversal};
 use super::{Accelerator, default_hybrid_threshold};
-use crate::bvh::{BuildParams, Bvh, ChildOrder, PacketOptions, PacketOrder};
+use crate::bvh::{BuildParams, Bvh, ChildOrder, PacketOptions, PacketOrder, TraversalCounters};
 use crate::geometry::{GeometryError, Intersector, PacketIntersector, Primitive};
 use crate::hits::HitColumns;
 use crate::packet::RayStream;
@@ -307,30 +307,51 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder> Accelerator for BvhAccelera
     }
 
     fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<crate::work::RayWork> {
-        use crate::work::{RayWork, WorkBasis};
-        let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
-        for (k, r) in stream.rays.iter().enumerate() {
-            let mut c = crate::bvh::TraversalCounters::default();
-            self.bvh.closest_hit_counted::<O>(r, &mut c);
-            work.steps[k] = c.nodes as f32;
-            work.prims[k] = c.prims as f32;
-        }
-        Some(work)
+        Some(scalar_ray_work(stream, |r, c| {
+            self.bvh.closest_hit_counted::<O>(r, c);
+        }))
     }
 
     fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
-        let mut c = crate::bvh::TraversalCounters::default();
-        for r in stream.rays {
-            self.bvh.closest_hit_counted::<O>(r, &mut c);
-        }
-        let n = stream.len().max(1) as f64;
-        let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
-        WorkSummary {
-            figures: vec![
-                ("nodes per ray", per_ray(c.nodes)),
-                ("boxes per ray", per_ray(c.boxes)),
-                ("prims per ray", per_ray(c.prims)),
-            ],
-        }
+        scalar_work(stream, |r, c| {
+            self.bvh.closest_hit_counted::<O>(r, c);
+        })
+    }
+}
+
+/// Per ray, the nodes and primitives a one-ray kernel (`trace`, filling
+/// its counters) visits.
+pub(super) fn scalar_ray_work(
+    stream: &RayStream,
+    mut trace: impl FnMut(&Ray, &mut TraversalCounters),
+) -> crate::work::RayWork {
+    use crate::work::{RayWork, WorkBasis};
+    let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
+    for (k, r) in stream.rays.iter().enumerate() {
+        let mut c = TraversalCounters::default();
+        trace(r, &mut c);
+        work.steps[k] = c.nodes as f32;
+        work.prims[k] = c.prims as f32;
+    }
+    work
+}
+
+/// The mean work per ray of a one-ray kernel over `stream`.
+pub(super) fn scalar_work(
+    stream: &RayStream,
+    mut trace: impl FnMut(&Ray, &mut TraversalCounters),
+) -> WorkSummary {
+    let mut c = TraversalCounters::default();
+    for r in stream.rays {
+        trace(r, &mut c);
+    }
+    let n = stream.len().max(1) as f64;
+    let per_ray = |v: u64| Figure::PerRay(v as f64 / n);
+    WorkSummary {
+        figures: vec![
+            ("nodes per ray", per_ray(c.nodes)),
+            ("boxes per ray", per_ray(c.boxes)),
+            ("prims per ray", per_ray(c.prims)),
+        ],
     }
 }

@@ -6,7 +6,7 @@
 //!   name list, the factory ([`build_accelerator`]), the report's default
 //!   set and the tests read.
 //! - this module: the [`Accelerator`] trait and its parallel scheduling;
-//!   `bvh`: the BVH's accelerators.
+//!   `bvh`: the binary BVH's accelerators, `wide`: the wide BVH's.
 //!
 //! Kernels are generic (primitive, intersector, child order, lanes are
 //! type parameters), so each accelerator type is its own monomorphized
@@ -16,12 +16,14 @@
 mod bvh;
 pub mod registry;
 pub mod spec;
+mod wide;
 
 pub use bvh::{BvhAccelerator, BvhPacketAccelerator};
 pub use registry::{
     AccelError, Entry, Registry, Set, build_accelerator, build_spec, parse_accelerator, registry,
 };
 pub use spec::{AccelSpec, BvhSpec, BvhTraversal, Family, GridSpec, GridTraversal, PrimKind, Test};
+pub use wide::WideAccelerator;
 
 use crate::hits::HitColumns;
 use crate::packet::RayStream;

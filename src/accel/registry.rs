@@ -22,8 +22,10 @@ use super::Accelerator;
 use super::bvh::{BvhAccelerator, BvhPacketAccelerator};
 use super::spec::{
     AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, Layout, ListSpec, Order, PrimKind,
-    Test,
+    Test, WideSpec, WideTraversal,
 };
+use super::wide::WideAccelerator;
+use crate::bvh::wide::WideLanes;
 use crate::bvh::{
     BuildParams, Builder, ChildOrder, DistanceOrdered, LeftFirst, PacketOrder, ReversedSign,
     SignOrdered,
@@ -119,6 +121,9 @@ impl Registry {
         bvh::<Triangle, Watertight>(&mut r);
         bvh::<Triangle, MollerTrumbore>(&mut r);
         bvh::<Sphere, SphereIntersector>(&mut r);
+        wide::<Triangle, Watertight>(&mut r);
+        wide::<Triangle, MollerTrumbore>(&mut r);
+        wide::<Sphere, SphereIntersector>(&mut r);
         grids::<Triangle, Watertight>(&mut r);
         grids::<Triangle, MollerTrumbore>(&mut r);
         grids::<Sphere, SphereIntersector>(&mut r);
@@ -266,6 +271,11 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                 }
             }
         }
+        AccelSpec::Wide(w) => {
+            w.builder == Builder::Sah
+                && w.test != Test::MollerTrumbore
+                && (w.order == Order::Sign || w.arity == 8)
+        }
         AccelSpec::Grid(g) => {
             let shape = (g.insertion, g.layout, g.nested);
             let scalar = [
@@ -327,6 +337,12 @@ mod codegen {
             (_, Order::Sign) => true,
             _ => large16,
         }
+    }
+
+    /// Every wide BVH in the sign order, and in every order at 8 wide; the
+    /// watertight and the sphere test.
+    pub const fn wide(test: Test, order: Order, arity: usize) -> bool {
+        !matches!(test, Test::MollerTrumbore) && (matches!(order, Order::Sign) || arity == 8)
     }
 
     /// Every grid packet shape on the bricked layout with the watertight
@@ -554,6 +570,61 @@ fn build_bvh_packet<
         }
         BvhTraversal::Scalar => return Err(mismatch(spec)),
     }))
+}
+
+fn wide<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {
+    wide_orders::<P, I, f32x4>(r);
+    wide_orders::<P, I, f32x8>(r);
+    wide_orders::<P, I, f32x16>(r);
+}
+
+fn wide_orders<P: ScenePrimitive, I: PacketIntersector<P>, K: WideLanes>(r: &mut Vec<Entry>) {
+    wide_order::<P, I, LeftFirst, K>(r);
+    wide_order::<P, I, SignOrdered, K>(r);
+    wide_order::<P, I, ReversedSign, K>(r);
+    wide_order::<P, I, DistanceOrdered, K>(r);
+}
+
+/// A wide BVH of `K::LANES` children in order `O`, over either builder's
+/// binary tree.
+fn wide_order<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: WideLanes>(
+    r: &mut Vec<Entry>,
+) {
+    let by_default = const { codegen::wide(I::TEST, O::ORDER, K::LANES) };
+    let build: Option<Constructor> =
+        if const { FULL_MATRIX || codegen::wide(I::TEST, O::ORDER, K::LANES) } {
+            Some(build_wide::<P, I, O, K>)
+        } else {
+            None
+        };
+    let specs = Builder::ALL.into_iter().map(|builder| {
+        AccelSpec::Wide(WideSpec {
+            arity: K::LANES,
+            builder,
+            order: O::ORDER,
+            traversal: WideTraversal::Scalar,
+            test: I::TEST,
+        })
+    });
+    add(r, specs, by_default, build);
+}
+
+fn build_wide<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: WideLanes>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let AccelSpec::Wide(s) = *spec else {
+        return Err(mismatch(spec));
+    };
+    let params = BuildParams {
+        builder: s.builder,
+        ..params
+    };
+    let prims = prims::<P>(spec, scene)?;
+    Ok(Box::new(WideAccelerator::<P, I, O, K>::build(
+        prims, params,
+    )?))
 }
 
 fn grids<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {

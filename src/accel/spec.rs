@@ -8,6 +8,9 @@
 //!   lanes), `packet{K}h{T}` (with hybrid threshold T) or
 //!   `packet{R}x{K}[p]` (large packets of R rays in registers of K lanes,
 //!   `p` for packed leaves);
+//! - `bvh{N}-{builder}-{order}-scalar-{test}`, `N` 4, 8 or 16: a wide BVH
+//!   collapsed from the binary one ([`WideSpec`]); order `sign` is the
+//!   octant order that generalizes the notes' sign order;
 //! - `grid-{insertion}-{layout}-{flat|nested}-{traversal}-{test}[-mbox]`: a
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
 //!   `packet{K}u`, `cgt{K}` or `cgt{R}x{K}`;
@@ -208,6 +211,28 @@ pub struct BvhSpec {
     pub test: Test,
 }
 
+/// A wide BVH: `bvh{arity}-{builder}-{order}-{traversal}-{test}`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct WideSpec {
+    /// 4, 8 or 16 children per node.
+    pub arity: usize,
+    pub builder: Builder,
+    pub order: Order,
+    pub traversal: WideTraversal,
+    pub test: Test,
+}
+
+keywords! {
+    /// How a wide BVH is traversed.
+    pub enum WideTraversal {
+        /// One ray at a time, testing all of a node's children at once.
+        Scalar = "scalar",
+    }
+}
+
+/// The arities a wide BVH has.
+pub const WIDE_ARITIES: [usize; 3] = [4, 8, 16];
+
 /// A uniform grid or grid hierarchy:
 /// `grid-{insertion}-{layout}-{flat|nested}-{traversal}-{test}[-mbox]`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -247,6 +272,7 @@ pub struct EmbreeSpec {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum AccelSpec {
     Bvh(BvhSpec),
+    Wide(WideSpec),
     Grid(GridSpec),
     List(ListSpec),
     Obvhs(ObvhsSpec),
@@ -258,6 +284,7 @@ pub enum AccelSpec {
 pub enum Family {
     ScalarBvh,
     PacketBvh,
+    WideBvh,
     Grid,
     List,
     Obvhs,
@@ -266,9 +293,10 @@ pub enum Family {
 
 impl Family {
     /// Every family, in legend order.
-    pub const ALL: [Family; 6] = [
+    pub const ALL: [Family; 7] = [
         Family::ScalarBvh,
         Family::PacketBvh,
+        Family::WideBvh,
         Family::Grid,
         Family::List,
         Family::Obvhs,
@@ -280,6 +308,7 @@ impl Family {
         match self {
             Family::ScalarBvh => "scalar BVH",
             Family::PacketBvh => "packet BVH",
+            Family::WideBvh => "wide BVH",
             Family::Grid => "grid",
             Family::List => "list",
             Family::Obvhs => "obvhs",
@@ -307,6 +336,7 @@ impl AccelSpec {
     pub const fn test(&self) -> Option<Test> {
         match self {
             AccelSpec::Bvh(s) => Some(s.test),
+            AccelSpec::Wide(s) => Some(s.test),
             AccelSpec::Grid(s) => Some(s.test),
             AccelSpec::List(s) => Some(s.test),
             AccelSpec::Obvhs(_) | AccelSpec::Embree(_) => None,
@@ -320,6 +350,7 @@ impl AccelSpec {
                 ..
             }) => Family::ScalarBvh,
             AccelSpec::Bvh(_) => Family::PacketBvh,
+            AccelSpec::Wide(_) => Family::WideBvh,
             AccelSpec::Grid(_) => Family::Grid,
             AccelSpec::List(_) => Family::List,
             AccelSpec::Obvhs(_) => Family::Obvhs,
@@ -499,6 +530,19 @@ fn parse_name(name: &str, kind: Option<PrimKind>) -> Option<AccelSpec> {
                 test,
             })
         }
+        "bvh4" | "bvh8" | "bvh16" => {
+            let (body, test) = split_test(rest, kind)?;
+            let [builder, order, traversal] = body else {
+                return None;
+            };
+            AccelSpec::Wide(WideSpec {
+                arity: number(&structure[3..])?,
+                builder: Builder::from_name(builder)?,
+                order: Order::from_name(order)?,
+                traversal: WideTraversal::from_name(traversal)?,
+                test,
+            })
+        }
         "grid" => {
             let (rest, mailbox) = match rest.split_last() {
                 Some((&"mbox", r)) => (r, true),
@@ -559,6 +603,15 @@ impl fmt::Display for AccelSpec {
             AccelSpec::Bvh(s) => write!(
                 f,
                 "bvh2-{}-{}-{}-{}",
+                s.builder.name(),
+                s.order,
+                s.traversal,
+                s.test
+            ),
+            AccelSpec::Wide(s) => write!(
+                f,
+                "bvh{}-{}-{}-{}-{}",
+                s.arity,
                 s.builder.name(),
                 s.order,
                 s.traversal,

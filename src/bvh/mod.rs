@@ -18,6 +18,7 @@ pub mod packet_box;
 mod packet_leaf;
 mod traverse;
 pub mod tree;
+pub mod wide;
 
 pub use build::{BuildParams, Builder, MAX_DEPTH, PACKED_LEAF_SIZE};
 pub use leaf::{LeafTest, PrimLeaves};
@@ -25,6 +26,7 @@ pub use node::Node;
 pub use order::{ChildKey, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered};
 pub use packet::{PacketCounters, PacketOptions, PacketOrder};
 pub use traverse::TraversalCounters;
+pub use wide::{WideBvh, WideStats};
 
 use crate::aabb::Aabb;
 use crate::geometry::{GeometryError, Intersector, Primitive, validate_all};
@@ -134,7 +136,8 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
     /// the first violation found:
     /// - nodes are in depth-first order (left child right after its parent,
     ///   right child after the whole left subtree), every node reached once;
-    /// - parent boxes contain their children's, leaf boxes their primitives';
+    /// - boxes are tight: a leaf's box is exactly the union of its
+    ///   primitives' boxes, an inner node's the union of its children's;
     /// - leaves are non-empty and tile the primitive array: every primitive
     ///   is in exactly one leaf, and the leaves' ids are a permutation;
     /// - the depth is below [`MAX_DEPTH`].
@@ -182,16 +185,27 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
                         "leaf {i} holds [{first}, +{count}) where {next_prim} expected"
                     ));
                 }
-                for p in &self.leaves.prims[first..first + count] {
-                    if !b.contains_box(&p.bounds()) {
-                        return Err(format!("leaf {i} does not contain its primitive"));
-                    }
+                let union = self.leaves.prims[first..first + count]
+                    .iter()
+                    .fold(Aabb::EMPTY, |u, p| u.union(&p.bounds()));
+                if union != b {
+                    return Err(format!(
+                        "leaf {i} box {b:?} is not its primitives' union {union:?}"
+                    ));
                 }
                 next_prim += count;
             } else {
                 let right = node.index as usize;
                 if right <= i + 1 || right >= self.nodes.len() {
                     return Err(format!("inner node {i} has right child {right}"));
+                }
+                let union = self.nodes[i + 1]
+                    .bounds()
+                    .union(&self.nodes[right].bounds());
+                if union != b {
+                    return Err(format!(
+                        "inner node {i} box {b:?} is not its children's union {union:?}"
+                    ));
                 }
                 stack.push((right, depth + 1, b));
                 stack.push((i + 1, depth + 1, b));

@@ -66,6 +66,15 @@ impl Node {
         self.meta >> 2
     }
 
+    /// The primitive range of a leaf, `None` for an inner node.
+    #[inline(always)]
+    pub fn leaf_range(&self) -> Option<std::ops::Range<usize>> {
+        self.is_leaf().then(|| {
+            let first = self.index as usize;
+            first..first + self.count() as usize
+        })
+    }
+
     /// Split axis of an inner node.
     #[inline(always)]
     pub fn axis(&self) -> usize {

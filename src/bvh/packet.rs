@@ -41,7 +41,6 @@ use super::packet_box::{BoxPlanes, PacketInfo};
 use super::packet_leaf::{PackScratch, PacketLeafTest};
 use super::traverse::TraversalCounters;
 use super::traverse::walk;
-use super::tree::NodeLayout;
 use crate::count::{NoCount, lane_share};
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::hits::{HitColumns, HitSink, NO_HIT};
@@ -413,7 +412,7 @@ pub(crate) fn trace_chunks<
         // Start fetching what comes after the box tests: a leaf's
         // primitives, or an interior node's children (the left one is
         // the next node, the right one anywhere).
-        if let Some(items) = nd.leaf() {
+        if let Some(items) = nd.leaf_range() {
             leaves.prefetch(items);
         } else {
             crate::simd::prefetch(&nodes[nd.index as usize]);
@@ -470,12 +469,26 @@ pub(crate) fn trace_chunks<
                     let found = if C::COUNTS {
                         let mut work = TraversalCounters::default();
                         let found = walk::<_, _, O, ANY, _>(
-                            nodes, leaves, &ray, &pre, node, best, &mut work,
+                            nodes,
+                            leaves,
+                            &ray,
+                            &pre,
+                            node as u32,
+                            best,
+                            &mut work,
                         );
                         counter.scalar(0, i, work);
                         found
                     } else {
-                        walk::<_, _, O, ANY, _>(nodes, leaves, &ray, &pre, node, best, &mut NoCount)
+                        walk::<_, _, O, ANY, _>(
+                            nodes,
+                            leaves,
+                            &ray,
+                            &pre,
+                            node as u32,
+                            best,
+                            &mut NoCount,
+                        )
                     };
                     if let Some(h) = found.filter(|h| Some(*h) != best) {
                         c.tmax.set_lane(i, h.t);
@@ -495,7 +508,7 @@ pub(crate) fn trace_chunks<
                 leaves.prepare_chunks(chunks, pre, hit, &mut prepared);
                 let items = nd.index as usize..(nd.index + nd.count()) as usize;
                 leaves.test_packed(chunks, pre, &masks, hit, items, scratch, counter);
-            } else if let Some(items) = nd.leaf() {
+            } else if let Some(items) = nd.leaf_range() {
                 leaves.prepare_chunks(chunks, pre, hit, &mut prepared);
                 leaves.test_chunks::<K, R, ANY, C>(
                     chunks, pre, &masks, hit, items, &mut alive, counter,

@@ -35,7 +35,7 @@ impl Count for TraversalCounters {
     }
 }
 
-/// Walks the subtree of `nodes[start]`, whose box the ray is known to hit,
+/// Walks the subtree of the handle `start`, whose box the ray is known to hit,
 /// testing leaves with `leaves` and improving on `best` (the closest hit
 /// so far, which bounds the ray). `ANY` returns at the first hit found.
 #[inline(always)]
@@ -44,7 +44,7 @@ pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C
     leaves: &T,
     ray: &Ray,
     pre: &T::Prepared,
-    start: usize,
+    start: u32,
     mut best: Option<Hit>,
     counter: &mut C,
 ) -> Option<Hit> {
@@ -53,9 +53,8 @@ pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C
     let mut stack = N::Stack::default();
     let mut current = start;
     loop {
-        let node = &nodes[current];
         counter.node();
-        if let Some(items) = node.leaf() {
+        if let Some(items) = N::leaf(nodes, current) {
             counter.prims(items.len() as u64);
             if leaves.test::<ANY>(pre, ray, items, &mut best, &mut tmax) {
                 return best;
@@ -74,7 +73,7 @@ pub(crate) fn walk<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: bool, C
             };
             // Padded like the box test, so tied primitives are never culled.
             if t_entry <= tmax * crate::aabb::FAR_SCALE {
-                current = n as usize;
+                current = n;
                 break;
             }
         }
@@ -92,13 +91,20 @@ pub(crate) fn traverse<N: NodeLayout, T: LeafTest, O: ChildOrder, const ANY: boo
     ray: &Ray,
     counter: &mut C,
 ) -> Option<Hit> {
-    let root = nodes.first()?;
     if ray.validate().is_err() {
         return None;
     }
-    root.bounds().intersect(ray, ray.tmax)?;
-    counter.boxes(1);
-    walk::<N, T, O, ANY, C>(nodes, leaves, ray, &leaves.prepare(ray), 0, None, counter)
+    let root = N::root(nodes, ray)?;
+    counter.boxes(N::ROOT_BOXES);
+    walk::<N, T, O, ANY, C>(
+        nodes,
+        leaves,
+        ray,
+        &leaves.prepare(ray),
+        root,
+        None,
+        counter,
+    )
 }
 
 impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {

@@ -12,15 +12,17 @@
 use super::build::MAX_DEPTH;
 use super::node::Node;
 use super::order::{ChildOrder, binary_keys};
-use crate::aabb::Aabb;
 use crate::ray::Ray;
+use std::mem::MaybeUninit;
 use std::ops::Range;
 
 /// A fixed-capacity stack of nodes still to visit, with their entry
-/// distances: deep enough for the deepest tree its layout allows.
+/// distances: deep enough for the deepest tree its layout allows. Its
+/// slots start uninitialized, so making one per ray costs nothing however
+/// deep it is.
 #[derive(Clone, Copy, Debug)]
 pub struct NodeStack<const CAP: usize> {
-    items: [(u32, f32); CAP],
+    items: [MaybeUninit<(u32, f32)>; CAP],
     len: usize,
 }
 
@@ -28,48 +30,59 @@ impl<const CAP: usize> Default for NodeStack<CAP> {
     #[inline(always)]
     fn default() -> Self {
         NodeStack {
-            items: [(0, 0.0); CAP],
+            items: [MaybeUninit::uninit(); CAP],
             len: 0,
         }
     }
 }
 
 impl<const CAP: usize> NodeStack<CAP> {
+    /// Pushes a node; panics past `CAP` (which the layouts' depth bounds
+    /// rule out).
     #[inline(always)]
     pub fn push(&mut self, node: u32, t_entry: f32) {
-        self.items[self.len] = (node, t_entry);
+        self.items[self.len].write((node, t_entry));
         self.len += 1;
     }
 
     #[inline(always)]
     pub fn pop(&mut self) -> Option<(u32, f32)> {
         self.len = self.len.checked_sub(1)?;
-        Some(self.items[self.len])
+        // SAFETY: every slot below `len` was written by `push` (which is
+        // the only way `len` grows), and `(u32, f32)` is `Copy`, so reading
+        // it leaves the slot as valid as before.
+        Some(unsafe { self.items[self.len].assume_init() })
     }
 }
 
-/// How a tree's nodes are stored and entered.
+/// How a tree's nodes are stored and entered. The walk names what it
+/// visits by a 32-bit handle, which the layout interprets: the binary
+/// layout's handles are node indices (its leaves are nodes), a wide
+/// layout's also encode leaf ranges (its leaves live in their parent's
+/// slots).
 pub trait NodeLayout: Copy + Send + Sync + 'static {
     /// The most children an inner node has (the tree's arity, `N`).
     const ARITY: usize;
     /// A stack deep enough for this layout's deepest tree: `ARITY - 1`
     /// entries per level.
     type Stack: Default;
-    /// The node's box.
-    fn bounds(&self) -> Aabb;
-    /// The leaf's item range, `None` for an inner node.
-    fn leaf(&self) -> Option<Range<usize>>;
-    /// Tests the children of inner node `nodes[index]` against `ray` within
+    /// Boxes [`NodeLayout::root`] tests.
+    const ROOT_BOXES: u64;
+    /// Where the walk of `ray` starts, `None` when it misses the tree.
+    fn root(nodes: &[Self], ray: &Ray) -> Option<u32>;
+    /// The item range of the leaf `handle`, `None` for an inner node.
+    fn leaf(nodes: &[Self], handle: u32) -> Option<Range<usize>>;
+    /// Tests the children of inner node `handle` against `ray` within
     /// `tmax`. Returns the child to enter next, the first of the hit ones in
     /// the order `O` gives them, and pushes the other hit ones so that they
     /// pop in that order.
     fn enter<O: ChildOrder>(
         nodes: &[Self],
-        index: usize,
+        handle: u32,
         ray: &Ray,
         tmax: f32,
         stack: &mut Self::Stack,
-    ) -> Option<usize>;
+    ) -> Option<u32>;
     /// Pops the next node to visit with its entry distance.
     fn pop(stack: &mut Self::Stack) -> Option<(u32, f32)>;
 }
@@ -80,27 +93,28 @@ impl NodeLayout for Node {
     const ARITY: usize = 2;
     type Stack = NodeStack<MAX_DEPTH>;
 
+    const ROOT_BOXES: u64 = 1;
+
     #[inline(always)]
-    fn bounds(&self) -> Aabb {
-        Node::bounds(self)
+    fn root(nodes: &[Self], ray: &Ray) -> Option<u32> {
+        nodes.first()?.bounds().intersect(ray, ray.tmax)?;
+        Some(0)
     }
 
     #[inline(always)]
-    fn leaf(&self) -> Option<Range<usize>> {
-        self.is_leaf().then(|| {
-            let first = self.index as usize;
-            first..first + self.count() as usize
-        })
+    fn leaf(nodes: &[Self], handle: u32) -> Option<Range<usize>> {
+        nodes[handle as usize].leaf_range()
     }
 
     #[inline(always)]
     fn enter<O: ChildOrder>(
         nodes: &[Self],
-        index: usize,
+        handle: u32,
         ray: &Ray,
         tmax: f32,
         stack: &mut Self::Stack,
-    ) -> Option<usize> {
+    ) -> Option<u32> {
+        let index = handle as usize;
         let node = &nodes[index];
         let left = index + 1;
         let right = node.index as usize;
@@ -117,10 +131,10 @@ impl NodeLayout for Node {
                     (right, left, a)
                 };
                 stack.push(far as u32, t_far);
-                Some(near)
+                Some(near as u32)
             }
-            (Some(_), None) => Some(left),
-            (None, Some(_)) => Some(right),
+            (Some(_), None) => Some(left as u32),
+            (None, Some(_)) => Some(right as u32),
             (None, None) => None,
         }
     }

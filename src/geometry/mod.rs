@@ -28,6 +28,10 @@ pub enum GeometryError {
         u32::MAX
     )]
     TooMany { count: usize },
+    #[error("scene has {count} primitives, more than a wide BVH's leaf handles address ({limit})")]
+    TooManyForWide { count: usize, limit: usize },
+    #[error("a leaf of {count} primitives is more than a wide BVH's leaf holds ({limit})")]
+    WideLeafTooLarge { count: usize, limit: usize },
     /// The primitives' bounding box is wider than f32 can represent on some
     /// axis (`max - min` overflows): box extents, cell sizes and vertices
     /// relative to a ray origin would be infinite.

@@ -1,0 +1,105 @@
+//! The wide BVH as an accelerator: one ray at a time, all of a node's
+//! children tested at once ([`WideAccelerator`]).
+
+use super::Accelerator;
+use super::bvh::{scalar_ray_work, scalar_work};
+use super::spec::{AccelSpec, WideSpec, WideTraversal};
+use crate::bvh::wide::{WideBvh, WideLanes};
+use crate::bvh::{BuildParams, ChildOrder};
+use crate::geometry::{GeometryError, Intersector, Primitive};
+use crate::packet::RayStream;
+use crate::ray::{Hit, Ray};
+use crate::work::{RayWork, WorkSummary};
+use std::marker::PhantomData;
+
+/// A wide BVH of `K::LANES` children per node, traced one ray at a time in
+/// child order `O`.
+pub struct WideAccelerator<P: Primitive, I: Intersector<P>, O: ChildOrder, K: WideLanes> {
+    pub bvh: WideBvh<P, I, K>,
+    name: String,
+    _order: PhantomData<O>,
+}
+
+impl<P: Primitive, I: Intersector<P>, O: ChildOrder, K: WideLanes> WideAccelerator<P, I, O, K> {
+    pub fn build(prims: &[P], params: BuildParams) -> Result<Self, GeometryError> {
+        let bvh = WideBvh::build(prims, params)?;
+        let name = AccelSpec::Wide(WideSpec {
+            arity: K::LANES,
+            builder: params.builder,
+            order: O::ORDER,
+            traversal: WideTraversal::Scalar,
+            test: I::TEST,
+        })
+        .to_string();
+        Ok(WideAccelerator {
+            bvh,
+            name,
+            _order: PhantomData,
+        })
+    }
+}
+
+impl<P: Primitive, I: Intersector<P>, O: ChildOrder, K: WideLanes> Accelerator
+    for WideAccelerator<P, I, O, K>
+{
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        self.bvh.closest_hit::<O>(ray)
+    }
+
+    fn any_hit(&self, ray: &Ray) -> bool {
+        self.bvh.any_hit::<O>(ray)
+    }
+
+    fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.bvh.closest_hit::<O>(r);
+        }
+    }
+
+    /// The binary build and the collapse.
+    fn build_ms(&self) -> f64 {
+        self.bvh.build_ms + self.bvh.collapse_ms
+    }
+
+    fn bytes(&self) -> usize {
+        self.bvh.bytes()
+    }
+
+    fn stats(&self) -> Vec<(&'static str, String)> {
+        let s = self.bvh.stats();
+        let b = &self.bvh.binary;
+        vec![
+            ("builder", b.builder.to_string()),
+            ("primitives", b.primitives.to_string()),
+            ("arity", s.arity.to_string()),
+            ("nodes", s.nodes.to_string()),
+            ("binary nodes", b.nodes.to_string()),
+            ("leaves", s.leaves.to_string()),
+            ("slot fill", format!("{:.1}%", 100.0 * s.fill)),
+            ("max depth", s.max_depth.to_string()),
+            ("max leaf size", s.max_leaf_size.to_string()),
+            ("mean leaf size", format!("{:.2}", s.mean_leaf_size)),
+            ("binary SAH cost", format!("{:.2}", b.sah_cost)),
+            ("node bytes", s.node_bytes.to_string()),
+            ("bytes", s.bytes.to_string()),
+            ("build ms", format!("{:.1}", self.bvh.build_ms)),
+            ("collapse ms", format!("{:.1}", self.bvh.collapse_ms)),
+        ]
+    }
+
+    fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<RayWork> {
+        Some(scalar_ray_work(stream, |r, c| {
+            self.bvh.closest_hit_counted::<O>(r, c);
+        }))
+    }
+
+    fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
+        scalar_work(stream, |r, c| {
+            self.bvh.closest_hit_counted::<O>(r, c);
+        })
+    }
+}

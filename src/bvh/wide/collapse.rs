@@ -1,0 +1,165 @@
+//! A wide BVH from a binary one: each wide node takes the binary node's two
+//! children and, while it has fewer than `N`, opens the inner child of
+//! largest surface area into its two (the widening of Embree's BVH4/BVH8
+//! builders, Wald et al. 2008, "Getting rid of packets"; the SAH tree it
+//! starts from already chose every split). Leaves stay the binary tree's
+//! leaves, so both trees test the same primitives in the same groups.
+//!
+//! The children of a wide node are the leaves of a binary subtree, and
+//! each keeps its path down that subtree: at every level, the split axis
+//! and the side taken. A ray of octant `o` visits two children in the
+//! order that the notes' sign order gives at the split where their paths
+//! part: the left side first when the ray's direction is positive on that
+//! split's axis. Those ranks are precomputed per node for all 8 octants, so
+//! the wide tree visits its children in the order the binary sign-ordered
+//! traversal would visit them, with no sorting by distance.
+
+use super::node::{Handle, RankWord, WideLanes, WideNode};
+use crate::bvh::node::Node;
+
+/// A child of a wide node being formed: a binary node and its path from the
+/// wide node's binary root (`sides` bit `d`: the side taken at depth `d`,
+/// 1 = right; `axes` bits `2d..2d + 2`: that split's axis).
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    node: usize,
+    sides: u16,
+    axes: u32,
+    depth: u8,
+}
+
+impl Candidate {
+    fn child(&self, node: usize, axis: usize, right: bool) -> Candidate {
+        let d = self.depth as u32;
+        Candidate {
+            node,
+            sides: self.sides | (right as u16) << d,
+            axes: self.axes | (axis as u32) << (2 * d),
+            depth: self.depth + 1,
+        }
+    }
+
+    /// Whether a ray of `octant` reaches `self` before `other` in the sign
+    /// order: at the split where their paths part, the side the ray's sign
+    /// on that split's axis names comes first.
+    fn before(&self, other: &Candidate, octant: usize) -> bool {
+        let d = (self.sides ^ other.sides).trailing_zeros();
+        let axis = (self.axes >> (2 * d)) & 3;
+        let negative = (octant >> axis) & 1 == 1;
+        let self_right = (self.sides >> d) & 1 == 1;
+        self_right == negative
+    }
+}
+
+/// Why a binary tree cannot be widened.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) enum CollapseError {
+    /// A leaf with more primitives than a wide leaf holds.
+    LeafTooLarge { count: usize },
+    /// A leaf starting beyond the handle's 27-bit primitive index.
+    TooManyPrimitives { first: usize },
+}
+
+fn leaf_handle(node: &Node) -> Result<Handle, CollapseError> {
+    let (first, count) = (node.index as usize, node.count() as usize);
+    if count > Handle::MAX_LEAF {
+        return Err(CollapseError::LeafTooLarge { count });
+    }
+    if first >= Handle::MAX_FIRST {
+        return Err(CollapseError::TooManyPrimitives { first });
+    }
+    Ok(Handle::leaf(first, count))
+}
+
+/// The children a wide node over binary inner node `root` takes, in
+/// depth-first (left-first) order: at most `arity`.
+fn open(bin: &[Node], root: usize, arity: usize) -> Vec<Candidate> {
+    let base = Candidate {
+        node: root,
+        sides: 0,
+        axes: 0,
+        depth: 0,
+    };
+    let split = |c: &Candidate| {
+        let n = &bin[c.node];
+        let axis = n.axis();
+        [
+            c.child(c.node + 1, axis, false),
+            c.child(n.index as usize, axis, true),
+        ]
+    };
+    let mut children = split(&base).to_vec();
+    while children.len() < arity {
+        // The inner child of largest surface area (the first on ties).
+        let widest = children
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| !bin[c.node].is_leaf())
+            .map(|(i, c)| (i, bin[c.node].bounds().half_area()))
+            .fold(None, |best: Option<(usize, f32)>, (i, a)| match best {
+                Some((_, b)) if b >= a => best,
+                _ => Some((i, a)),
+            });
+        let Some((i, _)) = widest else { break };
+        let [l, r] = split(&children[i]);
+        children.splice(i..=i, [l, r]);
+    }
+    children
+}
+
+/// The wide tree over the binary tree `bin` (depth-first, as the builders
+/// emit it), in depth-first order: a node's inner children come after it.
+pub(crate) fn collapse<K: WideLanes>(bin: &[Node]) -> Result<Vec<WideNode<K>>, CollapseError> {
+    let Some(root) = bin.first() else {
+        return Ok(Vec::new());
+    };
+    let mut out: Vec<WideNode<K>> = Vec::with_capacity(bin.len() / (K::LANES - 1) + 1);
+    if root.is_leaf() {
+        let mut node = WideNode::empty();
+        node.set(0, &root.bounds(), leaf_handle(root)?);
+        out.push(node);
+        return Ok(out);
+    }
+    // (binary inner node, the wide node and slot to point at it).
+    let mut stack: Vec<(usize, Option<(usize, usize)>)> = vec![(0, None)];
+    while let Some((b, parent)) = stack.pop() {
+        let me = out.len();
+        if let Some((p, slot)) = parent {
+            K::ids_set_lane(&mut out[p].child, slot, Handle::node(me).0);
+        }
+        let children = open(bin, b, K::LANES);
+        let mut node = WideNode::<K>::empty();
+        for (slot, c) in children.iter().enumerate() {
+            let n = &bin[c.node];
+            let handle = if n.is_leaf() {
+                leaf_handle(n)?
+            } else {
+                Handle::EMPTY // patched when the child is emitted
+            };
+            node.set(slot, &n.bounds(), handle);
+        }
+        for (octant, word) in node.ranks.iter_mut().enumerate() {
+            *word = ranks::<K>(&children, octant);
+        }
+        out.push(node);
+        for (slot, c) in children.iter().enumerate().rev() {
+            if !bin[c.node].is_leaf() {
+                stack.push((c.node, Some((me, slot))));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Each child's place in the sign order of `octant`.
+fn ranks<K: WideLanes>(children: &[Candidate], octant: usize) -> K::Ranks {
+    let mut word = K::Ranks::ZERO;
+    for (slot, c) in children.iter().enumerate() {
+        let rank = children
+            .iter()
+            .filter(|o| o.node != c.node && o.before(c, octant))
+            .count();
+        word = word.with(slot, rank);
+    }
+    word
+}

@@ -1,0 +1,287 @@
+//! The wide node: `N = K::LANES` children whose boxes are stored in SoA
+//! form, so that one ray tests all of them in one pass of the Williams et
+//! al. 2005 slab test, its near and far planes picked by the ray's stored
+//! sign bits.
+//!
+//! Layout (asserted at compile time: 32 bytes per child, as the binary
+//! node):
+//!
+//! | field    | what                                                         |
+//! |----------|--------------------------------------------------------------|
+//! | `planes` | `planes[0][a]`: the children's minima on axis `a`, one lane each; `planes[1][a]` their maxima |
+//! | `child`  | per slot, a [`Handle`]: an inner node's index, a leaf's range, or empty |
+//! | `ranks`  | per ray-direction octant, each slot's place in the visiting order (4 bits a slot) |
+//!
+//! An empty slot has the inverted box `[+inf, -inf]`, which no ray with a
+//! finite origin hits, so the kernel needs no mask of valid slots.
+
+use super::super::order::{ChildKey, ChildOrder, sort_children};
+use super::super::tree::{NodeLayout, NodeStack};
+use crate::aabb::{Aabb, FAR_SCALE};
+use crate::ray::Ray;
+use crate::simd::{Lanes, Mask};
+use std::ops::Range;
+use wide::{f32x4, f32x8, f32x16};
+
+/// A reference to what a slot holds, in 32 bits: an inner node's index
+/// (bit 31 clear), a leaf (bit 31 set; bits 4..31 the first primitive,
+/// bits 0..4 the count less one), or [`Handle::EMPTY`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Handle(pub u32);
+
+impl Handle {
+    const LEAF: u32 = 1 << 31;
+    /// No child: the slot's box is inverted and never hit.
+    pub const EMPTY: Handle = Handle(u32::MAX);
+    /// The most primitives a wide leaf holds.
+    pub const MAX_LEAF: usize = 16;
+    /// Leaves start below this primitive index (27 bits).
+    pub const MAX_FIRST: usize = 1 << 27;
+
+    pub fn node(index: usize) -> Handle {
+        debug_assert!(index < Self::LEAF as usize);
+        Handle(index as u32)
+    }
+
+    /// The leaf of primitives `first..first + count`, `1 <= count <= 16`,
+    /// `first < MAX_FIRST` (the collapse checks both).
+    pub fn leaf(first: usize, count: usize) -> Handle {
+        debug_assert!((1..=Self::MAX_LEAF).contains(&count) && first < Self::MAX_FIRST);
+        Handle(Self::LEAF | (first as u32) << 4 | (count as u32 - 1))
+    }
+
+    /// The primitive range of a leaf, `None` for an inner node.
+    #[inline(always)]
+    pub fn leaf_range(self) -> Option<Range<usize>> {
+        (self.0 & Self::LEAF != 0).then(|| {
+            let first = ((self.0 & !Self::LEAF) >> 4) as usize;
+            first..first + (self.0 & 15) as usize + 1
+        })
+    }
+}
+
+/// Per octant, the visiting rank of every slot, 4 bits each: `u16`, `u32`
+/// or `u64` for 4, 8 or 16 slots.
+pub trait RankWord: Copy + Send + Sync + PartialEq + std::fmt::Debug + 'static {
+    const ZERO: Self;
+    /// The word with `rank` written in `slot`'s nibble (which must be 0).
+    fn with(self, slot: usize, rank: usize) -> Self;
+    fn rank(self, slot: usize) -> usize;
+}
+
+macro_rules! rank_word {
+    ($($t:ty),*) => {$(
+        impl RankWord for $t {
+            const ZERO: Self = 0;
+            #[inline(always)]
+            fn with(self, slot: usize, rank: usize) -> Self {
+                self | (rank as $t) << (4 * slot)
+            }
+            #[inline(always)]
+            fn rank(self, slot: usize) -> usize {
+                ((self >> (4 * slot)) & 15) as usize
+            }
+        }
+    )*};
+}
+rank_word!(u16, u32, u64);
+
+/// A lane width that is also a node arity: its rank word and a stack deep
+/// enough for its deepest tree.
+pub trait WideLanes: Lanes {
+    type Ranks: RankWord;
+    /// `ARITY - 1` entries per level of the deepest tree, and one spare.
+    type Stack: Default + WideStack;
+}
+
+/// What a wide walk asks of its stack.
+pub trait WideStack {
+    fn push(&mut self, handle: u32, t_entry: f32);
+    fn pop(&mut self) -> Option<(u32, f32)>;
+}
+
+impl<const CAP: usize> WideStack for NodeStack<CAP> {
+    #[inline(always)]
+    fn push(&mut self, handle: u32, t_entry: f32) {
+        NodeStack::push(self, handle, t_entry)
+    }
+    #[inline(always)]
+    fn pop(&mut self) -> Option<(u32, f32)> {
+        NodeStack::pop(self)
+    }
+}
+
+use crate::bvh::build::MAX_DEPTH;
+impl WideLanes for f32x4 {
+    type Ranks = u16;
+    type Stack = NodeStack<{ 3 * MAX_DEPTH + 1 }>;
+}
+impl WideLanes for f32x8 {
+    type Ranks = u32;
+    type Stack = NodeStack<{ 7 * MAX_DEPTH + 1 }>;
+}
+impl WideLanes for f32x16 {
+    type Ranks = u64;
+    type Stack = NodeStack<{ 15 * MAX_DEPTH + 1 }>;
+}
+
+/// A node of `K::LANES` children.
+#[repr(C)]
+pub struct WideNode<K: WideLanes> {
+    /// `[minima, maxima]`, per axis one register of the children's planes.
+    pub planes: [[K; 3]; 2],
+    /// Per slot, a [`Handle`].
+    pub child: K::Ids,
+    /// Per octant (`sign[0] | sign[1] << 1 | sign[2] << 2` of the ray), each
+    /// slot's rank in the visiting order.
+    pub ranks: [K::Ranks; 8],
+}
+
+impl<K: WideLanes> Clone for WideNode<K> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<K: WideLanes> Copy for WideNode<K> {}
+
+const _: () = assert!(std::mem::size_of::<WideNode<f32x4>>() == 4 * 32);
+const _: () = assert!(std::mem::size_of::<WideNode<f32x8>>() == 8 * 32);
+const _: () = assert!(std::mem::size_of::<WideNode<f32x16>>() == 16 * 32);
+
+impl<K: WideLanes> WideNode<K> {
+    /// A node whose slots are all empty.
+    pub fn empty() -> Self {
+        WideNode {
+            planes: [
+                [K::splat(f32::INFINITY); 3],
+                [K::splat(f32::NEG_INFINITY); 3],
+            ],
+            child: K::ids_splat(Handle::EMPTY.0),
+            ranks: [K::Ranks::ZERO; 8],
+        }
+    }
+
+    /// Fills `slot` with a child of box `bounds`.
+    pub fn set(&mut self, slot: usize, bounds: &Aabb, handle: Handle) {
+        for a in 0..3 {
+            self.planes[0][a].set_lane(slot, bounds.min[a]);
+            self.planes[1][a].set_lane(slot, bounds.max[a]);
+        }
+        K::ids_set_lane(&mut self.child, slot, handle.0);
+    }
+
+    pub fn handle(&self, slot: usize) -> Handle {
+        Handle(K::ids_lane(self.child, slot))
+    }
+
+    /// The box of `slot` (inverted for an empty slot).
+    pub fn slot_bounds(&self, slot: usize) -> Aabb {
+        let p = |side: usize| {
+            glam::Vec3::from_array(std::array::from_fn(|a| self.planes[side][a].lane(slot)))
+        };
+        Aabb::new(p(0), p(1))
+    }
+
+    /// The occupied slots, in slot order.
+    pub fn slots(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..K::LANES).filter(|&s| self.handle(s) != Handle::EMPTY)
+    }
+
+    /// The entry distances of all slots along `ray` within `(tmin, tmax]`
+    /// and the mask of those it hits: per lane, the computation of
+    /// [`Aabb::intersect`], bit for bit (NaN plane distances, `0 · ∞`,
+    /// drop out of the max and min as there).
+    #[inline(always)]
+    pub fn intersect(&self, ray: &Ray, tmax: f32) -> (K, u32) {
+        let s = ray.sign.map(usize::from);
+        let o = ray.origin;
+        let inv = ray.inv_dir;
+        let slab =
+            |a: usize, side: usize| (self.planes[side][a] - K::splat(o[a])) * K::splat(inv[a]);
+        // `x.fast_max(acc)` is `acc` where `x` is NaN, as `f32::max` drops it.
+        let near = slab(2, s[2])
+            .fast_max(slab(1, s[1]).fast_max(slab(0, s[0]).fast_max(K::splat(ray.tmin))));
+        let far = slab(2, 1 - s[2])
+            .fast_min(slab(1, 1 - s[1]).fast_min(slab(0, 1 - s[0]).fast_min(K::splat(tmax))))
+            * K::splat(FAR_SCALE);
+        (near, near.le(far).bits())
+    }
+}
+
+/// The octant of a ray's direction: its three sign bits.
+#[inline(always)]
+pub fn octant(ray: &Ray) -> usize {
+    (ray.sign[0] | ray.sign[1] << 1 | ray.sign[2] << 2) as usize
+}
+
+/// The wide node as a traversal layout: handles name nodes and leaves, the
+/// root is node 0, and the hit children are ranked by the order `O` from
+/// their slot, their precomputed rank for the ray's octant and their entry
+/// distance.
+impl<K: WideLanes> NodeLayout for WideNode<K> {
+    const ARITY: usize = K::LANES;
+    type Stack = K::Stack;
+
+    const ROOT_BOXES: u64 = 0;
+
+    #[inline(always)]
+    fn root(nodes: &[Self], _: &Ray) -> Option<u32> {
+        // The root's children are tested when it is entered.
+        (!nodes.is_empty()).then_some(0)
+    }
+
+    #[inline(always)]
+    fn leaf(_: &[Self], handle: u32) -> Option<Range<usize>> {
+        Handle(handle).leaf_range()
+    }
+
+    #[inline(always)]
+    fn enter<O: ChildOrder>(
+        nodes: &[Self],
+        handle: u32,
+        ray: &Ray,
+        tmax: f32,
+        stack: &mut Self::Stack,
+    ) -> Option<u32> {
+        let node = &nodes[handle as usize];
+        let (near, mut hits) = node.intersect(ray, tmax);
+        if hits == 0 {
+            return None;
+        }
+        let first = hits.trailing_zeros() as usize;
+        if hits & (hits - 1) == 0 {
+            return Some(K::ids_lane(node.child, first));
+        }
+        let ranks = node.ranks[octant(ray)];
+        let mut keys = [(
+            ChildKey {
+                slot: 0,
+                octant_rank: 0,
+                t: 0.0,
+            },
+            0u32,
+        ); 16];
+        let mut n = 0;
+        while hits != 0 {
+            let slot = hits.trailing_zeros() as usize;
+            hits &= hits - 1;
+            let key = ChildKey {
+                slot: slot as u8,
+                octant_rank: ranks.rank(slot) as u8,
+                t: near.lane(slot),
+            };
+            keys[n] = (key, K::ids_lane(node.child, slot));
+            n += 1;
+        }
+        sort_children::<O>(&mut keys[..n]);
+        for &(key, child) in keys[1..n].iter().rev() {
+            stack.push(child, key.t);
+        }
+        Some(keys[0].1)
+    }
+
+    #[inline(always)]
+    fn pop(stack: &mut Self::Stack) -> Option<(u32, f32)> {
+        stack.pop()
+    }
+}

@@ -1,0 +1,177 @@
+//! The wide BVH: its invariants over every arity and builder, and its
+//! closest hits equal to the binary tree's bit for bit (same primitive,
+//! same `t`, `u` and `v`) in every child order, on the stress suite's hard
+//! cases and on random and axis-parallel rays.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use volley::bvh::wide::{WideBvh, WideLanes};
+use volley::bvh::{
+    BuildParams, Builder, Bvh, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered,
+};
+use volley::geometry::{
+    Intersector, MollerTrumbore, Primitive, Sphere, SphereIntersector, Triangle, Watertight,
+};
+use volley::ray::Ray;
+use volley::stress::{StressSize, cases};
+use wide::{f32x4, f32x8, f32x16};
+
+fn params(builder: Builder, leaf: usize) -> BuildParams {
+    BuildParams {
+        builder,
+        max_leaf_size: leaf,
+        ..BuildParams::default()
+    }
+}
+
+/// Every order's closest and any hits on the `K`-wide tree equal the
+/// binary sign-ordered tree's.
+fn agree<P: Primitive, I: Intersector<P>, K: WideLanes>(
+    what: &str,
+    prims: &[P],
+    rays: &[Ray],
+    params: BuildParams,
+) {
+    let binary = Bvh::<P, I>::build(prims, params).unwrap();
+    let wide = WideBvh::<P, I, K>::build(prims, params).unwrap();
+    wide.check_invariants()
+        .unwrap_or_else(|e| panic!("{what} {}-wide: {e}", K::LANES));
+    fn each<P: Primitive, I: Intersector<P>, K: WideLanes, O: ChildOrder>(
+        what: &str,
+        binary: &Bvh<P, I>,
+        wide: &WideBvh<P, I, K>,
+        rays: &[Ray],
+    ) {
+        for (i, r) in rays.iter().enumerate() {
+            let (b, w) = (
+                binary.closest_hit::<SignOrdered>(r),
+                wide.closest_hit::<O>(r),
+            );
+            let bits = |h: Option<volley::ray::Hit>| {
+                h.map(|h| (h.prim, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()))
+            };
+            assert_eq!(
+                bits(w),
+                bits(b),
+                "{what} {}-wide {}: ray {i} {r:?}",
+                K::LANES,
+                O::NAME
+            );
+            if i % 4 == 0 {
+                assert_eq!(
+                    wide.any_hit::<O>(r),
+                    b.is_some(),
+                    "{what}: any hit, ray {i}"
+                );
+            }
+        }
+    }
+    each::<P, I, K, SignOrdered>(what, &binary, &wide, rays);
+    each::<P, I, K, LeftFirst>(what, &binary, &wide, rays);
+    each::<P, I, K, ReversedSign>(what, &binary, &wide, rays);
+    each::<P, I, K, DistanceOrdered>(what, &binary, &wide, rays);
+}
+
+fn every_width<P: Primitive, I: Intersector<P>>(
+    what: &str,
+    prims: &[P],
+    rays: &[Ray],
+    p: BuildParams,
+) {
+    agree::<P, I, f32x4>(what, prims, rays, p);
+    agree::<P, I, f32x8>(what, prims, rays, p);
+    agree::<P, I, f32x16>(what, prims, rays, p);
+}
+
+#[test]
+fn wide_hits_are_the_binary_trees_on_the_stress_cases() {
+    for case in cases(StressSize::Small) {
+        let rays: Vec<Ray> = case.rays.iter().copied().step_by(3).collect();
+        let p = params(Builder::Sah, 4);
+        every_width::<Triangle, Watertight>(&case.name, &case.tris, &rays, p);
+    }
+}
+
+#[test]
+fn wide_hits_are_the_binary_trees_for_every_builder_test_and_leaf_size() {
+    let tris = soup(2000, 8.0, 3);
+    let mut rays = random_rays(1500, 9);
+    rays.extend(axis_rays(600, 10));
+    for builder in Builder::ALL {
+        for leaf in [1, 4, 16] {
+            let p = params(builder, leaf);
+            let what = format!("soup {builder:?} leaf {leaf}");
+            every_width::<Triangle, Watertight>(&what, &tris, &rays, p);
+            every_width::<Triangle, MollerTrumbore>(&what, &tris, &rays, p);
+        }
+    }
+    let mut rng = Rng::new(4);
+    let spheres: Vec<Sphere> = (0..500)
+        .map(|_| Sphere::new(rng.vec3(0.0, 1.0), 0.01 + 0.03 * rng.f32()))
+        .collect();
+    every_width::<Sphere, SphereIntersector>("spheres", &spheres, &rays, params(Builder::Sah, 4));
+}
+
+#[test]
+fn tiny_and_empty_scenes_have_valid_wide_trees() {
+    let tris = soup(40, 8.0, 5);
+    let rays = random_rays(400, 6);
+    for n in [0, 1, 2, 3, 5, 17, 40] {
+        every_width::<Triangle, Watertight>(
+            &format!("{n} triangles"),
+            &tris[..n],
+            &rays,
+            params(Builder::Sah, 4),
+        );
+    }
+    let empty = WideBvh::<Triangle, Watertight, f32x8>::build(&[], BuildParams::default()).unwrap();
+    assert!(empty.nodes.is_empty());
+    assert_eq!(empty.closest_hit::<SignOrdered>(&rays[0]), None);
+}
+
+#[test]
+fn leaves_are_capped_at_16_and_slots_fill() {
+    let tris = soup(5000, 8.0, 7);
+    let wide =
+        WideBvh::<Triangle, Watertight, f32x8>::build(&tris, params(Builder::Sah, 64)).unwrap();
+    wide.check_invariants().unwrap();
+    let s = wide.stats();
+    assert_eq!(wide.params.max_leaf_size, 16);
+    assert!(s.max_leaf_size <= 16, "{s:?}");
+    assert_eq!(s.node_bytes, 256);
+    // The collapse opens inner children until a node is full: a node with
+    // an empty slot has only leaves.
+    for (i, n) in wide.nodes.iter().enumerate() {
+        let occupied = n.slots().count();
+        let inner = n
+            .slots()
+            .filter(|&k| n.handle(k).leaf_range().is_none())
+            .count();
+        assert!(
+            occupied == 8 || inner == 0,
+            "node {i}: {occupied} slots, {inner} inner"
+        );
+    }
+    assert!(s.fill > 0.5, "{s:?}");
+    assert!(
+        s.max_depth < wide.binary.max_depth,
+        "{s:?} vs {:?}",
+        wide.binary
+    );
+}
+
+#[test]
+fn a_loose_slot_box_is_named_by_the_invariant_check() {
+    let tris = soup(300, 8.0, 8);
+    let mut wide =
+        WideBvh::<Triangle, Watertight, f32x4>::build(&tris, BuildParams::default()).unwrap();
+    wide.check_invariants().unwrap();
+    let mut b = wide.nodes[0].slot_bounds(0);
+    b.max += Vec3::splat(1.0);
+    let h = wide.nodes[0].handle(0);
+    wide.nodes[0].set(0, &b, h);
+    let err = wide.check_invariants().unwrap_err();
+    assert!(err.starts_with("node 0 slot 0: box"), "{err}");
+}
