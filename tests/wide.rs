@@ -7,7 +7,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use volley::bvh::wide::{WideBvh, WideLanes};
+use volley::bvh::wide::{WideBlockBvh, WideBvh, WideLanes};
 use volley::bvh::{
     BuildParams, Builder, Bvh, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered,
 };
@@ -174,4 +174,73 @@ fn a_loose_slot_box_is_named_by_the_invariant_check() {
     wide.nodes[0].set(0, &b, h);
     let err = wide.check_invariants().unwrap_err();
     assert!(err.starts_with("node 0 slot 0: box"), "{err}");
+}
+
+/// With triangle blocks, every order's closest and any hits equal those of
+/// the binary tree with the same leaves, lane for triangle, bit for bit.
+fn blocks_agree<K: WideLanes>(what: &str, tris: &[Triangle], rays: &[Ray], params: BuildParams) {
+    let binary =
+        Bvh::<Triangle, Watertight>::build(tris, WideBlockBvh::<K>::binary_params(params)).unwrap();
+    let wide = WideBlockBvh::<K>::build(tris, params).unwrap();
+    let (w, b) = (&wide.binary, binary.stats());
+    let shape = |s: &volley::bvh::BvhStats| (s.nodes, s.leaves, s.max_leaf_size, s.sah_cost);
+    assert_eq!(shape(w), shape(&b), "{what}: the same binary tree");
+    fn each<K: WideLanes, O: ChildOrder>(
+        what: &str,
+        binary: &Bvh<Triangle, Watertight>,
+        wide: &WideBlockBvh<K>,
+        rays: &[Ray],
+    ) {
+        for (i, r) in rays.iter().enumerate() {
+            let (b, w) = (
+                binary.closest_hit::<SignOrdered>(r),
+                wide.closest_hit::<O>(r),
+            );
+            let bits = |h: Option<volley::ray::Hit>| {
+                h.map(|h| (h.prim, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()))
+            };
+            assert_eq!(
+                bits(w),
+                bits(b),
+                "{what} {}-wide blocks {}: ray {i} {r:?}",
+                K::LANES,
+                O::NAME
+            );
+            if i % 4 == 0 {
+                assert_eq!(
+                    wide.any_hit::<O>(r),
+                    b.is_some(),
+                    "{what}: any hit, ray {i}"
+                );
+            }
+        }
+    }
+    each::<K, SignOrdered>(what, &binary, &wide, rays);
+    each::<K, DistanceOrdered>(what, &binary, &wide, rays);
+    each::<K, LeftFirst>(what, &binary, &wide, rays);
+}
+
+#[test]
+fn triangle_block_hits_are_the_binary_trees_bit_for_bit() {
+    let mut scenes: Vec<(String, Vec<Triangle>, Vec<Ray>)> = cases(StressSize::Small)
+        .into_iter()
+        .map(|c| (c.name, c.tris, c.rays.into_iter().step_by(3).collect()))
+        .collect();
+    let mut rays = random_rays(1500, 19);
+    rays.extend(axis_rays(600, 20));
+    scenes.push(("soup".into(), soup(3000, 8.0, 21), rays.clone()));
+    scenes.push(("tiny".into(), soup(3, 8.0, 22), rays));
+    for (what, tris, rays) in &scenes {
+        for builder in Builder::ALL {
+            let p = params(builder, 4);
+            blocks_agree::<f32x4>(what, tris, rays, p);
+            blocks_agree::<f32x8>(what, tris, rays, p);
+            blocks_agree::<f32x16>(what, tris, rays, p);
+        }
+    }
+    let empty = WideBlockBvh::<f32x8>::build(&[], BuildParams::default()).unwrap();
+    assert_eq!(
+        empty.closest_hit::<SignOrdered>(&random_rays(1, 1)[0]),
+        None
+    );
 }

@@ -23,7 +23,7 @@ pub use registry::{
     AccelError, Entry, Registry, Set, build_accelerator, build_spec, parse_accelerator, registry,
 };
 pub use spec::{AccelSpec, BvhSpec, BvhTraversal, Family, GridSpec, GridTraversal, PrimKind, Test};
-pub use wide::WideAccelerator;
+pub use wide::{WideAccelerator, WideBlockAccelerator};
 
 use crate::hits::HitColumns;
 use crate::packet::RayStream;

@@ -24,7 +24,7 @@ use super::spec::{
     AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, Layout, ListSpec, Order, PrimKind,
     Test, WideSpec, WideTraversal,
 };
-use super::wide::WideAccelerator;
+use super::wide::{WideAccelerator, WideBlockAccelerator};
 use crate::bvh::wide::WideLanes;
 use crate::bvh::{
     BuildParams, Builder, ChildOrder, DistanceOrdered, LeftFirst, PacketOrder, ReversedSign,
@@ -124,6 +124,9 @@ impl Registry {
         wide::<Triangle, Watertight>(&mut r);
         wide::<Triangle, MollerTrumbore>(&mut r);
         wide::<Sphere, SphereIntersector>(&mut r);
+        wide_blocks::<f32x4>(&mut r);
+        wide_blocks::<f32x8>(&mut r);
+        wide_blocks::<f32x16>(&mut r);
         grids::<Triangle, Watertight>(&mut r);
         grids::<Triangle, MollerTrumbore>(&mut r);
         grids::<Sphere, SphereIntersector>(&mut r);
@@ -274,7 +277,10 @@ fn in_report_default(spec: &AccelSpec) -> bool {
         AccelSpec::Wide(w) => {
             w.builder == Builder::Sah
                 && w.test != Test::MollerTrumbore
-                && (w.order == Order::Sign || w.arity == 8)
+                && match w.traversal {
+                    WideTraversal::Scalar => w.order == Order::Sign || w.arity == 8,
+                    WideTraversal::Soa => w.order == Order::Sign || w.arity == 16,
+                }
         }
         AccelSpec::Grid(g) => {
             let shape = (g.insertion, g.layout, g.nested);
@@ -343,6 +349,11 @@ mod codegen {
     /// watertight and the sphere test.
     pub const fn wide(test: Test, order: Order, arity: usize) -> bool {
         !matches!(test, Test::MollerTrumbore) && (matches!(order, Order::Sign) || arity == 8)
+    }
+
+    /// Triangle-block leaves in the sign and the distance order.
+    pub const fn wide_blocks(order: Order) -> bool {
+        matches!(order, Order::Sign | Order::Distance)
     }
 
     /// Every grid packet shape on the bricked layout with the watertight
@@ -607,6 +618,50 @@ fn wide_order<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: Wide
         })
     });
     add(r, specs, by_default, build);
+}
+
+/// Wide BVHs with SoA triangle-block leaves, the watertight test: the sign
+/// and the distance order by default, the others with `full-matrix`.
+fn wide_blocks<K: WideLanes>(r: &mut Vec<Entry>) {
+    wide_block::<LeftFirst, K>(r);
+    wide_block::<SignOrdered, K>(r);
+    wide_block::<ReversedSign, K>(r);
+    wide_block::<DistanceOrdered, K>(r);
+}
+
+fn wide_block<O: ChildOrder, K: WideLanes>(r: &mut Vec<Entry>) {
+    let by_default = const { codegen::wide_blocks(O::ORDER) };
+    let build: Option<Constructor> = if const { FULL_MATRIX || codegen::wide_blocks(O::ORDER) } {
+        Some(build_wide_blocks::<O, K>)
+    } else {
+        None
+    };
+    let specs = Builder::ALL.into_iter().map(|builder| {
+        AccelSpec::Wide(WideSpec {
+            arity: K::LANES,
+            builder,
+            order: O::ORDER,
+            traversal: WideTraversal::Soa,
+            test: Test::Watertight,
+        })
+    });
+    add(r, specs, by_default, build);
+}
+
+fn build_wide_blocks<O: ChildOrder, K: WideLanes>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let AccelSpec::Wide(s) = *spec else {
+        return Err(mismatch(spec));
+    };
+    let params = BuildParams {
+        builder: s.builder,
+        ..params
+    };
+    let tris = prims::<Triangle>(spec, scene)?;
+    Ok(Box::new(WideBlockAccelerator::<O, K>::build(tris, params)?))
 }
 
 fn build_wide<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: WideLanes>(

@@ -8,9 +8,10 @@
 //!   lanes), `packet{K}h{T}` (with hybrid threshold T) or
 //!   `packet{R}x{K}[p]` (large packets of R rays in registers of K lanes,
 //!   `p` for packed leaves);
-//! - `bvh{N}-{builder}-{order}-scalar-{test}`, `N` 4, 8 or 16: a wide BVH
-//!   collapsed from the binary one ([`WideSpec`]); order `sign` is the
-//!   octant order that generalizes the notes' sign order;
+//! - `bvh{N}-{builder}-{order}-{scalar|soa}-{test}`, `N` 4, 8 or 16: a
+//!   wide BVH collapsed from the binary one ([`WideSpec`]), its leaves
+//!   tested one primitive at a time or as SoA triangle blocks; order `sign`
+//!   is the octant order that generalizes the notes' sign order;
 //! - `grid-{insertion}-{layout}-{flat|nested}-{traversal}-{test}[-mbox]`: a
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
 //!   `packet{K}u`, `cgt{K}` or `cgt{R}x{K}`;
@@ -227,6 +228,9 @@ keywords! {
     pub enum WideTraversal {
         /// One ray at a time, testing all of a node's children at once.
         Scalar = "scalar",
+        /// The same, with leaves as SoA blocks of as many triangles as the
+        /// node has children, one ray against a whole block.
+        Soa = "soa",
     }
 }
 

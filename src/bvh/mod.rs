@@ -26,7 +26,7 @@ pub use node::Node;
 pub use order::{ChildKey, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered};
 pub use packet::{PacketCounters, PacketOptions, PacketOrder};
 pub use traverse::TraversalCounters;
-pub use wide::{WideBvh, WideStats};
+pub use wide::{WideBlockBvh, WideBvh, WideStats};
 
 use crate::aabb::Aabb;
 use crate::geometry::{GeometryError, Intersector, Primitive, validate_all};

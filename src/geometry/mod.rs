@@ -9,6 +9,7 @@ mod sphere;
 mod triangle;
 
 pub use sphere::{Sphere, SphereIntersector};
+pub(crate) use triangle::watertight_lanes;
 pub use triangle::{MollerTrumbore, Triangle, Watertight, WatertightLanes};
 
 use crate::aabb::Aabb;

@@ -316,67 +316,96 @@ impl PacketIntersector<Triangle> for Watertight {
         tmin: K,
         tmax: K,
     ) -> LaneHit<K> {
-        let zero = K::splat(0.0);
-        // Vertices relative to the origin, permuted to (kx, ky, kz).
-        let (a0, a1, a2) = w.permute(V3::<K>::splat(tri.v0) - *o);
-        let (b0, b1, b2) = w.permute(V3::<K>::splat(tri.v1) - *o);
-        let (c0, c1, c2) = w.permute(V3::<K>::splat(tri.v2) - *o);
-        // Shear and scale into ray space.
-        let ax = a0 - w.sx * a2;
-        let ay = a1 - w.sy * a2;
-        let bx = b0 - w.sx * b2;
-        let by = b1 - w.sy * b2;
-        let cx = c0 - w.sx * c2;
-        let cy = c1 - w.sy * c2;
-        // Scaled barycentric edge functions.
-        let mut u = cx * by - cy * bx;
-        let mut v = ax * cy - ay * cx;
-        let mut ww = bx * ay - by * ax;
-        // An edge function of exactly zero is ambiguous in f32: redo the
-        // three in f64 for those lanes, as the paper does, so shared edges
-        // stay watertight.
-        let exact_zero = u.eq(zero) | v.eq(zero) | ww.eq(zero);
-        if exact_zero.any() {
-            let bits = exact_zero.bits();
-            for i in (0..K::LANES).filter(|i| bits >> i & 1 != 0) {
-                let f = |x: K| x.lane(i) as f64;
-                let (ax, ay, bx, by, cx, cy) = (f(ax), f(ay), f(bx), f(by), f(cx), f(cy));
-                u.set_lane(i, (cx * by - cy * bx) as f32);
-                v.set_lane(i, (ax * cy - ay * cx) as f32);
-                ww.set_lane(i, (bx * ay - by * ax) as f32);
-            }
+        let v = [tri.v0, tri.v1, tri.v2].map(V3::<K>::splat);
+        watertight_lanes(w, v, o, tmin, tmax, || K::mask_splat(tri.is_degenerate()))
+    }
+}
+
+/// The watertight test of Woop, Benthin and Wald 2013 in `K` lanes: lane
+/// `i` tests the triangle of vertices `v[0..3]` lane `i` against the ray of
+/// origin `o` lane `i` sheared by `w` lane `i`, so lanes may hold several
+/// rays (a packet against one triangle) or several triangles (one ray
+/// against a leaf's SoA block). Every lane computes what the one-lane test
+/// computes, bit for bit. `degenerate` gives the lanes whose triangle has
+/// zero area (asked only when some lane passed the edge tests).
+#[inline(always)]
+pub(crate) fn watertight_lanes<K: Lanes>(
+    w: &WatertightLanes<K>,
+    v: [V3<K>; 3],
+    o: &V3<K>,
+    tmin: K,
+    tmax: K,
+    degenerate: impl FnOnce() -> K::Mask,
+) -> LaneHit<K> {
+    let zero = K::splat(0.0);
+    // Vertices relative to the origin, permuted to (kx, ky, kz).
+    let (a0, a1, a2) = w.permute(v[0] - *o);
+    let (b0, b1, b2) = w.permute(v[1] - *o);
+    let (c0, c1, c2) = w.permute(v[2] - *o);
+    // Shear and scale into ray space.
+    let ax = a0 - w.sx * a2;
+    let ay = a1 - w.sy * a2;
+    let bx = b0 - w.sx * b2;
+    let by = b1 - w.sy * b2;
+    let cx = c0 - w.sx * c2;
+    let cy = c1 - w.sy * c2;
+    // Scaled barycentric edge functions.
+    let mut u = cx * by - cy * bx;
+    let mut v = ax * cy - ay * cx;
+    let mut ww = bx * ay - by * ax;
+    // An edge function of exactly zero is ambiguous in f32: redo the
+    // three in f64 for those lanes, as the paper does, so shared edges
+    // stay watertight.
+    let exact_zero = u.eq(zero) | v.eq(zero) | ww.eq(zero);
+    if exact_zero.any() {
+        let bits = exact_zero.bits();
+        for i in (0..K::LANES).filter(|i| bits >> i & 1 != 0) {
+            let f = |x: K| x.lane(i) as f64;
+            let (ax, ay, bx, by, cx, cy) = (f(ax), f(ay), f(bx), f(by), f(cx), f(cy));
+            u.set_lane(i, (cx * by - cy * bx) as f32);
+            v.set_lane(i, (ax * cy - ay * cx) as f32);
+            ww.set_lane(i, (bx * ay - by * ax) as f32);
         }
-        // Double-sided: all three of one sign (zeros allowed on edges).
-        let any_neg = u.lt(zero) | v.lt(zero) | ww.lt(zero);
-        let any_pos = u.gt(zero) | v.gt(zero) | ww.gt(zero);
-        let det = u + v + ww;
-        // Zero: ray parallel to the triangle or triangle degenerate. NaN: bad input.
-        let mut m = !(any_neg & any_pos) & !det.eq(zero) & !det.is_nan();
-        // Zero-area triangles never hit (see `Triangle::is_degenerate`):
-        // tested once per triangle, only when some lane passed the signs.
-        if m.none() || tri.is_degenerate() {
-            return LaneHit {
-                mask: K::mask_splat(false),
-                t: tmax,
-                u: zero,
-                v: zero,
-            };
-        }
-        let az = w.sz * a2;
-        let bz = w.sz * b2;
-        let cz = w.sz * c2;
-        let t_scaled = u * az + v * bz + ww * cz;
-        let inv_det = K::splat(1.0) / det;
-        let t = t_scaled * inv_det;
-        // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
-        // fuzzing: coordinates near f32::MAX gave hits at t = inf).
-        m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
-        LaneHit {
+    }
+    // Double-sided: all three of one sign (zeros allowed on edges).
+    let any_neg = u.lt(zero) | v.lt(zero) | ww.lt(zero);
+    let any_pos = u.gt(zero) | v.gt(zero) | ww.gt(zero);
+    let det = u + v + ww;
+    // Zero: ray parallel to the triangle or triangle degenerate. NaN: bad input.
+    let mut m = !(any_neg & any_pos) & !det.eq(zero) & !det.is_nan();
+    // Zero-area triangles never hit (see `Triangle::is_degenerate`):
+    // tested only when some lane passed the signs.
+    if m.none() {
+        return LaneHit {
             mask: m,
-            t,
-            u: v * inv_det,
-            v: ww * inv_det,
-        }
+            t: tmax,
+            u: zero,
+            v: zero,
+        };
+    }
+    m = m & !degenerate();
+    if m.none() {
+        return LaneHit {
+            mask: K::mask_splat(false),
+            t: tmax,
+            u: zero,
+            v: zero,
+        };
+    }
+    let az = w.sz * a2;
+    let bz = w.sz * b2;
+    let cz = w.sz * c2;
+    let t_scaled = u * az + v * bz + ww * cz;
+    let inv_det = K::splat(1.0) / det;
+    let t = t_scaled * inv_det;
+    // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
+    // fuzzing: coordinates near f32::MAX gave hits at t = inf).
+    m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
+    LaneHit {
+        mask: m,
+        t,
+        u: v * inv_det,
+        v: ww * inv_det,
     }
 }
 

@@ -6,12 +6,16 @@
 //! - [`node`]: the SoA node, its handles and its octant ranks, and the
 //!   layout the one walk ([`super::traverse`]) traverses;
 //! - [`collapse`]: the wide tree from the binary SAH (or midpoint) tree,
-//!   whose leaves it keeps.
+//!   whose leaves it keeps;
+//! - [`blocks`]: leaves as SoA blocks of `K::LANES` triangles, one ray
+//!   against a whole block ([`WideBlockBvh`]).
 //!
-//! The leaves are the binary tree's [`PrimLeaves`], so with the same
-//! primitive test the wide tree's closest hit is the binary tree's: the
-//! same primitive and the same `t`, ties to the lower id.
+//! The leaves are the binary tree's [`PrimLeaves`] (or the same triangles
+//! in blocks), so with the same primitive test the wide tree's closest hit
+//! is the binary tree's: the same primitive and the same `t`, ties to the
+//! lower id.
 
+pub mod blocks;
 pub mod collapse;
 pub mod node;
 
@@ -268,6 +272,82 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
             return Err(format!("leaves cover {next_prim} of {n} primitives"));
         }
         Ok(())
+    }
+}
+
+/// A wide BVH whose leaves are SoA blocks of `K::LANES` triangles, tested
+/// with the watertight test: the binary tree is built with leaves of up to
+/// [`WideBlockBvh::leaf_size`] triangles and a lower traversal cost
+/// ([`BuildParams::for_packed_leaves`]), since a block tests its triangles
+/// at the cost of about one.
+pub struct WideBlockBvh<K: WideLanes> {
+    pub nodes: Vec<WideNode<K>>,
+    pub blocks: blocks::TriangleBlocks<K>,
+    pub binary: BvhStats,
+    pub build_ms: f64,
+    /// The collapse and the blocks' making.
+    pub collapse_ms: f64,
+}
+
+impl<K: WideLanes> WideBlockBvh<K> {
+    /// The largest leaf: two blocks of 8 lanes, one of 16, four of 4.
+    pub const fn leaf_size() -> usize {
+        16
+    }
+
+    /// The build parameters of the binary tree under it.
+    pub fn binary_params(params: BuildParams) -> BuildParams {
+        BuildParams {
+            max_leaf_size: Self::leaf_size(),
+            ..params.for_packed_leaves()
+        }
+    }
+
+    pub fn build(
+        tris: &[crate::geometry::Triangle],
+        params: BuildParams,
+    ) -> Result<Self, GeometryError> {
+        let wide =
+            WideBvh::<_, crate::geometry::Watertight, K>::build(tris, Self::binary_params(params))?;
+        let start = Instant::now();
+        let mut nodes = wide.nodes;
+        let blocks = blocks::TriangleBlocks::from_leaves(&mut nodes, &wide.leaves).ok_or(
+            GeometryError::TooManyForWide {
+                count: tris.len(),
+                limit: Handle::MAX_FIRST,
+            },
+        )?;
+        Ok(WideBlockBvh {
+            nodes,
+            blocks,
+            binary: wide.binary,
+            build_ms: wide.build_ms,
+            collapse_ms: wide.collapse_ms + start.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    #[inline]
+    pub fn closest_hit<O: ChildOrder>(&self, ray: &Ray) -> Option<Hit> {
+        traverse::<_, _, O, false, _>(&self.nodes, &self.blocks, ray, &mut NoCount)
+    }
+
+    #[inline]
+    pub fn any_hit<O: ChildOrder>(&self, ray: &Ray) -> bool {
+        traverse::<_, _, O, true, _>(&self.nodes, &self.blocks, ray, &mut NoCount).is_some()
+    }
+
+    /// [`WideBlockBvh::closest_hit`], also counting the work done (`prims`
+    /// counts the triangles of the leaves tested).
+    pub fn closest_hit_counted<O: ChildOrder>(
+        &self,
+        ray: &Ray,
+        counters: &mut TraversalCounters,
+    ) -> Option<Hit> {
+        traverse::<_, _, O, false, _>(&self.nodes, &self.blocks, ray, counters)
+    }
+
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of_val(&self.nodes[..]) + self.blocks.bytes()
     }
 }
 

@@ -1,0 +1,167 @@
+//! Leaves as SoA blocks of `K::LANES` triangles: one ray tests a whole
+//! block in one pass of the watertight test, lanes holding triangles (as
+//! Embree's `Triangle4`/`Triangle8` leaves and tinybvh's BVH8_CPU do).
+//!
+//! Each leaf starts a new block; a leaf of `n` triangles takes
+//! `ceil(n / K)` blocks, and the lanes past its last triangle are padding
+//! that never hits. Every lane computes what the one-triangle test
+//! computes, bit for bit, so the hits are those of [`PrimLeaves`] over the
+//! same tree.
+
+use super::node::{Handle, WideLanes, WideNode};
+use crate::bvh::leaf::{LeafTest, PrimLeaves};
+use crate::geometry::{Triangle, Watertight, WatertightLanes, watertight_lanes};
+use crate::ray::{Hit, Ray};
+use crate::simd::{Lanes, Mask, V3};
+use std::ops::Range;
+
+/// `K::LANES` triangles: their vertices per lane, their input ids, and the
+/// lanes that can be hit (not padding, not degenerate).
+#[repr(C)]
+pub struct Block<K: Lanes> {
+    pub v: [V3<K>; 3],
+    pub ids: K::Ids,
+    pub live: u32,
+}
+
+impl<K: Lanes> Clone for Block<K> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<K: Lanes> Copy for Block<K> {}
+
+/// A tree's leaves as triangle blocks, in leaf order.
+pub struct TriangleBlocks<K: Lanes> {
+    pub blocks: Vec<Block<K>>,
+    /// Triangles held (padding excluded).
+    pub triangles: usize,
+}
+
+impl<K: WideLanes> TriangleBlocks<K> {
+    /// The blocks of `leaves` in the leaf order of `nodes`, whose leaf
+    /// handles are rewritten to name their blocks' lanes (the handle's
+    /// first primitive becomes the first lane, `block * K`). `None` when a
+    /// lane index would pass the handle's 27 bits.
+    pub fn from_leaves(
+        nodes: &mut [WideNode<K>],
+        leaves: &PrimLeaves<Triangle, Watertight>,
+    ) -> Option<Self> {
+        let mut blocks = Vec::new();
+        for node in nodes.iter_mut() {
+            let occupied: Vec<usize> = node.slots().collect();
+            for slot in occupied {
+                let Some(range) = node.handle(slot).leaf_range() else {
+                    continue;
+                };
+                let first_lane = blocks.len() * K::LANES;
+                if first_lane >= Handle::MAX_FIRST {
+                    return None;
+                }
+                for chunk in range.clone().collect::<Vec<_>>().chunks(K::LANES) {
+                    blocks.push(Self::block(&leaves.prims, &leaves.ids, chunk));
+                }
+                let bounds = node.slot_bounds(slot);
+                node.set(slot, &bounds, Handle::leaf(first_lane, range.len()));
+            }
+        }
+        Some(TriangleBlocks {
+            blocks,
+            triangles: leaves.len(),
+        })
+    }
+
+    fn block(prims: &[Triangle], ids: &[u32], items: &[usize]) -> Block<K> {
+        let nan = Triangle::new(glam::Vec3::NAN, glam::Vec3::NAN, glam::Vec3::NAN);
+        let tri = |lane: usize| items.get(lane).map_or(nan, |&i| prims[i]);
+        let coord =
+            |vertex: usize, axis: usize| K::from_fn(|lane| tri(lane).vertices()[vertex][axis]);
+        let v = std::array::from_fn(|k| V3::new(coord(k, 0), coord(k, 1), coord(k, 2)));
+        let mut id_lanes = K::ids_splat(u32::MAX);
+        let mut live = 0;
+        for (lane, &i) in items.iter().enumerate() {
+            K::ids_set_lane(&mut id_lanes, lane, ids[i]);
+            if !prims[i].is_degenerate() {
+                live |= 1 << lane;
+            }
+        }
+        Block {
+            v,
+            ids: id_lanes,
+            live,
+        }
+    }
+
+    /// Lanes holding a triangle over all lanes.
+    pub fn fill(&self) -> f64 {
+        self.triangles as f64 / (self.blocks.len() * K::LANES).max(1) as f64
+    }
+
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of_val(&self.blocks[..])
+    }
+}
+
+/// The ray's constants in every lane.
+#[derive(Clone, Copy)]
+pub struct BlockRay<K: Lanes> {
+    shear: WatertightLanes<K>,
+    origin: V3<K>,
+}
+
+impl<K: WideLanes> LeafTest for TriangleBlocks<K> {
+    type Prepared = BlockRay<K>;
+
+    #[inline(always)]
+    fn prepare(&self, ray: &Ray) -> BlockRay<K> {
+        BlockRay {
+            shear: WatertightLanes::new(&V3::splat(ray.dir)),
+            origin: V3::splat(ray.origin),
+        }
+    }
+
+    /// `items` are the leaf's lanes: its first block's first lane and its
+    /// triangle count.
+    #[inline(always)]
+    fn test<const ANY: bool>(
+        &self,
+        pre: &BlockRay<K>,
+        ray: &Ray,
+        items: Range<usize>,
+        best: &mut Option<Hit>,
+        tmax: &mut f32,
+    ) -> bool {
+        let first = items.start / K::LANES;
+        let count = items.len().div_ceil(K::LANES);
+        for block in &self.blocks[first..first + count] {
+            let h = watertight_lanes(
+                &pre.shear,
+                block.v,
+                &pre.origin,
+                K::splat(ray.tmin),
+                K::splat(*tmax),
+                || !K::mask_from_bits(block.live),
+            );
+            let mut bits = h.mask.bits();
+            while bits != 0 {
+                let lane = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let hit = Hit::new(
+                    K::ids_lane(block.ids, lane),
+                    h.t.lane(lane),
+                    h.u.lane(lane),
+                    h.v.lane(lane),
+                );
+                if ANY {
+                    *best = Some(hit);
+                    return true;
+                }
+                if best.is_none_or(|b| hit.closer_than(&b)) {
+                    *best = Some(hit);
+                    *tmax = hit.t;
+                }
+            }
+        }
+        false
+    }
+}
