@@ -272,13 +272,13 @@ fn a_default_build_compiles_64_of_the_162_accelerator_types() {
             .collect::<HashSet<_>>()
             .len()
     };
-    assert_eq!(types(false), 111 + 36 + 3);
+    assert_eq!(types(false), 111 + 48 + 3);
     assert_eq!(
         types(true),
         if FULL_MATRIX {
-            111 + 36 + 3
+            111 + 48 + 3
         } else {
-            43 + 12 + 3
+            43 + 18 + 3
         }
     );
 }
