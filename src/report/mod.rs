@@ -369,8 +369,8 @@ pub fn auto_default(coherent: bool) -> (&'static str, &'static str) {
             "256-ray packets of 16 lanes led the AVX-512 primary-ray rows",
         ),
         ("avx512", false) => (
-            "bvh2-sah-sign-packet256x16p-wt",
-            "256-ray packets with packed leaves led the AVX-512 bounce-ray rows",
+            "bvh8-sah-sign-soa-wt",
+            "the 8-wide BVH with SoA triangle blocks was within 11% of the best AVX-512 bounce-ray row on each protocol mesh",
         ),
         (_, true) => (
             "bvh2-sah-sign-packet256x8-wt",
