@@ -58,8 +58,9 @@ impl<K: WideLanes> TriangleBlocks<K> {
                 if first_lane >= Handle::MAX_FIRST {
                     return None;
                 }
-                for chunk in range.clone().collect::<Vec<_>>().chunks(K::LANES) {
-                    blocks.push(Self::block(&leaves.prims, &leaves.ids, chunk));
+                for start in range.clone().step_by(K::LANES) {
+                    let lanes = start..(start + K::LANES).min(range.end);
+                    blocks.push(Self::block(&leaves.prims, &leaves.ids, lanes));
                 }
                 let bounds = node.slot_bounds(slot);
                 node.set(slot, &bounds, Handle::leaf(first_lane, range.len()));
@@ -71,17 +72,20 @@ impl<K: WideLanes> TriangleBlocks<K> {
         })
     }
 
-    fn block(prims: &[Triangle], ids: &[u32], items: &[usize]) -> Block<K> {
+    /// The block of the leaf-order triangles `items` (at most `K`), its
+    /// other lanes padding.
+    fn block(prims: &[Triangle], ids: &[u32], items: Range<usize>) -> Block<K> {
+        let (prims, ids) = (&prims[items.clone()], &ids[items]);
         let nan = Triangle::new(glam::Vec3::NAN, glam::Vec3::NAN, glam::Vec3::NAN);
-        let tri = |lane: usize| items.get(lane).map_or(nan, |&i| prims[i]);
+        let tri = |lane: usize| prims.get(lane).copied().unwrap_or(nan);
         let coord =
             |vertex: usize, axis: usize| K::from_fn(|lane| tri(lane).vertices()[vertex][axis]);
         let v = std::array::from_fn(|k| V3::new(coord(k, 0), coord(k, 1), coord(k, 2)));
         let mut id_lanes = K::ids_splat(u32::MAX);
         let mut live = 0;
-        for (lane, &i) in items.iter().enumerate() {
-            K::ids_set_lane(&mut id_lanes, lane, ids[i]);
-            if !prims[i].is_degenerate() {
+        for (lane, (tri, &id)) in prims.iter().zip(ids).enumerate() {
+            K::ids_set_lane(&mut id_lanes, lane, id);
+            if !tri.is_degenerate() {
                 live |= 1 << lane;
             }
         }

@@ -15,9 +15,10 @@
 //! An empty slot has the inverted box `[+inf, -inf]`, which no ray with a
 //! finite origin hits, so the kernel needs no mask of valid slots.
 
-use super::super::order::{ChildKey, ChildOrder, sort_children};
-use super::super::tree::{NodeLayout, NodeStack};
 use crate::aabb::{Aabb, FAR_SCALE};
+use crate::bvh::build::MAX_DEPTH;
+use crate::bvh::order::{ChildKey, ChildOrder, sort_children};
+use crate::bvh::tree::{NodeLayout, NodeStack};
 use crate::ray::Ray;
 use crate::simd::{Lanes, Mask};
 use std::ops::Range;
@@ -111,7 +112,6 @@ impl<const CAP: usize> WideStack for NodeStack<CAP> {
     }
 }
 
-use crate::bvh::build::MAX_DEPTH;
 impl WideLanes for f32x4 {
     type Ranks = u16;
     type Stack = NodeStack<{ 3 * MAX_DEPTH + 1 }>;
