@@ -68,8 +68,8 @@ fn traced() -> &'static [Traced] {
 /// Cases whose t is ill-conditioned by construction: grazing rays (t moves
 /// by the plane's rounding over `sin α`, down to 10⁻⁷) and slivers (the
 /// barycentrics of a triangle 10⁻⁶ wide carry relative errors of order
-/// `ε / 10⁻⁶`, and t inherits them through the depth differences of the
-/// vertices). There the watertight accelerators' hit or miss must match
+/// `ε / 10⁻⁶`; Möller–Trumbore's t inherits them, the watertight test takes
+/// its t from the plane). There the watertight accelerators' hit or miss must match
 /// the reference, and t on the same triangle must lie within
 /// [`common::WatertightBounds`], which follows that conditioning.
 const ILL_CONDITIONED: [&str; 2] = ["grazing", "slivers"];
@@ -130,6 +130,22 @@ fn every_case_agrees_with_the_reference() {
             // Rays aimed exactly at vertices and edges need the edge excuse
             // often (a third of the rays of the small scenes aim at vertices).
             check_agreement(&what, &t.case.tris, &rays, &pick(hits), &refs, 0.35);
+        }
+    }
+}
+
+/// The watertight test takes t from the triangle's plane, so on slivers
+/// of aspect 10⁶ it picks the reference's triangle (or one at its t within
+/// 10⁻⁶), as Embree's robust mode does; the paper's t picked another on
+/// about one ray in sixteen.
+#[test]
+fn watertight_slivers_pick_the_reference_triangle() {
+    let slivers = traced().iter().find(|t| t.case.name == "slivers");
+    let slivers = slivers.expect("the stress suite has the slivers case");
+    for (name, (_, s)) in ACCELS.iter().zip(&slivers.runs) {
+        if is_watertight(name) {
+            assert_eq!(s.errors.wrong_triangle, 0, "slivers {name}");
+            assert!(s.errors.both_hit > 0, "slivers {name}: no hits");
         }
     }
 }

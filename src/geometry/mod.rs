@@ -98,7 +98,7 @@ pub struct LaneHit<K: Lanes> {
 
 /// The most per-ray constant columns ray compaction carries
 /// ([`PacketIntersector::PREPARED_COLUMNS`]).
-pub const MAX_PREPARED_COLUMNS: usize = 3;
+pub const MAX_PREPARED_COLUMNS: usize = 6;
 
 /// An [`Intersector`] that also tests `K::LANES` rays at once, for any lane
 /// type. Implementations run one kernel source for every width, and their

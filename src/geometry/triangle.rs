@@ -56,9 +56,35 @@ impl Triangle {
     /// them.
     #[inline]
     pub fn is_degenerate(&self) -> bool {
+        self.normal_f64() == glam::DVec3::ZERO
+    }
+
+    /// The normal of the triangle's plane, computed in f64 (where the
+    /// cross product of f32 vertex differences is nearly exact, however
+    /// thin the triangle), scaled by a power of two so that its largest
+    /// component lies in `[1, 2)` (exactly, and so neither overflowing nor
+    /// underflowing f32), and rounded to f32; `None` for a zero-area
+    /// triangle ([`Triangle::is_degenerate`]). The watertight test takes
+    /// its `t` from this plane.
+    #[inline]
+    pub fn plane_normal(&self) -> Option<Vec3> {
+        let n = self.normal_f64();
+        let largest = n.abs().max_element();
+        // NaN vertices give a NaN normal, which `validate` rejects earlier.
+        if largest == 0.0 || !largest.is_finite() {
+            return (largest != 0.0).then_some(Vec3::NAN);
+        }
+        // 2^-e with e the exponent of `largest`: exact in f64 (the
+        // normal's components of f32 inputs stay within its range).
+        let exponent = ((largest.to_bits() >> 52) & 0x7ff) as i64 - 1023;
+        let scale = f64::from_bits(((1023 - exponent) as u64) << 52);
+        Some((n * scale).as_vec3())
+    }
+
+    #[inline]
+    fn normal_f64(&self) -> glam::DVec3 {
         let a = self.v0.as_dvec3();
-        let n = (self.v1.as_dvec3() - a).cross(self.v2.as_dvec3() - a);
-        n == glam::DVec3::ZERO
+        (self.v1.as_dvec3() - a).cross(self.v2.as_dvec3() - a)
     }
 }
 
@@ -160,7 +186,8 @@ pub struct Watertight;
 
 /// Per-ray constants of the watertight test, per lane: the axis permutation
 /// that makes `z` the dominant direction axis (`kz`, then `kx`, `ky`, swapped
-/// when `d[kz] < 0`) and the shear that maps the ray to `+z`.
+/// when `d[kz] < 0`), the shear that maps the ray to `+z`, and the
+/// reciprocal direction (the slab test's, for [`box_interval`]).
 ///
 /// When every lane has the same permutation (always for one lane, nearly
 /// always for a coherent packet) it is applied by index; otherwise lane by
@@ -170,6 +197,8 @@ pub struct WatertightLanes<K: Lanes> {
     pub sx: K,
     pub sy: K,
     pub sz: K,
+    /// `1 / d`; `sz` is its `kz` component.
+    pub inv: V3<K>,
     /// `[kx, ky, kz]` when all lanes agree.
     pub uniform: Option<[usize; 3]>,
     /// Per-lane masks: `k?_is0`, `k?_is1` (else axis 2), for kx, ky, kz.
@@ -181,24 +210,29 @@ impl<K: Lanes> WatertightLanes<K> {
     #[inline(always)]
     pub fn new(d: &V3<K>) -> Self {
         let axes = Self::axes(d);
-        let pick = |i: usize| K::select(axes.is0[i], d.x, K::select(axes.is1[i], d.y, d.z));
-        let (dx, dy, dz) = (pick(0), pick(1), pick(2));
+        let one = K::splat(1.0);
+        let inv = V3::new(one / d.x, one / d.y, one / d.z);
+        let pick =
+            |v: &V3<K>, i: usize| K::select(axes.is0[i], v.x, K::select(axes.is1[i], v.y, v.z));
+        let (dx, dy, dz) = (pick(d, 0), pick(d, 1), pick(d, 2));
         WatertightLanes {
             sx: dx / dz,
             sy: dy / dz,
-            sz: K::splat(1.0) / dz,
+            sz: pick(&inv, 2),
+            inv,
             ..axes
         }
     }
 
-    /// The permutation of `new` with the given shear and scale (copied from
-    /// the lanes' own `new`, as ray compaction does).
+    /// The permutation of `new` with the given shear, scale and reciprocal
+    /// direction (copied from the lanes' own `new`, as ray compaction does).
     #[inline(always)]
-    pub fn with_shear(d: &V3<K>, sx: K, sy: K, sz: K) -> Self {
+    pub fn with_shear(d: &V3<K>, [sx, sy, sz, ix, iy, iz]: [K; 6]) -> Self {
         WatertightLanes {
             sx,
             sy,
             sz,
+            inv: V3::new(ix, iy, iz),
             ..Self::axes(d)
         }
     }
@@ -238,10 +272,12 @@ impl<K: Lanes> WatertightLanes<K> {
             (Some(x), Some(y), Some(z)) => Some([x, y, z]),
             _ => None,
         };
+        let zero = K::splat(0.0);
         WatertightLanes {
-            sx: K::splat(0.0),
-            sy: K::splat(0.0),
-            sz: K::splat(0.0),
+            sx: zero,
+            sy: zero,
+            sz: zero,
+            inv: V3::new(zero, zero, zero),
             uniform,
             is0,
             is1,
@@ -290,21 +326,21 @@ impl PacketIntersector<Triangle> for Watertight {
         WatertightLanes::new(d)
     }
 
-    /// The shear and scale: three divisions per lane.
-    const PREPARED_COLUMNS: usize = 3;
+    /// The shear, scale and reciprocal direction: five divisions per lane.
+    const PREPARED_COLUMNS: usize = 6;
 
     #[inline(always)]
     fn prepared_column<K: Lanes>(pre: &WatertightLanes<K>, k: usize) -> K {
-        [pre.sx, pre.sy, pre.sz][k]
+        [pre.sx, pre.sy, pre.sz, pre.inv.x, pre.inv.y, pre.inv.z][k]
     }
 
     #[inline(always)]
     fn prepare_packed<K: Lanes>(
         _: &V3<K>,
         d: &V3<K>,
-        [sx, sy, sz]: &[K; MAX_PREPARED_COLUMNS],
+        columns: &[K; MAX_PREPARED_COLUMNS],
     ) -> WatertightLanes<K> {
-        WatertightLanes::with_shear(d, *sx, *sy, *sz)
+        WatertightLanes::with_shear(d, *columns)
     }
 
     #[inline(always)]
@@ -312,36 +348,61 @@ impl PacketIntersector<Triangle> for Watertight {
         w: &WatertightLanes<K>,
         tri: &Triangle,
         o: &V3<K>,
-        _d: &V3<K>,
+        d: &V3<K>,
         tmin: K,
         tmax: K,
     ) -> LaneHit<K> {
         let v = [tri.v0, tri.v1, tri.v2].map(V3::<K>::splat);
-        watertight_lanes(w, v, o, tmin, tmax, || K::mask_splat(tri.is_degenerate()))
+        watertight_lanes(w, v, o, d, tmin, tmax, || match tri.plane_normal() {
+            Some(n) => (V3::splat(n), K::mask_splat(false)),
+            None => (V3::splat(Vec3::NAN), K::mask_splat(true)),
+        })
     }
 }
 
 /// The watertight test of Woop, Benthin and Wald 2013 in `K` lanes: lane
 /// `i` tests the triangle of vertices `v[0..3]` lane `i` against the ray of
-/// origin `o` lane `i` sheared by `w` lane `i`, so lanes may hold several
-/// rays (a packet against one triangle) or several triangles (one ray
-/// against a leaf's SoA block). Every lane computes what the one-lane test
-/// computes, bit for bit. `degenerate` gives the lanes whose triangle has
+/// origin `o` and direction `d` lane `i`, sheared by `w` lane `i`, so lanes
+/// may hold several rays (a packet against one triangle) or several
+/// triangles (one ray against a leaf's SoA block). Every lane computes what
+/// the one-lane test computes, bit for bit.
+///
+/// Hit or miss is the paper's: the signs of the three edge functions in ray
+/// space, so shared edges stay watertight. The distance is not the paper's
+/// `(u·z₀ + v·z₁ + w·z₂) / (u + v + w)`: on a thin triangle the edge
+/// functions are small differences of rounded products, their relative
+/// error grows as the triangle's width shrinks, and `t` inherits it through
+/// the vertices' depths (on the stress suite's slivers of aspect 10⁶, t off
+/// by up to 10⁻¹). `t` is instead where the ray meets the triangle's plane,
+/// `n · (v₀ − o) / (n · d)`, with the normal `n` computed in f64
+/// ([`Triangle::plane_normal`]), as the Plücker test of Embree's robust mode
+/// takes it from its plane. The hit lies in the triangle's box, so the
+/// true `t` lies in the ray's interval through that box. Where the plane's
+/// `t` does not (a grazing ray: `n · d` is tiny and the plane's `t` is
+/// rounding amplified by `1 / sin α`; or not finite), the paper's `t` is
+/// taken instead, clamped into the interval. That interval is computed as
+/// the slab test computes it ([`box_interval`]), so a box test with
+/// `tmax = t` never culls a node holding the hit, and ties still go to the
+/// lower id; and a grazing hit is neither lost nor moved behind the origin.
+///
+/// `plane` gives each lane's plane normal and the lanes whose triangle has
 /// zero area (asked only when some lane passed the edge tests).
 #[inline(always)]
 pub(crate) fn watertight_lanes<K: Lanes>(
     w: &WatertightLanes<K>,
     v: [V3<K>; 3],
     o: &V3<K>,
+    d: &V3<K>,
     tmin: K,
     tmax: K,
-    degenerate: impl FnOnce() -> K::Mask,
+    plane: impl FnOnce() -> (V3<K>, K::Mask),
 ) -> LaneHit<K> {
     let zero = K::splat(0.0);
     // Vertices relative to the origin, permuted to (kx, ky, kz).
-    let (a0, a1, a2) = w.permute(v[0] - *o);
-    let (b0, b1, b2) = w.permute(v[1] - *o);
-    let (c0, c1, c2) = w.permute(v[2] - *o);
+    let rel = [v[0] - *o, v[1] - *o, v[2] - *o];
+    let (a0, a1, a2) = w.permute(rel[0]);
+    let (b0, b1, b2) = w.permute(rel[1]);
+    let (c0, c1, c2) = w.permute(rel[2]);
     // Shear and scale into ray space.
     let ax = a0 - w.sx * a2;
     let ay = a1 - w.sy * a2;
@@ -373,31 +434,31 @@ pub(crate) fn watertight_lanes<K: Lanes>(
     let det = u + v + ww;
     // Zero: ray parallel to the triangle or triangle degenerate. NaN: bad input.
     let mut m = !(any_neg & any_pos) & !det.eq(zero) & !det.is_nan();
-    // Zero-area triangles never hit (see `Triangle::is_degenerate`):
-    // tested only when some lane passed the signs.
+    let miss = || LaneHit {
+        mask: K::mask_splat(false),
+        t: tmax,
+        u: zero,
+        v: zero,
+    };
     if m.none() {
-        return LaneHit {
-            mask: m,
-            t: tmax,
-            u: zero,
-            v: zero,
-        };
+        return miss();
     }
-    m = m & !degenerate();
+    // Zero-area triangles never hit (see `Triangle::is_degenerate`).
+    let (n, degenerate) = plane();
+    m = m & !degenerate;
     if m.none() {
-        return LaneHit {
-            mask: K::mask_splat(false),
-            t: tmax,
-            u: zero,
-            v: zero,
-        };
+        return miss();
     }
-    let az = w.sz * a2;
-    let bz = w.sz * b2;
-    let cz = w.sz * c2;
-    let t_scaled = u * az + v * bz + ww * cz;
+    let mut t = n.dot(rel[0]) / n.dot(*d);
+    // The hit lies in the triangle's box, so its t in the ray's interval
+    // through the box.
+    let (near, far) = box_interval(&rel, &w.inv);
+    let off_triangle = m & !(t.ge(near) & t.le(far));
     let inv_det = K::splat(1.0) / det;
-    let t = t_scaled * inv_det;
+    if off_triangle.any() {
+        let t_paper = (u * (w.sz * a2) + v * (w.sz * b2) + ww * (w.sz * c2)) * inv_det;
+        t = K::select(off_triangle, t_paper.max(near).min(far), t);
+    }
     // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
     // fuzzing: coordinates near f32::MAX gave hits at t = inf).
     m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
@@ -407,6 +468,26 @@ pub(crate) fn watertight_lanes<K: Lanes>(
         u: v * inv_det,
         v: ww * inv_det,
     }
+}
+
+/// The ray's interval through the box of the triangle whose vertices
+/// relative to its origin are `rel`, computed as the slab test
+/// ([`Aabb::slab_interval`]) computes it: `(v − o) · (1 / d)` per axis
+/// (`inv` is `1 / d`), an axis the ray is parallel to giving no bound. A
+/// `t` in it passes the box test of every node holding the triangle, with
+/// `tmax = t`.
+#[inline(always)]
+fn box_interval<K: Lanes>(rel: &[V3<K>; 3], inv: &V3<K>) -> (K, K) {
+    let inf = K::splat(f32::INFINITY);
+    let (mut near, mut far) = (-inf, inf);
+    for axis in 0..3 {
+        let inv = inv.get(axis);
+        let [p, q, r] = rel.map(|v| v.get(axis) * inv);
+        let bounded = inv.abs().lt(inf);
+        near = near.max(K::select(bounded, p.min(q).min(r), -inf));
+        far = far.min(K::select(bounded, p.max(q).max(r), inf));
+    }
+    (near, far)
 }
 
 #[cfg(test)]
@@ -469,6 +550,91 @@ mod tests {
             let t = tri();
             assert!(Watertight::intersect(&Watertight::prepare(&r), &t, &r, r.tmax).is_some());
         }
+    }
+
+    /// The distance along `r` to the plane of `tri`'s (f32) vertices, in f64.
+    fn plane_t_f64(tri: &Triangle, r: &Ray) -> f64 {
+        let n = tri.normal_f64();
+        let (o, d) = (r.origin.as_dvec3(), r.dir.as_dvec3());
+        n.dot(tri.v0.as_dvec3() - o) / n.dot(d)
+    }
+
+    fn tilt() -> glam::Mat3 {
+        glam::Mat3::from_axis_angle(Vec3::new(1.0, 2.0, 3.0).normalize(), 0.7)
+    }
+
+    #[test]
+    fn watertight_t_on_slivers_is_the_planes() {
+        // Slivers of aspect 10⁴ to 10⁶ in a tilted plane, hit from above
+        // at points inside them: t within 10⁻⁶ (relative) of the f64
+        // plane's, where the paper's t is off by up to 10⁻¹.
+        let mut rng = crate::scene::Pcg32::new(11, 5);
+        let r = tilt();
+        let mut hits = 0;
+        for _ in 0..400 {
+            let width = 10f32.powf(-4.0 - 2.0 * rng.next_f32());
+            let tri = Triangle::new(
+                Vec3::ZERO,
+                r * Vec3::new(1.0, 0.0, 0.0),
+                r * Vec3::new(1.0, width, 0.0),
+            );
+            let (s, w) = (rng.range_f32(0.1, 0.9), rng.range_f32(0.2, 0.8));
+            let target = r * Vec3::new(s, s * w * width, 0.0);
+            let lean = Vec3::new(rng.range_f32(-0.3, 0.3), rng.range_f32(-0.3, 0.3), 1.0);
+            let o = target + r * lean;
+            let ray = Ray::infinite(o, target - o);
+            if let Some(h) = Watertight::intersect(&Watertight::prepare(&ray), &tri, &ray, ray.tmax)
+            {
+                hits += 1;
+                let t_ref = plane_t_f64(&tri, &ray);
+                let err = (h.t as f64 - t_ref).abs() / t_ref;
+                assert!(err <= 1e-6, "width {width}: t {} against {t_ref}", h.t);
+            }
+        }
+        // Targets are rounded to f32, so the thinnest slivers may be missed.
+        assert!(hits >= 300, "only {hits} of 400 rays hit");
+    }
+
+    #[test]
+    fn watertight_grazing_t_lies_in_the_triangles_box() {
+        // Rays at 10⁻⁷ to 10⁻⁵ to a small triangle wholly ahead of them.
+        // The plane's t is rounding over `sin α` there (off by up to 10⁻¹,
+        // in front of the origin or behind it); the test's t must lie in
+        // the ray's interval through the triangle's box, as the slab test
+        // computes it, bit for bit. At these angles the projected
+        // triangle is as thin as the rounding of its coordinates, so hit or
+        // miss is the paper's coin flip: only hits are checked, and most
+        // rays must hit.
+        let mut rng = crate::scene::Pcg32::new(12, 5);
+        let r = tilt();
+        let size = 0.03;
+        let tri = Triangle::new(
+            r * Vec3::ZERO,
+            r * Vec3::new(size, 0.0, 0.0),
+            r * Vec3::new(0.0, size, 0.0),
+        );
+        let mut hits = 0;
+        for _ in 0..400 {
+            let alpha = 10f32.powf(-5.0 - 2.0 * rng.next_f32());
+            let phi = rng.range_f32(0.0, std::f32::consts::TAU);
+            let d = r * Vec3::new(phi.cos(), phi.sin(), -alpha.tan()).normalize();
+            // The origin from the rounded direction, in f64, so the ray
+            // passes within rounding of the centroid.
+            let target = r * Vec3::new(size / 3.0, size / 3.0, 0.0);
+            let o = (target.as_dvec3() - d.as_dvec3() * 0.2).as_vec3();
+            let ray = Ray::infinite(o, d);
+            let (near, far) = tri.bounds().slab_interval(&ray);
+            if let Some(h) = Watertight::intersect(&Watertight::prepare(&ray), &tri, &ray, ray.tmax)
+            {
+                hits += 1;
+                assert!(
+                    near <= h.t && h.t <= far,
+                    "alpha {alpha}: t {} outside the box's interval {near}..{far}",
+                    h.t
+                );
+            }
+        }
+        assert!(hits >= 200, "only {hits} of 400 rays hit");
     }
 
     #[test]

@@ -15,11 +15,14 @@ use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask, V3};
 use std::ops::Range;
 
-/// `K::LANES` triangles: their vertices per lane, their input ids, and the
-/// lanes that can be hit (not padding, not degenerate).
+/// `K::LANES` triangles: their vertices and plane normals
+/// ([`Triangle::plane_normal`], from which the test takes `t`) per lane,
+/// their input ids, and the lanes that can be hit (not padding, not
+/// degenerate).
 #[repr(C)]
 pub struct Block<K: Lanes> {
     pub v: [V3<K>; 3],
+    pub normal: V3<K>,
     pub ids: K::Ids,
     pub live: u32,
 }
@@ -81,6 +84,11 @@ impl<K: WideLanes> TriangleBlocks<K> {
         let coord =
             |vertex: usize, axis: usize| K::from_fn(|lane| tri(lane).vertices()[vertex][axis]);
         let v = std::array::from_fn(|k| V3::new(coord(k, 0), coord(k, 1), coord(k, 2)));
+        let normals: Vec<glam::Vec3> = (0..K::LANES)
+            .map(|lane| tri(lane).plane_normal().unwrap_or(glam::Vec3::NAN))
+            .collect();
+        let normal_axis = |axis: usize| K::from_fn(|lane| normals[lane][axis]);
+        let normal = V3::new(normal_axis(0), normal_axis(1), normal_axis(2));
         let mut id_lanes = K::ids_splat(u32::MAX);
         let mut live = 0;
         for (lane, (tri, &id)) in prims.iter().zip(ids).enumerate() {
@@ -91,6 +99,7 @@ impl<K: WideLanes> TriangleBlocks<K> {
         }
         Block {
             v,
+            normal,
             ids: id_lanes,
             live,
         }
@@ -111,6 +120,7 @@ impl<K: WideLanes> TriangleBlocks<K> {
 pub struct BlockRay<K: Lanes> {
     shear: WatertightLanes<K>,
     origin: V3<K>,
+    dir: V3<K>,
 }
 
 impl<K: WideLanes> LeafTest for TriangleBlocks<K> {
@@ -118,9 +128,11 @@ impl<K: WideLanes> LeafTest for TriangleBlocks<K> {
 
     #[inline(always)]
     fn prepare(&self, ray: &Ray) -> BlockRay<K> {
+        let dir = V3::splat(ray.dir);
         BlockRay {
-            shear: WatertightLanes::new(&V3::splat(ray.dir)),
+            shear: WatertightLanes::new(&dir),
             origin: V3::splat(ray.origin),
+            dir,
         }
     }
 
@@ -142,9 +154,10 @@ impl<K: WideLanes> LeafTest for TriangleBlocks<K> {
                 &pre.shear,
                 block.v,
                 &pre.origin,
+                &pre.dir,
                 K::splat(ray.tmin),
                 K::splat(*tmax),
-                || !K::mask_from_bits(block.live),
+                || (block.normal, !K::mask_from_bits(block.live)),
             );
             let mut bits = h.mask.bits();
             while bits != 0 {
