@@ -67,10 +67,10 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // orders × 2 builders; packets in 3 orders × 2 builders × (1 + 3 + 4
     // single-register names + 6 large ones); grids: 2 layouts × 2
     // insertions × 2 nestings × (2 scalar + 11 packet names); wide BVHs in
-    // 3 arities × 4 orders × 2 builders × (3 tests + triangle blocks); 3
-    // lists.
+    // 3 arities × 4 orders × 2 builders × (3 tests + triangle blocks with
+    // 2 tests); 3 lists.
     let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6);
-    let wide = 3 * 4 * 2 * (3 + 1);
+    let wide = 3 * 4 * 2 * (3 + 2);
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
     assert_eq!(volley.count(), bvh + wide + grid + 3);
@@ -257,10 +257,10 @@ fn type_key(spec: &AccelSpec) -> String {
 }
 
 /// The full matrix has 111 accelerator types of binary BVHs and grids and
-/// 48 of wide BVHs (each its own monomorphized kernels), and 3 lists; a
-/// default build compiles 43 of the 111 and 18 of the 48.
+/// 60 of wide BVHs (each its own monomorphized kernels), and 3 lists; a
+/// default build compiles 43 of the 111 and 21 of the 60.
 #[test]
-fn a_default_build_compiles_64_of_the_162_accelerator_types() {
+fn a_default_build_compiles_67_of_the_174_accelerator_types() {
     let volley: Vec<_> = registry()
         .entries()
         .iter()
@@ -272,13 +272,13 @@ fn a_default_build_compiles_64_of_the_162_accelerator_types() {
             .collect::<HashSet<_>>()
             .len()
     };
-    assert_eq!(types(false), 111 + 48 + 3);
+    assert_eq!(types(false), 111 + 60 + 3);
     assert_eq!(
         types(true),
         if FULL_MATRIX {
-            111 + 48 + 3
+            111 + 60 + 3
         } else {
-            43 + 18 + 3
+            43 + 21 + 3
         }
     );
 }

@@ -7,7 +7,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use volley::bvh::wide::{WideBlockBvh, WideBvh, WideLanes};
+use volley::bvh::wide::{BlockTest, WideBlockBvh, WideBvh, WideLanes};
 use volley::bvh::{
     BuildParams, Builder, Bvh, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered,
 };
@@ -176,24 +176,35 @@ fn a_loose_slot_box_is_named_by_the_invariant_check() {
     assert!(err.starts_with("node 0 slot 0: box"), "{err}");
 }
 
-/// With triangle blocks, every order's closest and any hits equal those of
-/// the binary tree with the same leaves, lane for triangle, bit for bit.
-fn blocks_agree<K: WideLanes>(what: &str, tris: &[Triangle], rays: &[Ray], params: BuildParams) {
+/// With triangle blocks, closest and any hits equal those of the binary
+/// tree with the same leaves and test, lane for triangle, bit for bit. With
+/// the watertight test every order gives the binary sign order's hits: its
+/// t lies in the triangle's box interval, so which of two hits wins does
+/// not depend on the order leaves are visited in. Möller–Trumbore's t can
+/// lie outside it on grazing rays, where a box culled after a farther hit
+/// held a nearer one; its blocks are held to the binary tree visiting the
+/// leaves in the same order (sign and left-first).
+fn blocks_agree<K: WideLanes, T: BlockTest>(
+    what: &str,
+    tris: &[Triangle],
+    rays: &[Ray],
+    params: BuildParams,
+) {
     let binary =
-        Bvh::<Triangle, Watertight>::build(tris, WideBlockBvh::<K>::binary_params(params)).unwrap();
-    let wide = WideBlockBvh::<K>::build(tris, params).unwrap();
+        Bvh::<Triangle, T>::build(tris, WideBlockBvh::<K, T>::binary_params(params)).unwrap();
+    let wide = WideBlockBvh::<K, T>::build(tris, params).unwrap();
     let (w, b) = (&wide.binary, binary.stats());
     let shape = |s: &volley::bvh::BvhStats| (s.nodes, s.leaves, s.max_leaf_size, s.sah_cost);
     assert_eq!(shape(w), shape(&b), "{what}: the same binary tree");
-    fn each<K: WideLanes, O: ChildOrder>(
+    fn each<K: WideLanes, T: BlockTest, O: ChildOrder, BinaryOrder: ChildOrder>(
         what: &str,
-        binary: &Bvh<Triangle, Watertight>,
-        wide: &WideBlockBvh<K>,
+        binary: &Bvh<Triangle, T>,
+        wide: &WideBlockBvh<K, T>,
         rays: &[Ray],
     ) {
         for (i, r) in rays.iter().enumerate() {
             let (b, w) = (
-                binary.closest_hit::<SignOrdered>(r),
+                binary.closest_hit::<BinaryOrder>(r),
                 wide.closest_hit::<O>(r),
             );
             let bits = |h: Option<volley::ray::Hit>| {
@@ -202,9 +213,10 @@ fn blocks_agree<K: WideLanes>(what: &str, tris: &[Triangle], rays: &[Ray], param
             assert_eq!(
                 bits(w),
                 bits(b),
-                "{what} {}-wide blocks {}: ray {i} {r:?}",
+                "{what} {}-wide blocks {} {:?}: ray {i} {r:?}",
                 K::LANES,
-                O::NAME
+                O::NAME,
+                T::TEST
             );
             if i % 4 == 0 {
                 assert_eq!(
@@ -215,9 +227,14 @@ fn blocks_agree<K: WideLanes>(what: &str, tris: &[Triangle], rays: &[Ray], param
             }
         }
     }
-    each::<K, SignOrdered>(what, &binary, &wide, rays);
-    each::<K, DistanceOrdered>(what, &binary, &wide, rays);
-    each::<K, LeftFirst>(what, &binary, &wide, rays);
+    if T::TEST == volley::accel::spec::Test::Watertight {
+        each::<K, T, SignOrdered, SignOrdered>(what, &binary, &wide, rays);
+        each::<K, T, DistanceOrdered, SignOrdered>(what, &binary, &wide, rays);
+        each::<K, T, LeftFirst, SignOrdered>(what, &binary, &wide, rays);
+    } else {
+        each::<K, T, SignOrdered, SignOrdered>(what, &binary, &wide, rays);
+        each::<K, T, LeftFirst, LeftFirst>(what, &binary, &wide, rays);
+    }
 }
 
 #[test]
@@ -233,9 +250,12 @@ fn triangle_block_hits_are_the_binary_trees_bit_for_bit() {
     for (what, tris, rays) in &scenes {
         for builder in Builder::ALL {
             let p = params(builder, 4);
-            blocks_agree::<f32x4>(what, tris, rays, p);
-            blocks_agree::<f32x8>(what, tris, rays, p);
-            blocks_agree::<f32x16>(what, tris, rays, p);
+            blocks_agree::<f32x4, Watertight>(what, tris, rays, p);
+            blocks_agree::<f32x8, Watertight>(what, tris, rays, p);
+            blocks_agree::<f32x16, Watertight>(what, tris, rays, p);
+            blocks_agree::<f32x4, MollerTrumbore>(what, tris, rays, p);
+            blocks_agree::<f32x8, MollerTrumbore>(what, tris, rays, p);
+            blocks_agree::<f32x16, MollerTrumbore>(what, tris, rays, p);
         }
     }
     let empty = WideBlockBvh::<f32x8>::build(&[], BuildParams::default()).unwrap();

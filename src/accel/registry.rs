@@ -25,7 +25,7 @@ use super::spec::{
     Test, WideSpec, WideTraversal,
 };
 use super::wide::{WideAccelerator, WideBlockAccelerator};
-use crate::bvh::wide::WideLanes;
+use crate::bvh::wide::{BlockTest, WideLanes};
 use crate::bvh::{
     BuildParams, Builder, ChildOrder, DistanceOrdered, LeftFirst, PacketOrder, ReversedSign,
     SignOrdered,
@@ -352,8 +352,13 @@ mod codegen {
     }
 
     /// Triangle-block leaves in the sign and the distance order.
-    pub const fn wide_blocks(order: Order) -> bool {
-        matches!(order, Order::Sign | Order::Distance)
+    /// The sign and distance orders with the watertight test; the sign
+    /// order with Möller–Trumbore.
+    pub const fn wide_blocks(order: Order, test: Test) -> bool {
+        match test {
+            Test::Watertight => matches!(order, Order::Sign | Order::Distance),
+            _ => matches!(order, Order::Sign),
+        }
     }
 
     /// Every grid packet shape on the bricked layout with the watertight
@@ -623,16 +628,22 @@ fn wide_order<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: Wide
 /// Wide BVHs with SoA triangle-block leaves, the watertight test: the sign
 /// and the distance order by default, the others with `full-matrix`.
 fn wide_blocks<K: WideLanes>(r: &mut Vec<Entry>) {
-    wide_block::<LeftFirst, K>(r);
-    wide_block::<SignOrdered, K>(r);
-    wide_block::<ReversedSign, K>(r);
-    wide_block::<DistanceOrdered, K>(r);
+    wide_blocks_tested::<K, Watertight>(r);
+    wide_blocks_tested::<K, MollerTrumbore>(r);
 }
 
-fn wide_block<O: ChildOrder, K: WideLanes>(r: &mut Vec<Entry>) {
-    let by_default = const { codegen::wide_blocks(O::ORDER) };
-    let build: Option<Constructor> = if const { FULL_MATRIX || codegen::wide_blocks(O::ORDER) } {
-        Some(build_wide_blocks::<O, K>)
+fn wide_blocks_tested<K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
+    wide_block::<LeftFirst, K, T>(r);
+    wide_block::<SignOrdered, K, T>(r);
+    wide_block::<ReversedSign, K, T>(r);
+    wide_block::<DistanceOrdered, K, T>(r);
+}
+
+fn wide_block<O: ChildOrder, K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
+    let by_default = const { codegen::wide_blocks(O::ORDER, T::TEST) };
+    let build: Option<Constructor> = if const { FULL_MATRIX || codegen::wide_blocks(O::ORDER, T::TEST) }
+    {
+        Some(build_wide_blocks::<O, K, T>)
     } else {
         None
     };
@@ -642,13 +653,13 @@ fn wide_block<O: ChildOrder, K: WideLanes>(r: &mut Vec<Entry>) {
             builder,
             order: O::ORDER,
             traversal: WideTraversal::Soa,
-            test: Test::Watertight,
+            test: T::TEST,
         })
     });
     add(r, specs, by_default, build);
 }
 
-fn build_wide_blocks<O: ChildOrder, K: WideLanes>(
+fn build_wide_blocks<O: ChildOrder, K: WideLanes, T: BlockTest>(
     spec: &AccelSpec,
     scene: &Scene,
     params: BuildParams,
@@ -661,7 +672,9 @@ fn build_wide_blocks<O: ChildOrder, K: WideLanes>(
         ..params
     };
     let tris = prims::<Triangle>(spec, scene)?;
-    Ok(Box::new(WideBlockAccelerator::<O, K>::build(tris, params)?))
+    Ok(Box::new(WideBlockAccelerator::<O, K, T>::build(
+        tris, params,
+    )?))
 }
 
 fn build_wide<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: WideLanes>(

@@ -4,9 +4,8 @@
 
 use super::Accelerator;
 use super::bvh::{scalar_ray_work, scalar_work};
-use super::spec::Test;
 use super::spec::{AccelSpec, WideSpec, WideTraversal};
-use crate::bvh::wide::{WideBlockBvh, WideBvh, WideLanes};
+use crate::bvh::wide::{BlockTest, WideBlockBvh, WideBvh, WideLanes};
 use crate::bvh::{BuildParams, ChildOrder};
 use crate::geometry::{GeometryError, Intersector, Primitive, Triangle};
 use crate::packet::RayStream;
@@ -106,15 +105,15 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder, K: WideLanes> Accelerator
     }
 }
 
-/// A wide BVH with SoA triangle-block leaves (watertight test), traced one
+/// A wide BVH with SoA triangle-block leaves tested with `T`, traced one
 /// ray at a time in child order `O`.
-pub struct WideBlockAccelerator<O: ChildOrder, K: WideLanes> {
-    pub bvh: WideBlockBvh<K>,
+pub struct WideBlockAccelerator<O: ChildOrder, K: WideLanes, T: BlockTest> {
+    pub bvh: WideBlockBvh<K, T>,
     name: String,
     _order: PhantomData<O>,
 }
 
-impl<O: ChildOrder, K: WideLanes> WideBlockAccelerator<O, K> {
+impl<O: ChildOrder, K: WideLanes, T: BlockTest> WideBlockAccelerator<O, K, T> {
     pub fn build(tris: &[Triangle], params: BuildParams) -> Result<Self, GeometryError> {
         let bvh = WideBlockBvh::build(tris, params)?;
         let name = AccelSpec::Wide(WideSpec {
@@ -122,7 +121,7 @@ impl<O: ChildOrder, K: WideLanes> WideBlockAccelerator<O, K> {
             builder: params.builder,
             order: O::ORDER,
             traversal: WideTraversal::Soa,
-            test: Test::Watertight,
+            test: T::TEST,
         })
         .to_string();
         Ok(WideBlockAccelerator {
@@ -133,7 +132,7 @@ impl<O: ChildOrder, K: WideLanes> WideBlockAccelerator<O, K> {
     }
 }
 
-impl<O: ChildOrder, K: WideLanes> Accelerator for WideBlockAccelerator<O, K> {
+impl<O: ChildOrder, K: WideLanes, T: BlockTest> Accelerator for WideBlockAccelerator<O, K, T> {
     fn name(&self) -> &str {
         &self.name
     }

@@ -9,8 +9,8 @@ mod sphere;
 mod triangle;
 
 pub use sphere::{Sphere, SphereIntersector};
-pub(crate) use triangle::watertight_lanes;
 pub use triangle::{MollerTrumbore, Triangle, Watertight, WatertightLanes};
+pub(crate) use triangle::{moller_trumbore_lanes, watertight_lanes};
 
 use crate::aabb::Aabb;
 use crate::accel::spec::{PrimKind, Test};

@@ -141,43 +141,67 @@ impl PacketIntersector<Triangle> for MollerTrumbore {
         tmin: K,
         tmax: K,
     ) -> LaneHit<K> {
-        let miss = LaneHit {
-            mask: K::mask_splat(false),
-            t: tmax,
-            u: tmin,
-            v: tmin,
-        };
-        let v0 = V3::<K>::splat(tri.v0);
-        let e1 = V3::<K>::splat(tri.v1 - tri.v0);
-        let e2 = V3::<K>::splat(tri.v2 - tri.v0);
-        let p = d.cross(e2);
-        let det = e1.dot(p);
-        // Exactly parallel (or degenerate) only: a fixed epsilon here would
-        // drop every hit on small triangles.
-        let zero = K::splat(0.0);
-        let one = K::splat(1.0);
-        let inv_det = one / det;
-        let s = *o - v0;
-        let u = s.dot(p) * inv_det;
-        // Comparisons are false for NaN, so NaN rejects.
-        let mut m = !det.eq(zero) & u.ge(zero) & u.le(one);
-        if m.none() {
-            return miss;
-        }
-        let q = s.cross(e1);
-        let v = d.dot(q) * inv_det;
-        m = m & v.ge(zero) & (u + v).le(one);
-        // Zero-area triangles never hit (see `Triangle::is_degenerate`);
-        // tested only here, once per triangle for lanes that passed so far.
-        if m.none() || tri.is_degenerate() {
-            return miss;
-        }
-        let t = e2.dot(q) * inv_det;
-        // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
-        // fuzzing: coordinates near f32::MAX gave hits at t = inf).
-        m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
-        LaneHit { mask: m, t, u, v }
+        let v = [tri.v0, tri.v1, tri.v2].map(V3::<K>::splat);
+        moller_trumbore_lanes(v, o, d, tmin, tmax, || K::mask_splat(tri.is_degenerate()))
     }
+}
+
+/// The Möller–Trumbore test in `K` lanes: lane `i` tests the triangle of
+/// vertices `v[0..3]` lane `i` against the ray `o`, `d` lane `i`, so lanes
+/// may hold several rays (a packet against one triangle) or several
+/// triangles (one ray against a leaf's SoA block), every lane computing
+/// what the one-lane test computes, bit for bit. `degenerate` gives the
+/// lanes whose triangle has zero area (asked only when some lane passed the
+/// barycentric tests).
+#[inline(always)]
+pub(crate) fn moller_trumbore_lanes<K: Lanes>(
+    v: [V3<K>; 3],
+    o: &V3<K>,
+    d: &V3<K>,
+    tmin: K,
+    tmax: K,
+    degenerate: impl FnOnce() -> K::Mask,
+) -> LaneHit<K> {
+    let miss = LaneHit {
+        mask: K::mask_splat(false),
+        t: tmax,
+        u: tmin,
+        v: tmin,
+    };
+    let v0 = v[0];
+    let e1 = v[1] - v[0];
+    let e2 = v[2] - v[0];
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    // Exactly parallel (or degenerate) only: a fixed epsilon here would
+    // drop every hit on small triangles.
+    let zero = K::splat(0.0);
+    let one = K::splat(1.0);
+    let inv_det = one / det;
+    let s = *o - v0;
+    let u = s.dot(p) * inv_det;
+    // Comparisons are false for NaN, so NaN rejects.
+    let mut m = !det.eq(zero) & u.ge(zero) & u.le(one);
+    if m.none() {
+        return miss;
+    }
+    let q = s.cross(e1);
+    let v = d.dot(q) * inv_det;
+    m = m & v.ge(zero) & (u + v).le(one);
+    // Zero-area triangles never hit (see `Triangle::is_degenerate`);
+    // tested only here, once per triangle for lanes that passed so far.
+    if m.none() {
+        return miss;
+    }
+    m = m & !degenerate();
+    if m.none() {
+        return miss;
+    }
+    let t = e2.dot(q) * inv_det;
+    // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
+    // fuzzing: coordinates near f32::MAX gave hits at t = inf).
+    m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
+    LaneHit { mask: m, t, u, v }
 }
 
 /// Woop–Benthin–Wald watertight test, double-sided.

@@ -1,6 +1,7 @@
 //! Leaves as SoA blocks of `K::LANES` triangles: one ray tests a whole
-//! block in one pass of the watertight test, lanes holding triangles (as
-//! Embree's `Triangle4`/`Triangle8` leaves and tinybvh's BVH8_CPU do).
+//! block in one pass of the watertight or the Möller–Trumbore test, lanes
+//! holding triangles (as Embree's `Triangle4`/`Triangle8` leaves and
+//! tinybvh's BVH8_CPU do).
 //!
 //! Each leaf starts a new block; a leaf of `n` triangles takes
 //! `ceil(n / K)` blocks, and the lanes past its last triangle are padding
@@ -10,9 +11,13 @@
 
 use super::node::{Handle, WideLanes, WideNode};
 use crate::bvh::leaf::{LeafTest, PrimLeaves};
-use crate::geometry::{Triangle, Watertight, WatertightLanes, watertight_lanes};
+use crate::geometry::{
+    Intersector, LaneHit, MollerTrumbore, Triangle, Watertight, WatertightLanes,
+    moller_trumbore_lanes, watertight_lanes,
+};
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask, V3};
+use std::marker::PhantomData;
 use std::ops::Range;
 
 /// `K::LANES` triangles: their vertices and plane normals
@@ -34,21 +39,99 @@ impl<K: Lanes> Clone for Block<K> {
 }
 impl<K: Lanes> Copy for Block<K> {}
 
-/// A tree's leaves as triangle blocks, in leaf order.
-pub struct TriangleBlocks<K: Lanes> {
+/// A triangle test that tests a whole [`Block`] in one pass, each lane
+/// computing bit for bit what the test's one-triangle form computes.
+pub trait BlockTest: Intersector<Triangle> + 'static {
+    /// The ray's constants in every lane.
+    type BlockRay<K: Lanes>: Copy;
+    fn block_ray<K: Lanes>(ray: &Ray) -> Self::BlockRay<K>;
+    fn test_block<K: Lanes>(
+        ray: &Self::BlockRay<K>,
+        block: &Block<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K>;
+}
+
+/// The ray's origin and direction in every lane, and the watertight
+/// test's shear.
+#[derive(Clone, Copy)]
+pub struct WatertightBlockRay<K: Lanes> {
+    shear: WatertightLanes<K>,
+    origin: V3<K>,
+    dir: V3<K>,
+}
+
+impl BlockTest for Watertight {
+    type BlockRay<K: Lanes> = WatertightBlockRay<K>;
+
+    #[inline(always)]
+    fn block_ray<K: Lanes>(ray: &Ray) -> WatertightBlockRay<K> {
+        let dir = V3::splat(ray.dir);
+        WatertightBlockRay {
+            shear: WatertightLanes::new(&dir),
+            origin: V3::splat(ray.origin),
+            dir,
+        }
+    }
+
+    #[inline(always)]
+    fn test_block<K: Lanes>(
+        ray: &WatertightBlockRay<K>,
+        block: &Block<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K> {
+        watertight_lanes(
+            &ray.shear,
+            block.v,
+            &ray.origin,
+            &ray.dir,
+            tmin,
+            tmax,
+            || (block.normal, !K::mask_from_bits(block.live)),
+        )
+    }
+}
+
+impl BlockTest for MollerTrumbore {
+    /// Origin and direction.
+    type BlockRay<K: Lanes> = (V3<K>, V3<K>);
+
+    #[inline(always)]
+    fn block_ray<K: Lanes>(ray: &Ray) -> (V3<K>, V3<K>) {
+        (V3::splat(ray.origin), V3::splat(ray.dir))
+    }
+
+    #[inline(always)]
+    fn test_block<K: Lanes>(
+        (origin, dir): &(V3<K>, V3<K>),
+        block: &Block<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K> {
+        moller_trumbore_lanes(block.v, origin, dir, tmin, tmax, || {
+            !K::mask_from_bits(block.live)
+        })
+    }
+}
+
+/// A tree's leaves as triangle blocks, in leaf order, tested with `T`.
+pub struct TriangleBlocks<K: Lanes, T> {
     pub blocks: Vec<Block<K>>,
     /// Triangles held (padding excluded).
     pub triangles: usize,
+    _test: PhantomData<T>,
 }
 
-impl<K: WideLanes> TriangleBlocks<K> {
+impl<K: WideLanes, T: BlockTest> TriangleBlocks<K, T> {
     /// The blocks of `leaves` in the leaf order of `nodes`, whose leaf
     /// handles are rewritten to name their blocks' lanes (the handle's
     /// first primitive becomes the first lane, `block * K`). `None` when a
     /// lane index would pass the handle's 27 bits.
     pub fn from_leaves(
         nodes: &mut [WideNode<K>],
-        leaves: &PrimLeaves<Triangle, Watertight>,
+        leaves: &PrimLeaves<Triangle, T>,
     ) -> Option<Self> {
         let mut blocks = Vec::new();
         for node in nodes.iter_mut() {
@@ -72,6 +155,7 @@ impl<K: WideLanes> TriangleBlocks<K> {
         Some(TriangleBlocks {
             blocks,
             triangles: leaves.len(),
+            _test: PhantomData,
         })
     }
 
@@ -115,25 +199,12 @@ impl<K: WideLanes> TriangleBlocks<K> {
     }
 }
 
-/// The ray's constants in every lane.
-#[derive(Clone, Copy)]
-pub struct BlockRay<K: Lanes> {
-    shear: WatertightLanes<K>,
-    origin: V3<K>,
-    dir: V3<K>,
-}
-
-impl<K: WideLanes> LeafTest for TriangleBlocks<K> {
-    type Prepared = BlockRay<K>;
+impl<K: WideLanes, T: BlockTest> LeafTest for TriangleBlocks<K, T> {
+    type Prepared = T::BlockRay<K>;
 
     #[inline(always)]
-    fn prepare(&self, ray: &Ray) -> BlockRay<K> {
-        let dir = V3::splat(ray.dir);
-        BlockRay {
-            shear: WatertightLanes::new(&dir),
-            origin: V3::splat(ray.origin),
-            dir,
-        }
+    fn prepare(&self, ray: &Ray) -> T::BlockRay<K> {
+        T::block_ray(ray)
     }
 
     /// `items` are the leaf's lanes: its first block's first lane and its
@@ -141,7 +212,7 @@ impl<K: WideLanes> LeafTest for TriangleBlocks<K> {
     #[inline(always)]
     fn test<const ANY: bool>(
         &self,
-        pre: &BlockRay<K>,
+        pre: &T::BlockRay<K>,
         ray: &Ray,
         items: Range<usize>,
         best: &mut Option<Hit>,
@@ -150,15 +221,7 @@ impl<K: WideLanes> LeafTest for TriangleBlocks<K> {
         let first = items.start / K::LANES;
         let count = items.len().div_ceil(K::LANES);
         for block in &self.blocks[first..first + count] {
-            let h = watertight_lanes(
-                &pre.shear,
-                block.v,
-                &pre.origin,
-                &pre.dir,
-                K::splat(ray.tmin),
-                K::splat(*tmax),
-                || (block.normal, !K::mask_from_bits(block.live)),
-            );
+            let h = T::test_block(pre, block, K::splat(ray.tmin), K::splat(*tmax));
             let mut bits = h.mask.bits();
             while bits != 0 {
                 let lane = bits.trailing_zeros() as usize;

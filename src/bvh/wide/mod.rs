@@ -19,6 +19,7 @@ pub mod blocks;
 pub mod collapse;
 pub mod node;
 
+pub use blocks::BlockTest;
 pub use node::{Handle, WideLanes, WideNode};
 
 use super::leaf::PrimLeaves;
@@ -276,20 +277,20 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
 }
 
 /// A wide BVH whose leaves are SoA blocks of `K::LANES` triangles, tested
-/// with the watertight test: the binary tree is built with leaves of up to
+/// with `T` (watertight or Möller–Trumbore): the binary tree is built with leaves of up to
 /// [`WideBlockBvh::leaf_size`] triangles and a lower traversal cost
 /// ([`BuildParams::for_packed_leaves`]), since a block tests its triangles
 /// at the cost of about one.
-pub struct WideBlockBvh<K: WideLanes> {
+pub struct WideBlockBvh<K: WideLanes, T: blocks::BlockTest = crate::geometry::Watertight> {
     pub nodes: Vec<WideNode<K>>,
-    pub blocks: blocks::TriangleBlocks<K>,
+    pub blocks: blocks::TriangleBlocks<K, T>,
     pub binary: BvhStats,
     pub build_ms: f64,
     /// The collapse and the blocks' making.
     pub collapse_ms: f64,
 }
 
-impl<K: WideLanes> WideBlockBvh<K> {
+impl<K: WideLanes, T: blocks::BlockTest> WideBlockBvh<K, T> {
     /// The largest leaf: two blocks of 8 lanes, one of 16, four of 4.
     pub const fn leaf_size() -> usize {
         16
@@ -307,8 +308,7 @@ impl<K: WideLanes> WideBlockBvh<K> {
         tris: &[crate::geometry::Triangle],
         params: BuildParams,
     ) -> Result<Self, GeometryError> {
-        let wide =
-            WideBvh::<_, crate::geometry::Watertight, K>::build(tris, Self::binary_params(params))?;
+        let wide = WideBvh::<_, T, K>::build(tris, Self::binary_params(params))?;
         let start = Instant::now();
         let mut nodes = wide.nodes;
         let blocks = blocks::TriangleBlocks::from_leaves(&mut nodes, &wide.leaves).ok_or(
