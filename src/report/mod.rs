@@ -370,7 +370,7 @@ pub fn auto_default(coherent: bool) -> (&'static str, &'static str) {
         ),
         ("avx512", false) => (
             "bvh8-sah-sign-soa-wt",
-            "the 8-wide BVH with SoA triangle blocks was within 11% of the best AVX-512 bounce-ray row on each protocol mesh",
+            "the 8-wide BVH with SoA triangle blocks led the watertight AVX-512 bounce-ray rows on every protocol mesh",
         ),
         (_, true) => (
             "bvh2-sah-sign-packet256x8-wt",
