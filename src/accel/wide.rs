@@ -172,6 +172,10 @@ impl<O: ChildOrder, K: WideLanes, T: BlockTest> Accelerator for WideBlockAcceler
             ("max leaf size", b.max_leaf_size.to_string()),
             ("mean leaf size", format!("{:.2}", b.mean_leaf_size)),
             ("triangle blocks", blocks.blocks.len().to_string()),
+            (
+                "block lanes",
+                <K::BlockLanes as crate::simd::Lanes>::LANES.to_string(),
+            ),
             ("block lane fill", format!("{:.1}%", 100.0 * blocks.fill())),
             (
                 "node bytes",

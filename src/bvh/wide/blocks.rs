@@ -124,13 +124,13 @@ pub struct TriangleBlocks<K: Lanes, T> {
     _test: PhantomData<T>,
 }
 
-impl<K: WideLanes, T: BlockTest> TriangleBlocks<K, T> {
+impl<K: Lanes, T: BlockTest> TriangleBlocks<K, T> {
     /// The blocks of `leaves` in the leaf order of `nodes`, whose leaf
     /// handles are rewritten to name their blocks' lanes (the handle's
     /// first primitive becomes the first lane, `block * K`). `None` when a
     /// lane index would pass the handle's 27 bits.
-    pub fn from_leaves(
-        nodes: &mut [WideNode<K>],
+    pub fn from_leaves<N: WideLanes>(
+        nodes: &mut [WideNode<N>],
         leaves: &PrimLeaves<Triangle, T>,
     ) -> Option<Self> {
         let mut blocks = Vec::new();
@@ -199,7 +199,7 @@ impl<K: WideLanes, T: BlockTest> TriangleBlocks<K, T> {
     }
 }
 
-impl<K: WideLanes, T: BlockTest> LeafTest for TriangleBlocks<K, T> {
+impl<K: Lanes, T: BlockTest> LeafTest for TriangleBlocks<K, T> {
     type Prepared = T::BlockRay<K>;
 
     #[inline(always)]

@@ -7,8 +7,9 @@
 //!   layout the one walk ([`super::traverse`]) traverses;
 //! - [`collapse`]: the wide tree from the binary SAH (or midpoint) tree,
 //!   whose leaves it keeps;
-//! - [`blocks`]: leaves as SoA blocks of `K::LANES` triangles, one ray
-//!   against a whole block ([`WideBlockBvh`]).
+//! - [`blocks`]: leaves as SoA blocks of triangles (as many as the node
+//!   has children, at most 8), one ray against a whole block
+//!   ([`WideBlockBvh`]).
 //!
 //! The leaves are the binary tree's [`PrimLeaves`] (or the same triangles
 //! in blocks), so with the same primitive test the wide tree's closest hit
@@ -276,14 +277,15 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
     }
 }
 
-/// A wide BVH whose leaves are SoA blocks of `K::LANES` triangles, tested
-/// with `T` (watertight or Möller–Trumbore): the binary tree is built with leaves of up to
+/// A wide BVH whose leaves are SoA blocks of `K::BlockLanes` triangles,
+/// tested with `T` (watertight or Möller–Trumbore): the binary tree is
+/// built with leaves of up to
 /// [`WideBlockBvh::leaf_size`] triangles and a lower traversal cost
 /// ([`BuildParams::for_packed_leaves`]), since a block tests its triangles
 /// at the cost of about one.
 pub struct WideBlockBvh<K: WideLanes, T: blocks::BlockTest = crate::geometry::Watertight> {
     pub nodes: Vec<WideNode<K>>,
-    pub blocks: blocks::TriangleBlocks<K, T>,
+    pub blocks: blocks::TriangleBlocks<K::BlockLanes, T>,
     pub binary: BvhStats,
     pub build_ms: f64,
     /// The collapse and the blocks' making.

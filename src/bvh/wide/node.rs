@@ -93,6 +93,11 @@ pub trait WideLanes: Lanes {
     type Ranks: RankWord;
     /// `ARITY - 1` entries per level of the deepest tree, and one spare.
     type Stack: Default + WideStack;
+    /// The lanes of the triangle blocks under nodes of this arity: the
+    /// arity, but 8 under 16-wide nodes, whose leaves average about four
+    /// triangles and would leave most of 16 lanes empty (papers.md, "SoA
+    /// triangle blocks").
+    type BlockLanes: Lanes;
 }
 
 /// What a wide walk asks of its stack.
@@ -115,14 +120,17 @@ impl<const CAP: usize> WideStack for NodeStack<CAP> {
 impl WideLanes for f32x4 {
     type Ranks = u16;
     type Stack = NodeStack<{ 3 * MAX_DEPTH + 1 }>;
+    type BlockLanes = f32x4;
 }
 impl WideLanes for f32x8 {
     type Ranks = u32;
     type Stack = NodeStack<{ 7 * MAX_DEPTH + 1 }>;
+    type BlockLanes = f32x8;
 }
 impl WideLanes for f32x16 {
     type Ranks = u64;
     type Stack = NodeStack<{ 15 * MAX_DEPTH + 1 }>;
+    type BlockLanes = f32x8;
 }
 
 /// A node of `K::LANES` children.
