@@ -369,8 +369,8 @@ pub fn auto_default(coherent: bool) -> (&'static str, &'static str) {
             "256-ray packets of 16 lanes led the AVX-512 primary-ray rows",
         ),
         ("avx512", false) => (
-            "bvh8-sah-sign-soa-wt",
-            "the 8-wide BVH with SoA triangle blocks led the watertight AVX-512 bounce-ray rows on every protocol mesh",
+            "bvh16-sah-sign-soa-wt",
+            "the 16-wide BVH with SoA triangle blocks led the watertight AVX-512 bounce-ray rows on four protocol meshes and was within 2% on the fifth",
         ),
         (_, true) => (
             "bvh2-sah-sign-packet256x8-wt",
