@@ -473,16 +473,14 @@ pub(crate) fn watertight_lanes<K: Lanes>(
     if m.none() {
         return miss();
     }
-    let mut t = n.dot(rel[0]) / n.dot(*d);
+    let t = n.dot(rel[0]) / n.dot(*d);
     // The hit lies in the triangle's box, so its t in the ray's interval
     // through the box.
     let (near, far) = box_interval(&rel, &w.inv);
     let off_triangle = m & !(t.ge(near) & t.le(far));
     let inv_det = K::splat(1.0) / det;
-    if off_triangle.any() {
-        let t_paper = (u * (w.sz * a2) + v * (w.sz * b2) + ww * (w.sz * c2)) * inv_det;
-        t = K::select(off_triangle, t_paper.max(near).min(far), t);
-    }
+    let t_paper = (u * (w.sz * a2) + v * (w.sz * b2) + ww * (w.sz * c2)) * inv_det;
+    let t = K::select(off_triangle, t_paper.max(near).min(far), t);
     // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
     // fuzzing: coordinates near f32::MAX gave hits at t = inf).
     m = m & t.gt(tmin) & t.le(tmax) & t.lt(K::splat(f32::INFINITY));
