@@ -664,14 +664,7 @@ fn build_wide_blocks<O: ChildOrder, K: WideLanes, T: BlockTest>(
     scene: &Scene,
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
-    let AccelSpec::Wide(s) = *spec else {
-        return Err(mismatch(spec));
-    };
-    let params = BuildParams {
-        builder: s.builder,
-        ..params
-    };
-    let tris = prims::<Triangle>(spec, scene)?;
+    let (params, tris) = wide_parts::<Triangle>(spec, scene, params)?;
     Ok(Box::new(WideBlockAccelerator::<O, K, T>::build(
         tris, params,
     )?))
@@ -682,6 +675,19 @@ fn build_wide<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: Wide
     scene: &Scene,
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
+    let (params, prims) = wide_parts::<P>(spec, scene, params)?;
+    Ok(Box::new(WideAccelerator::<P, I, O, K>::build(
+        prims, params,
+    )?))
+}
+
+/// What a wide BVH constructor reads: the build parameters with the
+/// spec's builder, and the scene's primitives.
+fn wide_parts<'a, P: ScenePrimitive>(
+    spec: &AccelSpec,
+    scene: &'a Scene,
+    params: BuildParams,
+) -> Result<(BuildParams, &'a [P]), AccelError> {
     let AccelSpec::Wide(s) = *spec else {
         return Err(mismatch(spec));
     };
@@ -689,10 +695,7 @@ fn build_wide<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: Wide
         builder: s.builder,
         ..params
     };
-    let prims = prims::<P>(spec, scene)?;
-    Ok(Box::new(WideAccelerator::<P, I, O, K>::build(
-        prims, params,
-    )?))
+    Ok((params, prims::<P>(spec, scene)?))
 }
 
 fn grids<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {
