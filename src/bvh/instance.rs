@@ -221,7 +221,7 @@ impl<S: Object> TwoLevel<S> {
                 to_local,
             });
         }
-        let tree = build_over_boxes(&boxes, &params);
+        let tree = build_over_boxes(boxes.iter().copied(), &params);
         let placed = tree.order.iter().map(|&i| placed[i as usize]).collect();
         Ok(TwoLevel {
             nodes: tree.nodes,

@@ -68,8 +68,7 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
     pub fn build(prims: &[P], params: BuildParams) -> Result<Self, GeometryError> {
         validate_all(prims)?;
         let start = Instant::now();
-        let boxes: Vec<Aabb> = prims.iter().map(|p| p.bounds()).collect();
-        let tree = build::build_over_boxes(&boxes, &params);
+        let tree = build::build_over_boxes(prims.iter().map(|p| p.bounds()), &params);
         let leaves = PrimLeaves::new(prims, tree.order);
         let build_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(Bvh {

@@ -11,39 +11,40 @@
 //! makes an empty node. Ranges of at most `max_leaf_size` become leaves
 //! (with 1, exactly the notes' one-surface leaves).
 
-use super::{BuildInput, Decision, Range, center_bounds, median_split};
-use glam::Vec3;
+use super::prim_ref::PrimRef;
+use super::{BuildParams, Decision, Range, median_split};
 
-/// `qsplit`: partitions `indices` so that centres below `pivot` on `axis`
-/// come first; returns how many did.
-fn qsplit(indices: &mut [u32], centers: &[Vec3], axis: usize, pivot: f32) -> usize {
+/// `qsplit`: partitions `refs` so that centres below `pivot` on `axis` come
+/// first; returns how many did.
+fn qsplit(refs: &mut [PrimRef], axis: usize, pivot: f32) -> usize {
     let mut mid = 0;
-    for i in 0..indices.len() {
-        if centers[indices[i] as usize][axis] < pivot {
-            indices.swap(i, mid);
+    for i in 0..refs.len() {
+        if refs[i].center()[axis] < pivot {
+            refs.swap(i, mid);
             mid += 1;
         }
     }
     mid
 }
 
-pub(crate) fn decide(range: &mut Range, input: &BuildInput) -> Decision {
-    let count = range.indices.len();
-    if count <= input.params.max_leaf_size.max(1) {
+pub(crate) fn decide(range: &mut Range, params: &BuildParams) -> Decision {
+    let count = range.refs.len();
+    if count <= params.max_leaf_size.max(1) {
         return Decision::Leaf;
     }
     let axes = [range.axis, (range.axis + 1) % 3, (range.axis + 2) % 3];
-    let box_pivot = range.bounds.center();
-    let cbounds = center_bounds(range.indices, input.centers);
-    let centroid_pivot = cbounds.center();
-    for pivot in [box_pivot, centroid_pivot] {
+    for pivot in [range.bounds.center(), range.centers.center()] {
         for &axis in &axes {
-            let mid = qsplit(range.indices, input.centers, axis, pivot[axis]);
+            let mid = qsplit(range.refs, axis, pivot[axis]);
             if mid > 0 && mid < count {
-                return Decision::Split { mid, axis };
+                return Decision::Split {
+                    mid,
+                    axis,
+                    sides: None,
+                };
             }
         }
     }
     // Every centre identical (to f32 precision): split by count.
-    median_split(range.indices, input.centers)
+    median_split(range.refs, &range.centers)
 }

@@ -1,19 +1,20 @@
 //! BVH construction shared by every builder.
 //!
 //! A builder only sees primitive boxes and their centres (as in madmann91's
-//! bvh v2): it decides, for a range of primitive indices, whether to make a
-//! leaf or where to split. This module owns the rest: emitting nodes in
+//! bvh v2), held as [`prim_ref::PrimRef`]s that it partitions in place: it
+//! decides, for a range of them, whether to make a leaf or where to split. This module owns the rest: emitting nodes in
 //! depth-first order (the left child right after its parent), reordering
 //! primitives into leaf order, and the guarantees every builder inherits:
 //! no empty node, termination on any input, and a depth of at most
 //! [`MAX_DEPTH`] so traversal can use a fixed-size stack.
 
 pub(crate) mod midpoint;
+mod prim_ref;
 pub(crate) mod sah;
 
 use super::node::{MAX_LEAF_COUNT, Node};
 use crate::aabb::Aabb;
-use glam::Vec3;
+use prim_ref::{PrimRef, bounds_of};
 
 /// The deepest a built tree can be (root at depth 0). Traversal stacks have
 /// this many entries. A builder whose splits would need more is overridden
@@ -102,44 +103,55 @@ impl BuildParams {
     }
 }
 
-/// A range of primitives, in the builder's index array, to make one node of.
+/// A range of primitives, in the builder's array, to make one node of.
 pub(crate) struct Range<'a> {
-    pub indices: &'a mut [u32],
+    pub refs: &'a mut [PrimRef],
     pub bounds: Aabb,
+    /// The box of the primitives' centres.
+    pub centers: Aabb,
     /// The midpoint builder's cycling axis for this node.
     pub axis: usize,
+}
+
+/// The box and the centroid box of one side of a split.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Side {
+    pub bounds: Aabb,
+    pub centers: Aabb,
 }
 
 /// What a builder decides for one range.
 pub(crate) enum Decision {
     Leaf,
-    /// Split: the first `mid` indices (after the builder partitioned them)
-    /// go left, along `axis`, which traversal uses for the child order.
+    /// Split: the first `mid` primitives (after the builder partitioned
+    /// them) go left, along `axis`, which traversal uses for the child
+    /// order. A builder that already knows both sides' boxes (the SAH's
+    /// bins do) passes them on; otherwise they are computed.
     Split {
         mid: usize,
         axis: usize,
+        sides: Option<[Side; 2]>,
     },
-}
-
-/// The input a builder sees: one box and one centre per primitive.
-pub(crate) struct BuildInput<'a> {
-    pub boxes: &'a [Aabb],
-    pub centers: &'a [Vec3],
-    pub params: &'a BuildParams,
 }
 
 /// A binary tree over `boxes` (one per item), by `params.builder`: the
 /// nodes and the item order its leaves index.
-pub(crate) fn build_over_boxes(boxes: &[Aabb], params: &BuildParams) -> BuiltTree {
-    let centers: Vec<Vec3> = boxes.iter().map(|b| b.center()).collect();
-    let input = BuildInput {
-        boxes,
-        centers: &centers,
-        params,
-    };
+pub(crate) fn build_over_boxes(
+    boxes: impl Iterator<Item = Aabb>,
+    params: &BuildParams,
+) -> BuiltTree {
+    let refs: Vec<PrimRef> = boxes
+        .enumerate()
+        .map(|(i, b)| PrimRef::new(&b, i as u32))
+        .collect();
     match params.builder {
-        Builder::Midpoint => build_tree(&input, midpoint::decide),
-        Builder::Sah => build_tree(&input, sah::decide),
+        Builder::Midpoint => build_tree(refs, params, midpoint::decide),
+        Builder::Sah => {
+            let mut bins = sah::Bins::new();
+            build_tree(refs, params, |range, params| {
+                sah::decide(&mut bins, range, params)
+            })
+        }
     }
 }
 
@@ -149,31 +161,18 @@ pub(crate) struct BuiltTree {
     pub order: Vec<u32>,
 }
 
-fn bounds_of(indices: &[u32], boxes: &[Aabb]) -> Aabb {
-    indices
-        .iter()
-        .fold(Aabb::EMPTY, |b, &i| b.union(&boxes[i as usize]))
-}
-
-/// Centroid bounds of a range.
-pub(crate) fn center_bounds(indices: &[u32], centers: &[Vec3]) -> Aabb {
-    let mut b = Aabb::EMPTY;
-    for &i in indices {
-        b.grow(centers[i as usize]);
-    }
-    b
-}
-
 /// Splits a range in half by count along the largest centroid axis. Used
 /// when centroids coincide, when a builder cannot separate a range, and near
 /// [`MAX_DEPTH`]. Always gives two non-empty halves for `len >= 2`.
-pub(crate) fn median_split(indices: &mut [u32], centers: &[Vec3]) -> Decision {
-    let axis = center_bounds(indices, centers).largest_axis();
-    let mid = indices.len() / 2;
-    indices.select_nth_unstable_by(mid, |&a, &b| {
-        centers[a as usize][axis].total_cmp(&centers[b as usize][axis])
-    });
-    Decision::Split { mid, axis }
+pub(crate) fn median_split(refs: &mut [PrimRef], centers: &Aabb) -> Decision {
+    let axis = centers.largest_axis();
+    let mid = refs.len() / 2;
+    refs.select_nth_unstable_by(mid, |a, b| a.center()[axis].total_cmp(&b.center()[axis]));
+    Decision::Split {
+        mid,
+        axis,
+        sides: None,
+    }
 }
 
 /// The number of levels a median-split subtree of `count` primitives needs.
@@ -187,72 +186,113 @@ fn median_depth(count: usize, max_leaf: usize) -> usize {
     levels
 }
 
+/// A range waiting on the build stack.
+struct Pending {
+    start: usize,
+    end: usize,
+    depth: usize,
+    /// The midpoint builder's cycling axis.
+    axis: usize,
+    /// The parent whose right-child index is this node's.
+    parent: Option<usize>,
+    side: Side,
+}
+
 /// Builds the tree with `decide` choosing each split. Depth-first order is
 /// produced by an explicit stack (no recursion, so any input size is safe):
 /// the left child is always taken next, so it lands right after its parent,
 /// and the parent's right index is patched when the right child is emitted.
 pub(crate) fn build_tree(
-    input: &BuildInput,
-    mut decide: impl FnMut(&mut Range, &BuildInput) -> Decision,
+    mut refs: Vec<PrimRef>,
+    params: &BuildParams,
+    mut decide: impl FnMut(&mut Range, &BuildParams) -> Decision,
 ) -> BuiltTree {
-    let n = input.boxes.len();
-    let mut order: Vec<u32> = (0..n as u32).collect();
+    let n = refs.len();
     let mut nodes: Vec<Node> = Vec::with_capacity((2 * n).saturating_sub(1).max(1));
     if n == 0 {
-        return BuiltTree { nodes, order };
+        return BuiltTree {
+            nodes,
+            order: Vec::new(),
+        };
     }
-    let max_leaf = input.params.max_leaf_size.max(1);
-
-    // (start, end, depth, cycling axis, parent node to patch with our index).
-    let mut stack: Vec<(usize, usize, usize, usize, Option<usize>)> = vec![(0, n, 0, 0, None)];
-    while let Some((start, end, depth, axis, parent)) = stack.pop() {
+    let max_leaf = params.max_leaf_size.max(1);
+    let (bounds, centers) = bounds_of(&refs);
+    let mut stack = vec![Pending {
+        start: 0,
+        end: n,
+        depth: 0,
+        axis: 0,
+        parent: None,
+        side: Side { bounds, centers },
+    }];
+    while let Some(p) = stack.pop() {
         let me = nodes.len();
-        if let Some(p) = parent {
-            nodes[p].index = me as u32;
+        if let Some(parent) = p.parent {
+            nodes[parent].index = me as u32;
         }
-        let indices = &mut order[start..end];
-        let bounds = bounds_of(indices, input.boxes);
+        let (start, end) = (p.start, p.end);
+        let range_refs = &mut refs[start..end];
+        let Side { bounds, centers } = p.side;
         let count = end - start;
         // Guard the depth: if the builder's splits might not finish within
         // MAX_DEPTH, finish this subtree with balanced median splits.
-        let near_limit = depth + median_depth(count, max_leaf) + 1 >= MAX_DEPTH;
-        let decision = if count == 1 {
+        let near_limit = p.depth + median_depth(count, max_leaf) + 1 >= MAX_DEPTH;
+        let mut decision = if count == 1 {
             Decision::Leaf
         } else if near_limit {
             if count <= max_leaf {
                 Decision::Leaf
             } else {
-                median_split(indices, input.centers)
+                median_split(range_refs, &centers)
             }
         } else {
             let mut range = Range {
-                indices,
+                refs: range_refs,
                 bounds,
-                axis,
+                centers,
+                axis: p.axis,
             };
-            decide(&mut range, input)
+            decide(&mut range, params)
         };
+        if let Decision::Split { mid, .. } = decision
+            && (mid == 0 || mid >= count)
+        {
+            // A builder must never produce an empty child; fall back rather
+            // than build an empty node.
+            debug_assert!(false, "builder produced an empty side");
+            decision = median_split(&mut refs[start..end], &centers);
+        }
         match decision {
-            Decision::Split {
-                mid,
-                axis: split_axis,
-            } if mid > 0 && mid < count => {
-                nodes.push(Node::inner(bounds, u32::MAX, split_axis));
-                let next_axis = (split_axis + 1) % 3;
-                // Right pushed first so the left child is emitted next.
-                stack.push((start + mid, end, depth + 1, next_axis, Some(me)));
-                stack.push((start, start + mid, depth + 1, next_axis, None));
-            }
-            Decision::Split { .. } => {
-                // A builder must never produce an empty child; treat as a
-                // bug-proof fallback rather than build an empty node.
-                debug_assert!(false, "builder produced an empty side");
-                let Decision::Split { mid, axis } = median_split(indices, input.centers) else {
-                    unreachable!()
-                };
+            Decision::Split { mid, axis, sides } => {
+                let [left, right] = sides.unwrap_or_else(|| {
+                    let side = |r: &[PrimRef]| {
+                        let (bounds, centers) = bounds_of(r);
+                        Side { bounds, centers }
+                    };
+                    [
+                        side(&refs[start..start + mid]),
+                        side(&refs[start + mid..end]),
+                    ]
+                });
                 nodes.push(Node::inner(bounds, u32::MAX, axis));
-                stack.push((start + mid, end, depth + 1, (axis + 1) % 3, Some(me)));
-                stack.push((start, start + mid, depth + 1, (axis + 1) % 3, None));
+                let next_axis = (axis + 1) % 3;
+                // Right pushed first so the left child is emitted next.
+                stack.push(Pending {
+                    start: start + mid,
+                    end,
+                    depth: p.depth + 1,
+                    axis: next_axis,
+                    parent: Some(me),
+                    side: right,
+                });
+                stack.push(Pending {
+                    start,
+                    end: start + mid,
+                    depth: p.depth + 1,
+                    axis: next_axis,
+                    parent: None,
+                    side: left,
+                });
             }
             Decision::Leaf => {
                 debug_assert!(count as u32 <= MAX_LEAF_COUNT);
@@ -260,5 +300,8 @@ pub(crate) fn build_tree(
             }
         }
     }
-    BuiltTree { nodes, order }
+    BuiltTree {
+        nodes,
+        order: refs.iter().map(PrimRef::id).collect(),
+    }
 }

@@ -4,80 +4,168 @@
 //!
 //! For each axis with a non-zero centroid extent, centres are binned into
 //! `sah_bins` equal bins; a sweep evaluates the cost of every bin boundary
-//! `C_trav + (A_L N_L + A_R N_R) / A` and the cheapest wins. A range becomes
-//! a leaf when it is small enough and a leaf is no more expensive than the
+//! `C_trav + (A_L N_L + A_R N_R) / A` and the cheapest wins. All three axes
+//! are binned in one pass over the range's primitive references, which are
+//! then partitioned in place; the winning side's bins give each child's box,
+//! so no pass recomputes it. A range becomes a leaf when it is small enough and a leaf is no more expensive than the
 //! best split, or when its centroids all coincide and it is small enough.
 //! Leaves never hold more than `max_leaf_size` primitives.
 
-use super::{BuildInput, Decision, Range, center_bounds, median_split};
+use super::prim_ref::{Bounds4, PrimRef};
+use super::{BuildParams, Decision, Range, Side, median_split};
 use crate::aabb::Aabb;
+use glam::Vec4;
+use wide::{f32x4, i32x4};
 
 /// The most bins per axis (`BuildParams::sah_bins` is clamped to this).
 pub const MAX_BINS: usize = 64;
 
-pub(crate) fn decide(range: &mut Range, input: &BuildInput) -> Decision {
-    let count = range.indices.len();
-    let params = input.params;
-    let max_leaf = params.max_leaf_size.max(1);
+/// The binned SAH builder's scratch, made once per build: per axis, the
+/// primitives whose centres fall in each bin (their box and their count),
+/// which bins hold any, and the sweep's running sums. Between calls every
+/// bin is empty.
+pub(crate) struct Bins {
+    boxes: [[Bounds4; MAX_BINS]; 3],
+    counts: [[u32; MAX_BINS]; 3],
+    filled: [[usize; MAX_BINS]; 3],
+    filled_len: [usize; 3],
+    right_area: [f32; MAX_BINS],
+    right_count: [u32; MAX_BINS],
+}
+
+impl Bins {
+    pub fn new() -> Box<Bins> {
+        Box::new(Bins {
+            boxes: [[Bounds4::EMPTY; MAX_BINS]; 3],
+            counts: [[0; MAX_BINS]; 3],
+            filled: [[0; MAX_BINS]; 3],
+            filled_len: [0; 3],
+            right_area: [0.0; MAX_BINS],
+            right_count: [0; MAX_BINS],
+        })
+    }
+
+    /// Bins every axis of `refs` in one pass and lists the filled bins.
+    fn fill(&mut self, refs: &[PrimRef], lo: Vec4, scale: Vec4, bins: usize) {
+        for r in refs {
+            let q = bin_indices((r.center() - lo) * scale, bins);
+            for (axis, &bin) in q[..3].iter().enumerate() {
+                let bin = bin as usize;
+                self.boxes[axis][bin].grow_box(r);
+                self.counts[axis][bin] += 1;
+            }
+        }
+        for axis in 0..3 {
+            let mut m = 0;
+            for (i, &c) in self.counts[axis][..bins].iter().enumerate() {
+                self.filled[axis][m] = i;
+                m += (c > 0) as usize;
+            }
+            self.filled_len[axis] = m;
+        }
+    }
+
+    /// Empties the bins that [`Bins::fill`] filled.
+    fn empty(&mut self) {
+        for axis in 0..3 {
+            for &i in &self.filled[axis][..self.filled_len[axis]] {
+                self.boxes[axis][i] = Bounds4::EMPTY;
+                self.counts[axis][i] = 0;
+            }
+        }
+    }
+
+    /// The cheapest bin boundary over the axes in `axes`, as `(cost, axis,
+    /// boundary)` with cost `A_L N_L + A_R N_R`, or `None` when no axis
+    /// has two filled bins.
+    ///
+    /// Each axis is swept over its filled bins only. A boundary right after
+    /// an empty bin costs exactly what the boundary before that bin costs
+    /// (the same primitives on each side), and only a strictly cheaper
+    /// boundary replaces the best, so skipping them picks the boundary that
+    /// sweeping every bin would.
+    fn cheapest(&mut self, axes: [bool; 3]) -> Option<(f32, usize, usize)> {
+        let mut best: Option<(f32, usize, usize)> = None;
+        for axis in (0..3).filter(|&a| axes[a]) {
+            let (boxes, counts) = (&self.boxes[axis], &self.counts[axis]);
+            let filled = &self.filled[axis][..self.filled_len[axis]];
+            let m = filled.len();
+            // From the right: area and count of the filled bins k.. (k >= 1).
+            let mut acc = Bounds4::EMPTY;
+            let mut n = 0;
+            for k in (1..m).rev() {
+                acc = acc.union(&boxes[filled[k]]);
+                n += counts[filled[k]];
+                self.right_area[k] = acc.half_area_of_filled();
+                self.right_count[k] = n;
+            }
+            // From the left: the boundary after filled bin k.
+            let mut acc = Bounds4::EMPTY;
+            let mut n = 0;
+            for k in 0..m.saturating_sub(1) {
+                acc = acc.union(&boxes[filled[k]]);
+                n += counts[filled[k]];
+                let cost = acc.half_area_of_filled() * n as f32
+                    + self.right_area[k + 1] * self.right_count[k + 1] as f32;
+                if best.is_none_or(|(c, _, _)| cost < c) {
+                    best = Some((cost, axis, filled[k] + 1));
+                }
+            }
+        }
+        best
+    }
+
+    /// The box of the primitives in bins `range` of `axis`.
+    fn union(&self, axis: usize, range: std::ops::Range<usize>) -> Aabb {
+        self.boxes[axis][range]
+            .iter()
+            .fold(Bounds4::EMPTY, |a, b| a.union(b))
+            .aabb()
+    }
+}
+
+pub(crate) fn decide(b: &mut Bins, range: &mut Range, params: &BuildParams) -> Decision {
+    let count = range.refs.len();
     if count <= 1 {
         return Decision::Leaf;
     }
     let bins = params.sah_bins.clamp(2, MAX_BINS);
-    let cb = center_bounds(range.indices, input.centers);
+    let cb = range.centers;
     let extent = cb.extent();
+    // An axis without extent puts every centre in bin 0 and is not swept.
+    let binned = [0, 1, 2].map(|axis| extent[axis] > 0.0);
+    let scale = Vec4::new(
+        axis_scale(bins, extent.x),
+        axis_scale(bins, extent.y),
+        axis_scale(bins, extent.z),
+        0.0,
+    );
+    let lo = cb.min.extend(0.0);
+    b.fill(range.refs, lo, scale, bins);
+    let decision = split_or_leaf(b, range, params, (lo, scale, bins), binned);
+    b.empty();
+    decision
+}
 
-    let mut best: Option<(f32, usize, usize)> = None; // (cost, axis, bin boundary)
-    // Fixed-size scratch on the stack: no allocation per node.
-    let mut bin_boxes = [Aabb::EMPTY; MAX_BINS];
-    let mut bin_counts = [0usize; MAX_BINS];
-    let mut right_area = [0.0f32; MAX_BINS];
-    let mut right_count = [0usize; MAX_BINS];
-    for axis in 0..3 {
-        if !(extent[axis] > 0.0) {
-            continue;
-        }
-        bin_boxes[..bins].fill(Aabb::EMPTY);
-        bin_counts[..bins].fill(0);
-        let scale = bins as f32 / extent[axis];
-        let lo = cb.min[axis];
-        for &i in range.indices.iter() {
-            let b = bin_of(input.centers[i as usize][axis], lo, scale, bins);
-            bin_counts[b] += 1;
-            bin_boxes[b] = bin_boxes[b].union(&input.boxes[i as usize]);
-        }
-        // Sweep from the right: area and count of bins b..bins.
-        let mut acc = Aabb::EMPTY;
-        let mut n = 0;
-        for b in (1..bins).rev() {
-            acc = acc.union(&bin_boxes[b]);
-            n += bin_counts[b];
-            right_area[b] = acc.half_area();
-            right_count[b] = n;
-        }
-        // Sweep from the left, evaluating the boundary before bin b.
-        let mut acc = Aabb::EMPTY;
-        let mut n = 0;
-        for b in 1..bins {
-            acc = acc.union(&bin_boxes[b - 1]);
-            n += bin_counts[b - 1];
-            if n == 0 || right_count[b] == 0 {
-                continue;
-            }
-            let cost = acc.half_area() * n as f32 + right_area[b] * right_count[b] as f32;
-            if best.is_none_or(|(c, _, _)| cost < c) {
-                best = Some((cost, axis, b));
-            }
-        }
-    }
-
+/// With `b` filled for `range`: a leaf, or the split at the cheapest
+/// boundary, partitioned in place.
+fn split_or_leaf(
+    b: &mut Bins,
+    range: &mut Range,
+    params: &BuildParams,
+    (lo, scale, bins): (Vec4, Vec4, usize),
+    binned: [bool; 3],
+) -> Decision {
+    let count = range.refs.len();
+    let max_leaf = params.max_leaf_size.max(1);
     let parent_area = range.bounds.half_area();
     let leaf_cost = count as f32;
-    let Some((cost, axis, boundary)) = best else {
+    let Some((cost, axis, boundary)) = b.cheapest(binned) else {
         // Identical centroids: no binned split exists.
         return if count <= max_leaf {
             Decision::Leaf
         } else {
-            median_split(range.indices, input.centers)
+            median_split(range.refs, &range.centers)
         };
     };
     let split_cost = if parent_area > 0.0 {
@@ -90,21 +178,52 @@ pub(crate) fn decide(range: &mut Range, input: &BuildInput) -> Decision {
     if count <= max_leaf && leaf_cost <= split_cost {
         return Decision::Leaf;
     }
-    // Partition by bin index, in place.
-    let scale = bins as f32 / extent[axis];
-    let lo = cb.min[axis];
+    // Partition by bin index, in place, gathering each side's centroid box;
+    // each side's box is the union of its bins. The swap is unconditional
+    // (with itself for the right side) so that the loop does not branch on
+    // the side.
+    let mut centers = [Bounds4::EMPTY; 2];
     let mut mid = 0;
     for i in 0..count {
-        let c = input.centers[range.indices[i] as usize][axis];
-        if bin_of(c, lo, scale, bins) < boundary {
-            range.indices.swap(i, mid);
-            mid += 1;
-        }
+        let c = range.refs[i].center();
+        let left = (bin_indices((c - lo) * scale, bins)[axis] as usize) < boundary;
+        range.refs.swap(i, if left { mid } else { i });
+        mid += left as usize;
+        centers[!left as usize].grow_point(c);
     }
-    Decision::Split { mid, axis }
+    Decision::Split {
+        mid,
+        axis,
+        sides: Some([
+            Side {
+                bounds: b.union(axis, 0..boundary),
+                centers: centers[0].aabb(),
+            },
+            Side {
+                bounds: b.union(axis, boundary..bins),
+                centers: centers[1].aabb(),
+            },
+        ]),
+    }
 }
 
+/// Bins per unit of centroid extent on one axis; 0 for an axis without
+/// extent.
+fn axis_scale(bins: usize, extent: f32) -> f32 {
+    if extent > 0.0 {
+        bins as f32 / extent
+    } else {
+        0.0
+    }
+}
+
+/// Per axis, the bin of a centre at `q = (c - lo) * scale` bins from the
+/// low end (`q >= 0`, truncated, at most the last bin), four lanes in one
+/// conversion; the fourth is meaningless.
 #[inline]
-fn bin_of(c: f32, lo: f32, scale: f32, bins: usize) -> usize {
-    (((c - lo) * scale) as usize).min(bins - 1)
+fn bin_indices(q: Vec4, bins: usize) -> [i32; 4] {
+    f32x4::from(q.to_array())
+        .trunc_int()
+        .min(i32x4::splat(bins as i32 - 1))
+        .to_array()
 }

@@ -133,10 +133,25 @@ impl<K: Lanes, T: BlockTest> TriangleBlocks<K, T> {
         nodes: &mut [WideNode<N>],
         leaves: &PrimLeaves<Triangle, T>,
     ) -> Option<Self> {
-        let mut blocks = Vec::new();
+        let leaf_ranges = |node: &WideNode<N>| {
+            node.slots()
+                .filter_map(|slot| node.handle(slot).leaf_range())
+                .collect::<Vec<_>>()
+        };
+        let count: usize = nodes
+            .iter()
+            .flat_map(leaf_ranges)
+            .map(|r| r.len().div_ceil(K::LANES))
+            .sum();
+        let mut blocks = Vec::with_capacity(count);
         for node in nodes.iter_mut() {
-            let occupied: Vec<usize> = node.slots().collect();
-            for slot in occupied {
+            let mut occupied = [0usize; 16];
+            let mut len = 0;
+            for slot in node.slots() {
+                occupied[len] = slot;
+                len += 1;
+            }
+            for &slot in &occupied[..len] {
                 let Some(range) = node.handle(slot).leaf_range() else {
                     continue;
                 };
@@ -168,9 +183,11 @@ impl<K: Lanes, T: BlockTest> TriangleBlocks<K, T> {
         let coord =
             |vertex: usize, axis: usize| K::from_fn(|lane| tri(lane).vertices()[vertex][axis]);
         let v = std::array::from_fn(|k| V3::new(coord(k, 0), coord(k, 1), coord(k, 2)));
-        let normals: Vec<glam::Vec3> = (0..K::LANES)
-            .map(|lane| tri(lane).plane_normal().unwrap_or(glam::Vec3::NAN))
-            .collect();
+        let normals: [glam::Vec3; 16] = std::array::from_fn(|lane| {
+            prims.get(lane).map_or(glam::Vec3::NAN, |t| {
+                t.plane_normal().unwrap_or(glam::Vec3::NAN)
+            })
+        });
         let normal_axis = |axis: usize| K::from_fn(|lane| normals[lane][axis]);
         let normal = V3::new(normal_axis(0), normal_axis(1), normal_axis(2));
         let mut id_lanes = K::ids_splat(u32::MAX);

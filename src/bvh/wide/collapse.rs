@@ -39,15 +39,20 @@ impl Candidate {
         }
     }
 
-    /// Whether a ray of `octant` reaches `self` before `other` in the sign
-    /// order: at the split where their paths part, the side the ray's sign
-    /// on that split's axis names comes first.
-    fn before(&self, other: &Candidate, octant: usize) -> bool {
-        let d = (self.sides ^ other.sides).trailing_zeros();
-        let axis = (self.axes >> (2 * d)) & 3;
-        let negative = (octant >> axis) & 1 == 1;
-        let self_right = (self.sides >> d) & 1 == 1;
-        self_right == negative
+    /// The child's place in the sign order of a ray of `octant`, as a key:
+    /// at the split where two children's paths part, the side that the
+    /// ray's sign on that split's axis names comes first, so with each
+    /// level's side flipped when the ray is negative on its axis, and the
+    /// shallowest level most significant, the smaller key comes first.
+    /// Keys of two children of one wide node always differ (neither path is
+    /// a prefix of the other).
+    fn key(&self, octant: usize) -> u16 {
+        let mut flip = 0u16;
+        for d in 0..self.depth as u32 {
+            let axis = (self.axes >> (2 * d)) & 3;
+            flip |= (((octant >> axis) & 1) as u16) << d;
+        }
+        (self.sides ^ flip).reverse_bits()
     }
 }
 
@@ -153,13 +158,73 @@ pub(crate) fn collapse<K: WideLanes>(bin: &[Node]) -> Result<Vec<WideNode<K>>, C
 
 /// Each child's place in the sign order of `octant`.
 fn ranks<K: WideLanes>(children: &[Candidate], octant: usize) -> K::Ranks {
+    let mut keys = [0u16; 16];
+    let keys = &mut keys[..children.len()];
+    for (k, c) in keys.iter_mut().zip(children) {
+        *k = c.key(octant);
+    }
     let mut word = K::Ranks::ZERO;
-    for (slot, c) in children.iter().enumerate() {
-        let rank = children
-            .iter()
-            .filter(|o| o.node != c.node && o.before(c, octant))
-            .count();
-        word = word.with(slot, rank);
+    for (slot, &k) in keys.iter().enumerate() {
+        word = word.with(slot, keys.iter().filter(|&&o| o < k).count());
     }
     word
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sign order stated directly: at the split where the two paths
+    /// part, `a` comes first when its side there is the one the ray's sign
+    /// on that split's axis names (left for a positive direction).
+    fn before(a: &Candidate, b: &Candidate, octant: usize) -> bool {
+        let d = (a.sides ^ b.sides).trailing_zeros();
+        let axis = (a.axes >> (2 * d)) & 3;
+        let negative = (octant >> axis) & 1 == 1;
+        let a_right = (a.sides >> d) & 1 == 1;
+        a_right == negative
+    }
+
+    /// The leaves of an unbalanced binary tree (depths 2 to 5), with the
+    /// split axes varying by level and position.
+    fn leaves() -> Vec<Candidate> {
+        let mut out = Vec::new();
+        let mut stack = vec![Candidate {
+            node: 0,
+            sides: 0,
+            axes: 0,
+            depth: 0,
+        }];
+        while let Some(c) = stack.pop() {
+            let split = c.depth < 2 || (c.depth < 5 && c.node % 3 != 2);
+            if !split {
+                out.push(c);
+                continue;
+            }
+            let axis = (c.node + c.depth as usize) % 3;
+            stack.push(c.child(2 * c.node + 2, axis, true));
+            stack.push(c.child(2 * c.node + 1, axis, false));
+        }
+        out
+    }
+
+    #[test]
+    fn keys_order_children_as_the_sign_order_does() {
+        let children = leaves();
+        let depths: Vec<u8> = children.iter().map(|c| c.depth).collect();
+        assert!(depths.contains(&2) && depths.contains(&5), "{depths:?}");
+        for octant in 0..8 {
+            for a in &children {
+                for b in children.iter().filter(|b| b.node != a.node) {
+                    assert_eq!(
+                        a.key(octant) < b.key(octant),
+                        before(a, b, octant),
+                        "octant {octant}, nodes {} and {}",
+                        a.node,
+                        b.node
+                    );
+                }
+            }
+        }
+    }
 }
