@@ -178,25 +178,26 @@ impl<K: Lanes, T: BlockTest> TriangleBlocks<K, T> {
     /// other lanes padding.
     fn block(prims: &[Triangle], ids: &[u32], items: Range<usize>) -> Block<K> {
         let (prims, ids) = (&prims[items.clone()], &ids[items]);
-        let nan = Triangle::new(glam::Vec3::NAN, glam::Vec3::NAN, glam::Vec3::NAN);
-        let tri = |lane: usize| prims.get(lane).copied().unwrap_or(nan);
-        let coord =
-            |vertex: usize, axis: usize| K::from_fn(|lane| tri(lane).vertices()[vertex][axis]);
-        let v = std::array::from_fn(|k| V3::new(coord(k, 0), coord(k, 1), coord(k, 2)));
-        let normals: [glam::Vec3; 16] = std::array::from_fn(|lane| {
-            prims.get(lane).map_or(glam::Vec3::NAN, |t| {
-                t.plane_normal().unwrap_or(glam::Vec3::NAN)
-            })
-        });
-        let normal_axis = |axis: usize| K::from_fn(|lane| normals[lane][axis]);
-        let normal = V3::new(normal_axis(0), normal_axis(1), normal_axis(2));
-        let mut id_lanes = K::ids_splat(u32::MAX);
+        // Per lane: the vertices as 9 coordinates, then the plane normal;
+        // padding lanes NaN. A lane is live unless its triangle has zero
+        // area (no plane normal).
         let mut live = 0;
-        for (lane, (tri, &id)) in prims.iter().zip(ids).enumerate() {
-            K::ids_set_lane(&mut id_lanes, lane, id);
-            if !tri.is_degenerate() {
-                live |= 1 << lane;
+        let lanes: [[f32; 12]; 16] = std::array::from_fn(|lane| match prims.get(lane) {
+            Some(t) => {
+                let normal = t.plane_normal();
+                live |= (normal.is_some() as u32) << lane;
+                let n = normal.unwrap_or(glam::Vec3::NAN);
+                let [a, b, c] = t.vertices();
+                [a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z, n.x, n.y, n.z]
             }
+            None => [f32::NAN; 12],
+        });
+        let coord = |k: usize| K::from_fn(|lane| lanes[lane][k]);
+        let v = std::array::from_fn(|k| V3::new(coord(3 * k), coord(3 * k + 1), coord(3 * k + 2)));
+        let normal = V3::new(coord(9), coord(10), coord(11));
+        let mut id_lanes = K::ids_splat(u32::MAX);
+        for (lane, &id) in ids.iter().enumerate() {
+            K::ids_set_lane(&mut id_lanes, lane, id);
         }
         Block {
             v,

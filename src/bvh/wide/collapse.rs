@@ -77,14 +77,8 @@ fn leaf_handle(node: &Node) -> Result<Handle, CollapseError> {
 }
 
 /// The children a wide node over binary inner node `root` takes, in
-/// depth-first (left-first) order: at most `arity`.
-fn open(bin: &[Node], root: usize, arity: usize) -> Vec<Candidate> {
-    let base = Candidate {
-        node: root,
-        sides: 0,
-        axes: 0,
-        depth: 0,
-    };
+/// depth-first (left-first) order: at most `arity` (at most 16).
+fn open(bin: &[Node], root: usize, arity: usize) -> Children {
     let split = |c: &Candidate| {
         let n = &bin[c.node];
         let axis = n.axis();
@@ -93,10 +87,21 @@ fn open(bin: &[Node], root: usize, arity: usize) -> Vec<Candidate> {
             c.child(n.index as usize, axis, true),
         ]
     };
-    let mut children = split(&base).to_vec();
-    while children.len() < arity {
+    let base = Candidate {
+        node: root,
+        sides: 0,
+        axes: 0,
+        depth: 0,
+    };
+    let mut children = Children {
+        items: [base; 16],
+        len: 2,
+    };
+    children.items[..2].copy_from_slice(&split(&base));
+    while children.len < arity {
         // The inner child of largest surface area (the first on ties).
         let widest = children
+            .as_slice()
             .iter()
             .enumerate()
             .filter(|(_, c)| !bin[c.node].is_leaf())
@@ -106,10 +111,25 @@ fn open(bin: &[Node], root: usize, arity: usize) -> Vec<Candidate> {
                 _ => Some((i, a)),
             });
         let Some((i, _)) = widest else { break };
-        let [l, r] = split(&children[i]);
-        children.splice(i..=i, [l, r]);
+        let [l, r] = split(&children.items[i]);
+        children.items.copy_within(i + 1..children.len, i + 2);
+        children.items[i] = l;
+        children.items[i + 1] = r;
+        children.len += 1;
     }
     children
+}
+
+/// A wide node's children being formed, in place.
+struct Children {
+    items: [Candidate; 16],
+    len: usize,
+}
+
+impl Children {
+    fn as_slice(&self) -> &[Candidate] {
+        &self.items[..self.len]
+    }
 }
 
 /// The wide tree over the binary tree `bin` (depth-first, as the builders
@@ -133,6 +153,7 @@ pub(crate) fn collapse<K: WideLanes>(bin: &[Node]) -> Result<Vec<WideNode<K>>, C
             K::ids_set_lane(&mut out[p].child, slot, Handle::node(me).0);
         }
         let children = open(bin, b, K::LANES);
+        let children = children.as_slice();
         let mut node = WideNode::<K>::empty();
         for (slot, c) in children.iter().enumerate() {
             let n = &bin[c.node];
@@ -144,7 +165,7 @@ pub(crate) fn collapse<K: WideLanes>(bin: &[Node]) -> Result<Vec<WideNode<K>>, C
             node.set(slot, &n.bounds(), handle);
         }
         for (octant, word) in node.ranks.iter_mut().enumerate() {
-            *word = ranks::<K>(&children, octant);
+            *word = ranks::<K>(children, octant);
         }
         out.push(node);
         for (slot, c) in children.iter().enumerate().rev() {
