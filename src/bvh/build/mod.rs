@@ -1,8 +1,9 @@
 //! BVH construction shared by every builder.
 //!
 //! A builder only sees primitive boxes and their centres (as in madmann91's
-//! bvh v2), held as [`prim_ref::PrimRef`]s that it partitions in place: it
-//! decides, for a range of them, whether to make a leaf or where to split. This module owns the rest: emitting nodes in
+//! bvh v2), held as primitive references (`prim_ref::PrimRef`) that it
+//! partitions in place: it decides, for a range of them, whether to make a
+//! leaf or where to split. This module owns the rest: emitting nodes in
 //! depth-first order (the left child right after its parent), reordering
 //! primitives into leaf order, and the guarantees every builder inherits:
 //! no empty node, termination on any input, and a depth of at most
