@@ -7,9 +7,10 @@
 //! `C_trav + (A_L N_L + A_R N_R) / A` and the cheapest wins. All three axes
 //! are binned in one pass over the range's primitive references, which are
 //! then partitioned in place; the winning side's bins give each child's box,
-//! so no pass recomputes it. A range becomes a leaf when it is small enough and a leaf is no more expensive than the
-//! best split, or when its centroids all coincide and it is small enough.
-//! Leaves never hold more than `max_leaf_size` primitives.
+//! so no pass recomputes it. A range becomes a leaf when it is small enough
+//! and a leaf is no more expensive than the best split, or when its
+//! centroids all coincide and it is small enough. Leaves never hold more
+//! than `max_leaf_size` primitives.
 
 use super::prim_ref::{Bounds4, PrimRef};
 use super::{BuildParams, Decision, Range, Side, median_split};
