@@ -228,3 +228,130 @@ fn bin_indices(q: Vec4, bins: usize) -> [i32; 4] {
         .min(i32x4::splat(bins as i32 - 1))
         .to_array()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::build::{BuildParams, build_over_boxes};
+    use crate::bvh::node::Node;
+    use glam::Vec3;
+
+    /// The binned SAH as Wald 2007 states it, over an index array: every
+    /// axis binned in a pass of its own, every bin boundary swept, each
+    /// node's box a pass over its primitives. The builder must make this
+    /// very tree.
+    fn reference(boxes: &[Aabb], params: &BuildParams) -> (Vec<Node>, Vec<u32>) {
+        fn node(
+            boxes: &[Aabb],
+            centers: &[Vec3],
+            params: &BuildParams,
+            idx: &mut [u32],
+            first: usize,
+            nodes: &mut Vec<Node>,
+        ) {
+            let bounds = idx
+                .iter()
+                .fold(Aabb::EMPTY, |b, &i| b.union(&boxes[i as usize]));
+            let mut cb = Aabb::EMPTY;
+            for &i in idx.iter() {
+                cb.grow(centers[i as usize]);
+            }
+            let count = idx.len();
+            let bins = params.sah_bins;
+            let bin_of = |c: f32, lo: f32, scale: f32| (((c - lo) * scale) as usize).min(bins - 1);
+            let mut best: Option<(f32, usize, usize)> = None;
+            for axis in 0..3 {
+                let extent = cb.extent()[axis];
+                if count < 2 || !(extent > 0.0) {
+                    continue;
+                }
+                let scale = bins as f32 / extent;
+                let mut bb = vec![Aabb::EMPTY; bins];
+                let mut bc = vec![0usize; bins];
+                for &i in idx.iter() {
+                    let b = bin_of(centers[i as usize][axis], cb.min[axis], scale);
+                    bb[b] = bb[b].union(&boxes[i as usize]);
+                    bc[b] += 1;
+                }
+                for boundary in 1..bins {
+                    let (l, r) = (&bb[..boundary], &bb[boundary..]);
+                    let nl: usize = bc[..boundary].iter().sum();
+                    let nr: usize = bc[boundary..].iter().sum();
+                    if nl == 0 || nr == 0 {
+                        continue;
+                    }
+                    let area =
+                        |s: &[Aabb]| s.iter().fold(Aabb::EMPTY, |a, b| a.union(b)).half_area();
+                    let cost = area(l) * nl as f32 + area(r) * nr as f32;
+                    if best.is_none_or(|(c, _, _)| cost < c) {
+                        best = Some((cost, axis, boundary));
+                    }
+                }
+            }
+            let me = nodes.len();
+            let split = best.filter(|&(cost, _, _)| {
+                let split_cost = params.traversal_cost + cost / bounds.half_area();
+                !(count <= params.max_leaf_size && count as f32 <= split_cost)
+            });
+            let Some((_, axis, boundary)) = split else {
+                assert!(count <= params.max_leaf_size, "no split for {count}");
+                nodes.push(Node::leaf(bounds, first as u32, count as u32));
+                return;
+            };
+            let scale = bins as f32 / cb.extent()[axis];
+            let mut mid = 0;
+            for i in 0..count {
+                if bin_of(centers[idx[i] as usize][axis], cb.min[axis], scale) < boundary {
+                    idx.swap(i, mid);
+                    mid += 1;
+                }
+            }
+            nodes.push(Node::inner(bounds, u32::MAX, axis));
+            let (left, right) = idx.split_at_mut(mid);
+            node(boxes, centers, params, left, first, nodes);
+            nodes[me].index = nodes.len() as u32;
+            node(boxes, centers, params, right, first + mid, nodes);
+        }
+        let centers: Vec<Vec3> = boxes.iter().map(|b| b.center()).collect();
+        let mut idx: Vec<u32> = (0..boxes.len() as u32).collect();
+        let mut nodes = Vec::new();
+        node(boxes, &centers, params, &mut idx, 0, &mut nodes);
+        (nodes, idx)
+    }
+
+    /// Boxes of random small triangles in a cube, from a fixed seed.
+    fn soup(n: usize, seed: u64) -> Vec<Aabb> {
+        let mut s = seed;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        (0..n)
+            .map(|_| {
+                let c = Vec3::new(next(), next(), next()) * 10.0 - 5.0;
+                let e = Vec3::new(next(), next(), next()) * 0.2;
+                Aabb::new(c - e, c + e)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn builds_the_tree_of_the_textbook_binned_sah() {
+        for (n, seed, leaf) in [(1000, 1, 4), (3000, 7, 4), (2000, 3, 16), (17, 5, 1)] {
+            let boxes = soup(n, seed);
+            let params = BuildParams {
+                max_leaf_size: leaf,
+                ..BuildParams::default()
+            };
+            let (nodes, order) = reference(&boxes, &params);
+            let tree = build_over_boxes(boxes.iter().copied(), &params);
+            assert_eq!(tree.order, order, "leaf order, {n} boxes");
+            assert_eq!(tree.nodes.len(), nodes.len(), "node count, {n} boxes");
+            for (i, (a, b)) in tree.nodes.iter().zip(&nodes).enumerate() {
+                assert_eq!(a, b, "node {i} of {n} boxes");
+            }
+        }
+    }
+}
