@@ -260,8 +260,7 @@ mod tests {
             let bins = params.sah_bins;
             let bin_of = |c: f32, lo: f32, scale: f32| (((c - lo) * scale) as usize).min(bins - 1);
             let mut best: Option<(f32, usize, usize)> = None;
-            for axis in 0..3 {
-                let extent = cb.extent()[axis];
+            for (axis, extent) in cb.extent().to_array().into_iter().enumerate() {
                 if count < 2 || !(extent > 0.0) {
                     continue;
                 }
