@@ -133,16 +133,13 @@ impl<K: Lanes, T: BlockTest> TriangleBlocks<K, T> {
         nodes: &mut [WideNode<N>],
         leaves: &PrimLeaves<Triangle, T>,
     ) -> Option<Self> {
-        let leaf_ranges = |node: &WideNode<N>| {
+        let blocks_of = |node: &WideNode<N>| -> usize {
             node.slots()
                 .filter_map(|slot| node.handle(slot).leaf_range())
-                .collect::<Vec<_>>()
+                .map(|r| r.len().div_ceil(K::LANES))
+                .sum()
         };
-        let count: usize = nodes
-            .iter()
-            .flat_map(leaf_ranges)
-            .map(|r| r.len().div_ceil(K::LANES))
-            .sum();
+        let count: usize = nodes.iter().map(blocks_of).sum();
         let mut blocks = Vec::with_capacity(count);
         for node in nodes.iter_mut() {
             let mut occupied = [0usize; 16];
