@@ -69,6 +69,7 @@ pub mod hits;
 mod isa;
 pub mod list;
 pub mod measure;
+pub mod objects;
 #[cfg(feature = "compare")]
 pub mod obvhs_compare;
 pub mod packet;

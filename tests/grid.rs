@@ -1015,6 +1015,7 @@ fn grid_names_parse_and_build() {
         name: "soup".into(),
         geometry: volley::scene::Geometry::Triangles(tris),
         camera: volley::scene::auto_camera(&Aabb::new(Vec3::ZERO, Vec3::ONE)),
+        objects: Vec::new(),
     };
     for n in &tri_names {
         let a = build_accelerator(n, &scene, BuildParams::default()).unwrap();
@@ -1039,6 +1040,7 @@ fn grid_names_parse_and_build() {
         name: "s".into(),
         geometry: volley::scene::Geometry::Spheres(scene::sphere_flake(1)),
         camera: scene.camera,
+        objects: Vec::new(),
     };
     for n in &grids(PrimKind::Sphere) {
         let a = build_accelerator(n, &spheres, BuildParams::default()).unwrap();

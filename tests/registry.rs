@@ -26,6 +26,7 @@ fn soup_scene(n: usize, seed: u64) -> Scene {
         name: "soup".into(),
         camera: scene::auto_camera(&volley::aabb::Aabb::new(Vec3::ZERO, Vec3::ONE)),
         geometry: Geometry::Triangles(tris),
+        objects: Vec::new(),
     }
 }
 
@@ -35,6 +36,7 @@ fn sphere_scene() -> Scene {
         name: "spheres".into(),
         camera: scene::auto_camera(&volley::aabb::Aabb::new(-Vec3::ONE, Vec3::ONE)),
         geometry: Geometry::Spheres(spheres),
+        objects: Vec::new(),
     }
 }
 
@@ -218,6 +220,7 @@ fn the_list_refuses_what_every_structure_refuses() {
         name: "bad".into(),
         camera: scene::auto_camera(&volley::aabb::Aabb::new(Vec3::ZERO, Vec3::ONE)),
         geometry: Geometry::Triangles(bad),
+        objects: Vec::new(),
     };
     let list = build_accelerator("list-scalar-wt", &scene, BuildParams::default());
     let bvh = build_accelerator("bvh2-sah-sign-scalar-wt", &scene, BuildParams::default());

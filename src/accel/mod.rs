@@ -14,15 +14,20 @@
 //! ([`Accelerator::trace`]), never per node or per primitive.
 
 mod bvh;
+mod objects;
 pub mod registry;
 pub mod spec;
 mod wide;
 
 pub use bvh::{BvhAccelerator, BvhPacketAccelerator};
+pub use objects::{Decision, ObjectsAccelerator};
 pub use registry::{
     AccelError, Entry, Registry, Set, build_accelerator, build_spec, parse_accelerator, registry,
 };
-pub use spec::{AccelSpec, BvhSpec, BvhTraversal, Family, GridSpec, GridTraversal, PrimKind, Test};
+pub use spec::{
+    AccelSpec, BvhSpec, BvhTraversal, Family, GridSpec, GridTraversal, ObjectStructure,
+    ObjectsSpec, PrimKind, Test,
+};
 pub use wide::{WideAccelerator, WideBlockAccelerator};
 
 use crate::hits::HitColumns;
@@ -43,6 +48,12 @@ pub trait Accelerator: Send + Sync {
     fn bytes(&self) -> usize;
     /// Structure statistics as `(name, value)` rows, for `volley stats`.
     fn stats(&self) -> Vec<(&'static str, String)>;
+
+    /// For a scene of objects, what was chosen for each object and why
+    /// ([`crate::objects`]); empty for one-structure accelerators.
+    fn decisions(&self) -> Vec<Decision> {
+        Vec::new()
+    }
 
     /// The work of tracing a stream, over all its rays: figures such as
     /// nodes per ray and, for packets, the share of active lanes per box and

@@ -20,9 +20,10 @@
 
 use super::Accelerator;
 use super::bvh::{BvhAccelerator, BvhPacketAccelerator};
+use super::objects::ObjectsAccelerator;
 use super::spec::{
-    AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, Layout, ListSpec, Order, PrimKind,
-    Test, WideSpec, WideTraversal,
+    AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, Layout, ListSpec, ObjectStructure,
+    ObjectsSpec, Order, PrimKind, Test, WideSpec, WideTraversal,
 };
 use super::wide::{WideAccelerator, WideBlockAccelerator};
 use crate::bvh::wide::{BlockTest, WideLanes};
@@ -110,6 +111,10 @@ pub enum AccelError {
     },
     #[error(transparent)]
     Geometry(#[from] GeometryError),
+    /// A scene of objects could not be built (a bad object span, or an
+    /// object's geometry).
+    #[error("{name}: {reason}")]
+    Objects { name: String, reason: String },
     /// A comparison library (Embree) failed to build the named structure.
     #[error("{name}: {reason}")]
     Comparison { name: String, reason: String },
@@ -133,6 +138,8 @@ impl Registry {
         list::<Triangle, Watertight>(&mut r);
         list::<Triangle, MollerTrumbore>(&mut r);
         list::<Sphere, SphereIntersector>(&mut r);
+        objects::<Watertight>(&mut r);
+        objects::<MollerTrumbore>(&mut r);
         #[cfg(feature = "compare")]
         comparison::obvhs(&mut r);
         #[cfg(feature = "embree")]
@@ -301,6 +308,7 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                 }
         }
         AccelSpec::List(_) => false,
+        AccelSpec::Objects(o) => o.forced.is_none() && o.test == Test::Watertight,
         AccelSpec::Obvhs(o) => matches!(
             o.preset,
             ObvhsPreset::Fast | ObvhsPreset::Medium | ObvhsPreset::Slow
@@ -808,6 +816,42 @@ fn build_grid_packet<
     Ok(Box::new(GridPacketAccelerator::<P, I, L, K, R>::build(
         prims, params, walk,
     )?))
+}
+
+/// Two-level scenes over the scene's objects: `auto` and each forced
+/// structure; Möller–Trumbore with the full matrix only.
+fn objects<I: BlockTest>(r: &mut Vec<Entry>) {
+    let by_default = I::TEST == Test::Watertight;
+    let build: Option<Constructor> = if FULL_MATRIX || by_default {
+        Some(build_objects::<I>)
+    } else {
+        None
+    };
+    let forced = std::iter::once(None).chain(ObjectStructure::ALL.iter().copied().map(Some));
+    let specs = forced.map(|forced| {
+        AccelSpec::Objects(ObjectsSpec {
+            forced,
+            test: I::TEST,
+        })
+    });
+    add(r, specs, by_default, build);
+}
+
+fn build_objects<I: BlockTest>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let AccelSpec::Objects(s) = *spec else {
+        return Err(mismatch(spec));
+    };
+    let tris = prims::<Triangle>(spec, scene)?;
+    let built = ObjectsAccelerator::<I>::build(tris, &scene.object_spans(), s.forced, params)
+        .map_err(|e| AccelError::Objects {
+            name: spec.to_string(),
+            reason: e.to_string(),
+        })?;
+    Ok(Box::new(built))
 }
 
 fn list<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {

@@ -16,6 +16,9 @@
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
 //!   `packet{K}u`, `cgt{K}` or `cgt{R}x{K}`;
 //! - `list-scalar-{test}`: every primitive against every ray ([`ListSpec`]);
+//! - `objects-{auto|bvh2|wide|grid|nested}-{test}`: a two-level scene over
+//!   the scene's objects, each object's structure chosen from measured
+//!   figures or forced ([`ObjectsSpec`], [`crate::objects`]);
 //! - `obvhs-{bvh2|cwbvh}-{preset}` and `embree-{quality}[-robust]-{call}`:
 //!   the comparison rows.
 //!
@@ -93,6 +96,22 @@ keywords! {
     pub enum Layout {
         Linear = "linear",
         Brick = "brick",
+    }
+}
+
+keywords! {
+    /// The structure of one object of a two-level scene
+    /// ([`crate::objects`]).
+    pub enum ObjectStructure {
+        /// The binary SAH BVH, sign-ordered, one primitive at a time.
+        Bvh2 = "bvh2",
+        /// The wide SAH BVH over SoA triangle blocks (8 children per node,
+        /// 16 on AVX-512 builds), octant-ordered.
+        Wide = "wide",
+        /// A uniform grid with exact insertion, bricked.
+        Grid = "grid",
+        /// The same grid with nested grids in cells of more than 16 objects.
+        Nested = "nested",
     }
 }
 
@@ -256,6 +275,17 @@ pub struct ListSpec {
     pub test: Test,
 }
 
+/// A two-level scene over the scene's objects:
+/// `objects-{auto|structure}-{test}`. `auto` chooses each object's
+/// structure, and whether to keep the objects apart at all, from figures
+/// measured at build time; a structure name forces it for every object.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ObjectsSpec {
+    /// `None`: chosen per object.
+    pub forced: Option<ObjectStructure>,
+    pub test: Test,
+}
+
 /// obvhs's BVH2 or CWBVH: `obvhs-{tree}-{preset}`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ObvhsSpec {
@@ -279,6 +309,7 @@ pub enum AccelSpec {
     Wide(WideSpec),
     Grid(GridSpec),
     List(ListSpec),
+    Objects(ObjectsSpec),
     Obvhs(ObvhsSpec),
     Embree(EmbreeSpec),
 }
@@ -291,18 +322,20 @@ pub enum Family {
     WideBvh,
     Grid,
     List,
+    TwoLevel,
     Obvhs,
     Embree,
 }
 
 impl Family {
     /// Every family, in legend order.
-    pub const ALL: [Family; 7] = [
+    pub const ALL: [Family; 8] = [
         Family::ScalarBvh,
         Family::PacketBvh,
         Family::WideBvh,
         Family::Grid,
         Family::List,
+        Family::TwoLevel,
         Family::Obvhs,
         Family::Embree,
     ];
@@ -315,6 +348,7 @@ impl Family {
             Family::WideBvh => "wide BVH",
             Family::Grid => "grid",
             Family::List => "list",
+            Family::TwoLevel => "two-level",
             Family::Obvhs => "obvhs",
             Family::Embree => "Embree",
         }
@@ -343,6 +377,7 @@ impl AccelSpec {
             AccelSpec::Wide(s) => Some(s.test),
             AccelSpec::Grid(s) => Some(s.test),
             AccelSpec::List(s) => Some(s.test),
+            AccelSpec::Objects(s) => Some(s.test),
             AccelSpec::Obvhs(_) | AccelSpec::Embree(_) => None,
         }
     }
@@ -357,6 +392,7 @@ impl AccelSpec {
             AccelSpec::Wide(_) => Family::WideBvh,
             AccelSpec::Grid(_) => Family::Grid,
             AccelSpec::List(_) => Family::List,
+            AccelSpec::Objects(_) => Family::TwoLevel,
             AccelSpec::Obvhs(_) => Family::Obvhs,
             AccelSpec::Embree(_) => Family::Embree,
         }
@@ -576,6 +612,19 @@ fn parse_name(name: &str, kind: Option<PrimKind>) -> Option<AccelSpec> {
             };
             AccelSpec::List(ListSpec { test })
         }
+        "objects" => {
+            let (body, test) = split_test(rest, kind)?;
+            let [choice] = body else {
+                return None;
+            };
+            AccelSpec::Objects(ObjectsSpec {
+                forced: match *choice {
+                    "auto" => None,
+                    s => Some(ObjectStructure::from_name(s)?),
+                },
+                test,
+            })
+        }
         "obvhs" => {
             let [tree, preset] = rest else {
                 return None;
@@ -632,6 +681,12 @@ impl fmt::Display for AccelSpec {
                 if s.mailbox { "-mbox" } else { "" }
             ),
             AccelSpec::List(s) => write!(f, "list-scalar-{}", s.test),
+            AccelSpec::Objects(s) => write!(
+                f,
+                "objects-{}-{}",
+                s.forced.map_or("auto", |k| k.name()),
+                s.test
+            ),
             AccelSpec::Obvhs(s) => write!(f, "obvhs-{}-{}", s.tree, s.preset),
             AccelSpec::Embree(s) => write!(
                 f,

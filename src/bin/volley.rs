@@ -413,6 +413,23 @@ fn cmd_stats(
                 for (k, f) in &w.figures {
                     m.insert(key(k), f.value().into());
                 }
+                let decisions = a.decisions();
+                if !decisions.is_empty() {
+                    let objects: Vec<serde_json::Value> = decisions
+                        .iter()
+                        .map(|d| {
+                            let mut o = serde_json::Map::new();
+                            o.insert("object".into(), d.object.clone().into());
+                            o.insert("chosen".into(), d.chosen.clone().into());
+                            o.insert("reason".into(), d.reason.clone().into());
+                            for (k, v) in &d.figures {
+                                o.insert(key(k), v.clone().into());
+                            }
+                            serde_json::Value::Object(o)
+                        })
+                        .collect();
+                    m.insert("objects".into(), objects.into());
+                }
                 serde_json::Value::Object(m)
             })
             .collect();
@@ -449,6 +466,19 @@ fn cmd_stats(
             print!("{v:>width$}");
         }
         println!();
+    }
+    for a in &built {
+        let decisions = a.decisions();
+        if decisions.is_empty() {
+            continue;
+        }
+        println!("\n{}: the structure of each object", a.name());
+        for d in decisions {
+            println!("  {}: {} ({})", d.object, d.chosen, d.reason);
+            for (k, v) in &d.figures {
+                println!("    {k}: {v}");
+            }
+        }
     }
     Ok(())
 }

@@ -382,3 +382,18 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> Grid<P, I, L> {
         }
     }
 }
+
+/// A grid (or grid hierarchy) as an object of a two-level scene, walked
+/// without the mailbox.
+impl<P: Primitive, I: Intersector<P>, L: CellLayout> crate::bvh::instance::Object
+    for Grid<P, I, L>
+{
+    fn bounds(&self) -> crate::aabb::Aabb {
+        Grid::bounds(self)
+    }
+
+    #[inline]
+    fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
+        self.query::<ANY, false, NoCount>(ray, &mut NoCount)
+    }
+}

@@ -161,6 +161,7 @@ mod tests {
             name: "quads".into(),
             geometry: Geometry::Triangles(tris),
             camera: Camera::new(Vec3::new(0.0, 0.0, -3.0), Vec3::ZERO, 40.0),
+            objects: Vec::new(),
         }
     }
 

@@ -29,19 +29,20 @@ const HEADER: u32 = 44;
 /// Family names and Okabe–Ito colours, indexed by [`family`]: the
 /// [`Family`] values in order, then rows whose names are not volley's
 /// (another tracer's JSON).
-const FAMILIES: [(&str, RGBColor); 8] = [
+const FAMILIES: [(&str, RGBColor); 9] = [
     (Family::ALL[0].label(), RGBColor(0, 114, 178)),
     (Family::ALL[1].label(), RGBColor(213, 94, 0)),
     (Family::ALL[2].label(), RGBColor(0, 0, 0)),
     (Family::ALL[3].label(), RGBColor(0, 158, 115)),
     (Family::ALL[4].label(), RGBColor(86, 180, 233)),
-    (Family::ALL[5].label(), RGBColor(204, 121, 167)),
-    (Family::ALL[6].label(), RGBColor(230, 159, 0)),
+    (Family::ALL[5].label(), RGBColor(240, 228, 66)),
+    (Family::ALL[6].label(), RGBColor(204, 121, 167)),
+    (Family::ALL[7].label(), RGBColor(230, 159, 0)),
     ("other", RGBColor(120, 120, 120)),
 ];
 /// The slot of each family in the best-row bars: volley, obvhs, Embree,
 /// other.
-const BAR_SLOTS: [usize; 8] = [0, 0, 0, 0, 0, 1, 2, 3];
+const BAR_SLOTS: [usize; 9] = [0, 0, 0, 0, 0, 0, 1, 2, 3];
 /// File-name suffixes and notes beside the legend, by figure.
 const SUFFIXES: [&str; 3] = ["", "-throughput", "-scaling"];
 const NOTES: [&str; 3] = [

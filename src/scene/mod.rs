@@ -15,7 +15,7 @@ mod procedural;
 mod registry;
 
 pub use camera::{Camera, CameraBasis};
-pub use obj::{load_obj, load_obj_bytes, write_obj};
+pub use obj::{load_obj, load_obj_bytes, load_obj_objects, write_obj};
 pub use procedural::{
     FLAKE_LEVEL, FLAKE_SUBDIV, Pcg32, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO, icosphere,
     sphere_flake, stadium, stadium_parts, tessellate_spheres, torus_knot, triangle_soup,
@@ -110,16 +110,51 @@ pub enum Geometry {
     Spheres(Vec<Sphere>),
 }
 
-/// A loaded scene: its primitives and the camera the benchmark uses for it.
+/// One object of a scene: a name and the range of primitive ids it holds.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ObjectSpan {
+    /// The OBJ object or group name, or the procedural part's name.
+    pub name: String,
+    pub ids: std::ops::Range<u32>,
+}
+
+/// A loaded scene: its primitives, its objects and the camera the benchmark
+/// uses for it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
     /// The built-in name, or the file stem of a loaded `.obj` path.
     pub name: String,
     pub geometry: Geometry,
     pub camera: Camera,
+    /// The scene's objects, ranges of primitive ids in order that tile
+    /// `0..primitive_count()`; empty means one object, the whole scene
+    /// ([`Scene::object_spans`] gives them either way).
+    pub objects: Vec<ObjectSpan>,
 }
 
 impl Scene {
+    /// A scene of one object.
+    pub fn new(name: impl Into<String>, geometry: Geometry, camera: Camera) -> Scene {
+        Scene {
+            name: name.into(),
+            geometry,
+            camera,
+            objects: Vec::new(),
+        }
+    }
+
+    /// The objects, at least one (the whole scene when none are given).
+    pub fn object_spans(&self) -> Vec<ObjectSpan> {
+        if self.objects.is_empty() {
+            vec![ObjectSpan {
+                name: self.name.clone(),
+                ids: 0..self.primitive_count() as u32,
+            }]
+        } else {
+            self.objects.clone()
+        }
+    }
+
     /// The box around every primitive.
     pub fn bounds(&self) -> Aabb {
         match &self.geometry {

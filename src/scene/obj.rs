@@ -13,7 +13,7 @@
 //! scans the text once more, following tobj's rules, to name the line and,
 //! for a bad face index, the index and the vertex count.
 
-use super::SceneError;
+use super::{ObjectSpan, SceneError};
 use crate::geometry::Triangle;
 use glam::Vec3;
 use std::collections::HashMap;
@@ -28,6 +28,14 @@ use std::path::Path;
 /// [`SceneError::NonFinite`] for a NaN or infinite vertex of a triangle and
 /// [`SceneError::Empty`] when there are no triangles. Never panics.
 pub fn load_obj(path: &Path) -> Result<Vec<Triangle>, SceneError> {
+    load_obj_objects(path).map(|(tris, _)| tris)
+}
+
+/// [`load_obj`], also returning the file's objects: one [`ObjectSpan`] per
+/// run of models with the same name (`o` and `g` start a model, and so does
+/// a material change, which keeps the name), in file order, tiling the
+/// triangle ids. A model without faces makes no span.
+pub fn load_obj_objects(path: &Path) -> Result<(Vec<Triangle>, Vec<ObjectSpan>), SceneError> {
     let bytes = std::fs::read(path).map_err(|e| SceneError::Io {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -38,10 +46,10 @@ pub fn load_obj(path: &Path) -> Result<Vec<Triangle>, SceneError> {
 /// [`load_obj`] on OBJ text already in memory; `name` stands for the path
 /// in errors. Never panics, whatever the bytes.
 pub fn load_obj_bytes(name: &str, bytes: &[u8]) -> Result<Vec<Triangle>, SceneError> {
-    load_from(Path::new(name), bytes)
+    load_from(Path::new(name), bytes).map(|(tris, _)| tris)
 }
 
-fn load_from(path: &Path, bytes: &[u8]) -> Result<Vec<Triangle>, SceneError> {
+fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan>), SceneError> {
     let options = tobj::LoadOptions {
         triangulate: true,
         ignore_points: true,
@@ -76,7 +84,9 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<Vec<Triangle>, SceneError> {
     };
 
     let mut tris = Vec::new();
+    let mut spans: Vec<ObjectSpan> = Vec::new();
     for model in &models {
+        let first = tris.len() as u32;
         let mesh = &model.mesh;
         let vertex_count = mesh.positions.len() / 3;
         let vertex = |i: u32| -> Result<Vec3, SceneError> {
@@ -119,13 +129,22 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<Vec<Triangle>, SceneError> {
             }
             tris.push(t);
         }
+        let end = tris.len() as u32;
+        match spans.last_mut() {
+            _ if end == first => {}
+            Some(last) if last.name == model.name && last.ids.end == first => last.ids.end = end,
+            _ => spans.push(ObjectSpan {
+                name: model.name.clone(),
+                ids: first..end,
+            }),
+        }
     }
     if tris.is_empty() {
         return Err(SceneError::Empty {
             path: path.to_path_buf(),
         });
     }
-    Ok(tris)
+    Ok((tris, spans))
 }
 
 /// Writes triangles as OBJ text: `v` lines (each distinct vertex once, by

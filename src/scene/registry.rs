@@ -1,10 +1,10 @@
 //! The built-in scenes, where their meshes are found, and loading by name.
 
 use super::procedural::{
-    FLAKE_LEVEL, FLAKE_SUBDIV, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO, sphere_flake, stadium,
-    tessellate_spheres, triangle_soup,
+    FLAKE_LEVEL, FLAKE_SUBDIV, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO, sphere_flake,
+    stadium_parts, tessellate_spheres, triangle_soup,
 };
-use super::{Camera, Geometry, Scene, SceneError, load_obj};
+use super::{Camera, Geometry, ObjectSpan, Scene, SceneError, load_obj_objects};
 use crate::aabb::Aabb;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
@@ -114,6 +114,21 @@ pub fn scenes() -> Vec<SceneInfo> {
             look([0.0, 0.05, 0.62], [0.0, 0.0, 0.0], 45.0),
         ),
         procedural(
+            "stadium-1e2",
+            "teapot in a stadium at ratio 100: the stadium scene's knot in a stadium 100 times larger",
+            look([0.0, 0.05, 0.62], [0.0, 0.0, 0.0], 45.0),
+        ),
+        procedural(
+            "stadium-1e3",
+            "teapot in a stadium at ratio 1000",
+            look([0.0, 0.05, 0.62], [0.0, 0.0, 0.0], 45.0),
+        ),
+        procedural(
+            "stadium-1e4",
+            "teapot in a stadium at ratio 10000",
+            look([0.0, 0.05, 0.62], [0.0, 0.0, 0.0], 45.0),
+        ),
+        procedural(
             "soup",
             "100,000 small random triangles in the unit cube (seed 0x5eed)",
             look([1.05, 1.25, 2.3], [0.5, 0.5, 0.5], 45.0),
@@ -197,7 +212,7 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, SceneError> {
     } else {
         path.to_path_buf()
     };
-    let tris = load_obj(&file)?;
+    let (tris, objects) = load_obj_objects(&file)?;
     let name = file.file_stem().map_or_else(
         || name_or_path.to_string(),
         |s| s.to_string_lossy().into_owned(),
@@ -206,28 +221,50 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, SceneError> {
         name,
         geometry: Geometry::Triangles(tris),
         camera: Camera::new(Vec3::ZERO, Vec3::Z, 45.0),
+        objects,
     };
     scene.camera = auto_camera(&scene.bounds());
     Ok(scene)
 }
 
 fn load_builtin(info: &SceneInfo) -> Result<Scene, SceneError> {
+    let mut objects = Vec::new();
     let geometry = if info.procedural {
+        let stadium_at = |ratio: f32, objects: &mut Vec<ObjectSpan>| {
+            let (mut tris, stands) = stadium_parts(ratio);
+            let object = tris.len() as u32;
+            tris.extend(stands);
+            objects.push(ObjectSpan {
+                name: "knot".into(),
+                ids: 0..object,
+            });
+            objects.push(ObjectSpan {
+                name: "stadium".into(),
+                ids: object..tris.len() as u32,
+            });
+            Geometry::Triangles(tris)
+        };
         match info.name {
             "flake" => {
                 Geometry::Triangles(tessellate_spheres(&sphere_flake(FLAKE_LEVEL), FLAKE_SUBDIV))
             }
             "flake-spheres" => Geometry::Spheres(sphere_flake(FLAKE_LEVEL)),
-            "stadium" => Geometry::Triangles(stadium(STADIUM_RATIO)),
+            "stadium" => stadium_at(STADIUM_RATIO, &mut objects),
+            "stadium-1e2" => stadium_at(1e2, &mut objects),
+            "stadium-1e3" => stadium_at(1e3, &mut objects),
+            "stadium-1e4" => stadium_at(1e4, &mut objects),
             "soup" => Geometry::Triangles(triangle_soup(SOUP_TRIANGLES, SOUP_SEED)),
             other => unreachable!("procedural scene {other} has no generator"),
         }
     } else {
-        Geometry::Triangles(load_obj(&find_mesh(info.source)?)?)
+        let (tris, spans) = load_obj_objects(&find_mesh(info.source)?)?;
+        objects = spans;
+        Geometry::Triangles(tris)
     };
     Ok(Scene {
         name: info.name.to_string(),
         geometry,
         camera: info.camera,
+        objects,
     })
 }

@@ -242,6 +242,7 @@ impl StressCase {
                 center,
                 45.0,
             ),
+            objects: Vec::new(),
         }
     }
 }

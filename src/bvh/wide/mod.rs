@@ -48,6 +48,14 @@ pub struct WideBvh<P: Primitive, I: Intersector<P>, K: WideLanes> {
     pub collapse_ms: f64,
 }
 
+/// The box of a wide tree: the union of its root's slots.
+fn root_bounds<K: WideLanes>(nodes: &[WideNode<K>]) -> Aabb {
+    nodes.first().map_or(Aabb::EMPTY, |n| {
+        n.slots()
+            .fold(Aabb::EMPTY, |b, s| b.union(&n.slot_bounds(s)))
+    })
+}
+
 /// Shape of a wide BVH.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WideStats {
@@ -131,10 +139,7 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
     }
 
     pub fn bounds(&self) -> Aabb {
-        self.nodes.first().map_or(Aabb::EMPTY, |n| {
-            n.slots()
-                .fold(Aabb::EMPTY, |b, s| b.union(&n.slot_bounds(s)))
-        })
+        root_bounds(&self.nodes)
     }
 
     pub fn bytes(&self) -> usize {
@@ -350,6 +355,23 @@ impl<K: WideLanes, T: blocks::BlockTest> WideBlockBvh<K, T> {
 
     pub fn bytes(&self) -> usize {
         std::mem::size_of_val(&self.nodes[..]) + self.blocks.bytes()
+    }
+
+    pub fn bounds(&self) -> Aabb {
+        root_bounds(&self.nodes)
+    }
+}
+
+/// A wide block BVH as an object of a two-level scene, traversed in the
+/// octant order.
+impl<K: WideLanes, T: blocks::BlockTest> super::instance::Object for WideBlockBvh<K, T> {
+    fn bounds(&self) -> Aabb {
+        WideBlockBvh::bounds(self)
+    }
+
+    #[inline]
+    fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
+        traverse::<_, _, super::SignOrdered, ANY, _>(&self.nodes, &self.blocks, ray, &mut NoCount)
     }
 }
 

@@ -1,0 +1,192 @@
+//! A scene of objects as an accelerator ([`ObjectsAccelerator`]): a
+//! top-level BVH over the scene's objects, each under the structure chosen
+//! for it ([`crate::objects`]), traced one ray at a time.
+
+use super::Accelerator;
+use super::spec::{AccelSpec, ObjectStructure, ObjectsSpec};
+use crate::bvh::wide::BlockTest;
+use crate::bvh::{BuildParams, SignOrdered};
+use crate::geometry::Triangle;
+use crate::objects::choose::{CostModel, ObjectsError, build_objects};
+use crate::objects::{ObjectChoice, ObjectsBuild, Partition};
+use crate::ray::{Hit, NO_INSTANCE, Ray};
+use crate::scene::ObjectSpan;
+
+/// A two-level scene over a scene's objects, its hits the scene's (ids in
+/// the scene's order, no instance).
+pub struct ObjectsAccelerator<I: BlockTest> {
+    pub build: ObjectsBuild<I>,
+    name: String,
+}
+
+/// One line of what was chosen for an object, and why: for `volley stats`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    pub object: String,
+    pub chosen: String,
+    pub reason: String,
+    /// The figures measured, as `(name, value)`.
+    pub figures: Vec<(&'static str, String)>,
+}
+
+impl<I: BlockTest> ObjectsAccelerator<I> {
+    pub fn build(
+        tris: &[Triangle],
+        spans: &[ObjectSpan],
+        forced: Option<ObjectStructure>,
+        params: BuildParams,
+    ) -> Result<Self, ObjectsError> {
+        let build = build_objects::<I>(tris, spans, forced, params, &CostModel::FITTED)?;
+        let name = AccelSpec::Objects(ObjectsSpec {
+            forced,
+            test: I::TEST,
+        })
+        .to_string();
+        Ok(ObjectsAccelerator { build, name })
+    }
+}
+
+/// What was chosen for each object, and for the scene as a whole.
+fn decisions<I: BlockTest>(b: &ObjectsBuild<I>) -> Vec<Decision> {
+    let mut out: Vec<Decision> = b.choices.iter().map(decision).collect();
+    if let (Some(whole), Some(split), Some(merged)) = (&b.merged, b.split_ns, b.merged_ns) {
+        let mut d = decision(whole);
+        d.reason = match b.partition {
+            Partition::Merged => format!(
+                "the objects are merged: one structure over the scene, {merged:.1} ns per ray, against {split:.1} ns kept apart; {}",
+                d.reason
+            ),
+            _ => format!(
+                "not used: kept apart the objects cost {split:.1} ns per ray, one structure over the scene {merged:.1}; {}",
+                d.reason
+            ),
+        };
+        out.push(d);
+    }
+    out
+}
+
+fn decision(c: &ObjectChoice) -> Decision {
+    let mut figures = vec![
+        ("triangles", c.primitives.to_string()),
+        ("empty cells", format!("{:.3}", c.empty_cells)),
+        ("densest cell", c.densest_cell.to_string()),
+        ("cells per triangle", format!("{:.2}", c.cells_per_triangle)),
+        ("bvh2 SAH cost", format!("{:.1}", c.sah_cost)),
+        ("sample rays", c.samples.to_string()),
+    ];
+    for k in &c.candidates {
+        let text = match &k.left_out {
+            Some(why) => format!("left out: {why}"),
+            None => format!(
+                "{:.1} ns per ray ({:.1} nodes, {:.1} grids, {:.1} cells, {:.1} triangles; built in {:.1} ms, {} bytes)",
+                k.estimate_ns, k.work[0], k.work[1], k.work[2], k.work[3], k.build_ms, k.bytes
+            ),
+        };
+        figures.push((k.structure.name(), text));
+    }
+    Decision {
+        object: c.name.clone(),
+        chosen: c.chosen.to_string(),
+        reason: c.reason.clone(),
+        figures,
+    }
+}
+
+#[inline(always)]
+fn scene_hit(h: Hit) -> Hit {
+    Hit {
+        instance: NO_INSTANCE,
+        ..h
+    }
+}
+
+impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        self.build
+            .scene
+            .closest_hit::<SignOrdered>(ray)
+            .map(scene_hit)
+    }
+
+    fn any_hit(&self, ray: &Ray) -> bool {
+        self.build.scene.any_hit::<SignOrdered>(ray)
+    }
+
+    fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.closest_hit(r);
+        }
+    }
+
+    /// Every candidate's build, the sampling and the top level.
+    fn build_ms(&self) -> f64 {
+        self.build.build_ms
+    }
+
+    fn decisions(&self) -> Vec<Decision> {
+        decisions(&self.build)
+    }
+
+    fn bytes(&self) -> usize {
+        let s = &self.build.scene;
+        std::mem::size_of_val(&s.nodes[..])
+            + s.leaves
+                .objects
+                .iter()
+                .map(|o| o.accel.bytes())
+                .sum::<usize>()
+    }
+
+    fn stats(&self) -> Vec<(&'static str, String)> {
+        let b = &self.build;
+        let objects = &b.scene.leaves.objects;
+        let mut chosen: Vec<(ObjectStructure, usize)> = Vec::new();
+        for o in objects {
+            let s = o.accel.structure();
+            match chosen.iter_mut().find(|(k, _)| *k == s) {
+                Some((_, n)) => *n += 1,
+                None => chosen.push((s, 1)),
+            }
+        }
+        let left_out = b
+            .choices
+            .iter()
+            .filter(|c| c.candidates.iter().any(|k| k.left_out.is_some()))
+            .count();
+        let mut rows = vec![
+            ("scene objects", b.choices.len().to_string()),
+            (
+                "partition",
+                match b.partition {
+                    Partition::Single => "one object",
+                    Partition::Split => "objects apart",
+                    Partition::Merged => "merged into one",
+                }
+                .to_string(),
+            ),
+            ("structures", objects.len().to_string()),
+            (
+                "chosen",
+                chosen
+                    .iter()
+                    .map(|(s, n)| format!("{s} ×{n}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            ),
+            ("nested left out", format!("{left_out} objects")),
+            ("top nodes", b.scene.nodes.len().to_string()),
+        ];
+        if let (Some(split), Some(merged)) = (b.split_ns, b.merged_ns) {
+            rows.push(("apart ns/ray", format!("{split:.1}")));
+            rows.push(("merged ns/ray", format!("{merged:.1}")));
+        }
+        rows.push(("bytes", self.bytes().to_string()));
+        rows.push(("build ms", format!("{:.1}", b.build_ms)));
+        rows
+    }
+}

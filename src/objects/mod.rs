@@ -1,0 +1,201 @@
+//! Scenes of objects, each under the structure that suits it: the notes'
+//! open question of putting the dense teapot in a grid and the sparse
+//! stadium in a BVH automatically.
+//!
+//! A scene's objects ([`crate::scene::ObjectSpan`]: an OBJ file's `o`/`g`
+//! groups, or a procedural scene's parts) each get a structure of
+//! [`ObjectStructure`], and a top-level BVH over the objects' boxes
+//! ([`crate::bvh::instance::TwoLevel`]) holds them. [`choose`] picks each
+//! object's structure from figures measured at build time, and whether to
+//! keep the objects apart at all or to put the whole scene under one
+//! structure. Every decision and the figures behind it are kept
+//! ([`ObjectsBuild::choices`]) for `volley stats`.
+//!
+//! Hits are the scene's: an object's primitive ids are offset by the first
+//! id of its span, and objects are placed in id order, so the two-level
+//! rule "smaller `t`, then the lower instance, then the lower primitive"
+//! ([`Hit::closer_than`]) is the one-level rule "smaller `t`, then the
+//! lower id". With the same triangle test, every structure finds the same
+//! closest hit, so the scene's hits are those of a single BVH over all
+//! triangles, bit for bit.
+
+pub mod choose;
+
+pub use choose::{Candidate, CostModel, ObjectChoice, ObjectsBuild, Partition};
+
+use crate::aabb::Aabb;
+use crate::accel::spec::ObjectStructure;
+use crate::bvh::instance::Object;
+use crate::bvh::wide::BlockTest;
+use crate::bvh::{BuildParams, Bvh, SignOrdered, TraversalCounters, WideBlockBvh};
+use crate::geometry::{GeometryError, Triangle};
+use crate::grid::{Bricked, Grid, GridCounters, GridParams, Insertion};
+use crate::ray::{Hit, Ray};
+use std::time::Instant;
+
+/// The lanes of an object's wide BVH: 16 children per node where the build
+/// has AVX-512, else 8 (the widths the wide rows measure best on each).
+#[cfg(target_feature = "avx512f")]
+pub type ObjectLanes = wide::f32x16;
+#[cfg(not(target_feature = "avx512f"))]
+pub type ObjectLanes = wide::f32x8;
+
+/// One object's structure, built.
+pub enum ObjectAccel<I: BlockTest> {
+    Bvh2(Bvh<Triangle, I>),
+    Wide(WideBlockBvh<ObjectLanes, I>),
+    /// A flat or a nested grid (its [`GridParams::nested`]).
+    Grid(Grid<Triangle, I, Bricked>),
+}
+
+/// The work one ray did in an object's structure, in the units its kernel
+/// has: nodes and primitive tests in a tree; grids, cells and primitive
+/// tests in a grid.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Work {
+    pub nodes: u64,
+    pub grids: u64,
+    pub cells: u64,
+    pub prims: u64,
+}
+
+impl<I: BlockTest> ObjectAccel<I> {
+    /// Builds `structure` over `tris` (ids local to them).
+    pub fn build(
+        structure: ObjectStructure,
+        tris: &[Triangle],
+        params: BuildParams,
+    ) -> Result<Self, GeometryError> {
+        Ok(match structure {
+            ObjectStructure::Bvh2 => ObjectAccel::Bvh2(Bvh::build(tris, params)?),
+            ObjectStructure::Wide => ObjectAccel::Wide(WideBlockBvh::build(tris, params)?),
+            ObjectStructure::Grid | ObjectStructure::Nested => {
+                let nested = structure == ObjectStructure::Nested;
+                ObjectAccel::Grid(Grid::build(
+                    tris,
+                    GridParams::new(Insertion::Exact, nested),
+                )?)
+            }
+        })
+    }
+
+    pub fn structure(&self) -> ObjectStructure {
+        match self {
+            ObjectAccel::Bvh2(_) => ObjectStructure::Bvh2,
+            ObjectAccel::Wide(_) => ObjectStructure::Wide,
+            ObjectAccel::Grid(g) if g.params.nested => ObjectStructure::Nested,
+            ObjectAccel::Grid(_) => ObjectStructure::Grid,
+        }
+    }
+
+    pub fn bytes(&self) -> usize {
+        match self {
+            ObjectAccel::Bvh2(b) => b.bytes(),
+            ObjectAccel::Wide(w) => w.bytes(),
+            ObjectAccel::Grid(g) => g.bytes(),
+        }
+    }
+
+    /// The closest (with `ANY`, any) hit of `ray`, ids the object's own.
+    #[inline]
+    pub fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
+        match self {
+            ObjectAccel::Bvh2(b) => b.trace::<ANY>(ray),
+            ObjectAccel::Wide(w) => w.trace::<ANY>(ray),
+            ObjectAccel::Grid(g) => g.trace::<ANY>(ray),
+        }
+    }
+
+    /// The closest hit of `ray`, ids the object's own.
+    pub fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        self.trace::<false>(ray)
+    }
+
+    /// The closest hit of `ray` with the work it took.
+    pub fn closest_hit_counted(&self, ray: &Ray) -> (Option<Hit>, Work) {
+        match self {
+            ObjectAccel::Bvh2(b) => {
+                let mut c = TraversalCounters::default();
+                let h = b.closest_hit_counted::<SignOrdered>(ray, &mut c);
+                (h, tree_work(c))
+            }
+            ObjectAccel::Wide(w) => {
+                let mut c = TraversalCounters::default();
+                let h = w.closest_hit_counted::<SignOrdered>(ray, &mut c);
+                (h, tree_work(c))
+            }
+            ObjectAccel::Grid(g) => {
+                let mut c = GridCounters::default();
+                let h = g.closest_hit_counted(ray, false, &mut c);
+                let work = Work {
+                    nodes: 0,
+                    grids: c.grids,
+                    cells: c.cells,
+                    prims: c.prims,
+                };
+                (h, work)
+            }
+        }
+    }
+}
+
+fn tree_work(c: TraversalCounters) -> Work {
+    Work {
+        nodes: c.nodes,
+        grids: 0,
+        cells: 0,
+        prims: c.prims,
+    }
+}
+
+/// An object of a two-level scene: its structure, and the first scene id
+/// of its primitives.
+pub struct SceneObject<I: BlockTest> {
+    pub accel: ObjectAccel<I>,
+    /// Added to the structure's primitive ids to make the scene's.
+    pub first_id: u32,
+    bounds: Aabb,
+    /// Building this object's structure, in milliseconds.
+    pub build_ms: f64,
+}
+
+impl<I: BlockTest> SceneObject<I> {
+    /// `structure` over the scene's triangles `tris[first_id..]`, `tris`
+    /// being exactly the object's.
+    pub fn build(
+        structure: ObjectStructure,
+        tris: &[Triangle],
+        first_id: u32,
+        params: BuildParams,
+    ) -> Result<Self, GeometryError> {
+        let start = Instant::now();
+        let accel = ObjectAccel::build(structure, tris, params)?;
+        Ok(SceneObject {
+            accel,
+            first_id,
+            bounds: tris.iter().fold(Aabb::EMPTY, |b, t| {
+                b.union(&<Triangle as crate::geometry::Primitive>::bounds(t))
+            }),
+            build_ms: start.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    #[inline(always)]
+    fn to_scene(&self, h: Hit) -> Hit {
+        Hit {
+            prim: h.prim + self.first_id,
+            ..h
+        }
+    }
+}
+
+impl<I: BlockTest> Object for SceneObject<I> {
+    fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    #[inline]
+    fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
+        self.accel.trace::<ANY>(ray).map(|h| self.to_scene(h))
+    }
+}
