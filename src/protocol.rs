@@ -33,14 +33,20 @@ const HIT_BYTES: usize = 8;
 pub enum RaySet {
     Primary,
     Bounce,
+    /// Not the protocol's: the primary rays that hit a dielectric object,
+    /// refracted into it ([`refracted_rays`]); only scenes with
+    /// dielectrics have them.
+    Refract,
 }
 
 impl RaySet {
+    /// The protocol's ray sets.
     pub const ALL: [RaySet; 2] = [RaySet::Primary, RaySet::Bounce];
     pub fn name(self) -> &'static str {
         match self {
             RaySet::Primary => "primary",
             RaySet::Bounce => "bounce",
+            RaySet::Refract => "refract",
         }
     }
     /// Coherent rays share an origin and nearby directions; incoherent do not.
@@ -152,6 +158,50 @@ pub fn bounce_rays(scene: &Scene, primary: &[Ray], reference: &[Option<RefHit>])
                 diagonal,
             );
             r.dir.is_finite().then_some(r)
+        })
+        .collect()
+}
+
+/// The refractive index of the dielectrics of [`refracted_rays`] (glass).
+pub const GLASS_INDEX: f32 = 1.5;
+
+/// The primary rays whose reference hit is on a dielectric object of the
+/// scene ([`crate::scene::ObjectSpan::dielectric`]), refracted into it
+/// (Snell's law, index [`GLASS_INDEX`] against air), in primary order. The
+/// origin is the hit point moved [`BOUNCE_OFFSET`] times the scene's
+/// diagonal into the object along the geometric normal, as the bounce rays
+/// are moved off their surface.
+pub fn refracted_rays(scene: &Scene, primary: &[Ray], reference: &[Option<RefHit>]) -> Vec<Ray> {
+    let Some(tris) = scene.triangles() else {
+        return Vec::new();
+    };
+    let glass: Vec<std::ops::Range<u32>> = scene
+        .objects
+        .iter()
+        .filter(|o| o.dielectric)
+        .map(|o| o.ids.clone())
+        .collect();
+    let diagonal = scene.bounds().diagonal();
+    primary
+        .iter()
+        .zip(reference)
+        .filter_map(|(ray, hit)| {
+            let hit = hit.as_ref()?;
+            glass.iter().any(|g| g.contains(&hit.prim)).then_some(())?;
+            let tri = &tris[hit.prim as usize];
+            let p = ray.origin + hit.t as f32 * ray.dir;
+            let c = (tri.v1 - tri.v0).cross(tri.v2 - tri.v0);
+            let mut n = c / c.length();
+            let d = ray.dir / ray.dir.length();
+            if n.dot(d) > 0.0 {
+                n = -n;
+            }
+            let eta = 1.0 / GLASS_INDEX;
+            let cos_i = -n.dot(d);
+            let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
+            let t = eta * d + (eta * cos_i - k.max(0.0).sqrt()) * n;
+            let r = Ray::infinite(p - n * (BOUNCE_OFFSET * diagonal), t / t.length());
+            (r.dir.is_finite() && r.origin.is_finite()).then_some(r)
         })
         .collect()
 }

@@ -56,10 +56,7 @@ fn scene() -> Scene {
     for (name, part) in parts() {
         let start = tris.len() as u32;
         tris.extend(part);
-        objects.push(ObjectSpan {
-            name: name.into(),
-            ids: start..tris.len() as u32,
-        });
+        objects.push(ObjectSpan::new(name, start..tris.len() as u32));
     }
     Scene {
         name: "objects".into(),
@@ -314,18 +311,9 @@ fn one_object_is_one_structure_and_empty_objects_are_dropped() {
     let tris = icosphere(Vec3::ZERO, 1.0, 2);
     let n = tris.len() as u32;
     let spans = [
-        ObjectSpan {
-            name: "empty".into(),
-            ids: 0..0,
-        },
-        ObjectSpan {
-            name: "all".into(),
-            ids: 0..n,
-        },
-        ObjectSpan {
-            name: "empty too".into(),
-            ids: n..n,
-        },
+        ObjectSpan::new("empty", 0..0),
+        ObjectSpan::new("all", 0..n),
+        ObjectSpan::new("empty too", n..n),
     ];
     let b = build_objects::<Watertight>(
         &tris,
@@ -352,16 +340,7 @@ fn one_object_is_one_structure_and_empty_objects_are_dropped() {
 fn bad_objects_are_named() {
     let tris = icosphere(Vec3::ZERO, 1.0, 1);
     let n = tris.len() as u32;
-    let gap = [
-        ObjectSpan {
-            name: "a".into(),
-            ids: 0..10,
-        },
-        ObjectSpan {
-            name: "b".into(),
-            ids: 12..n,
-        },
-    ];
+    let gap = [ObjectSpan::new("a", 0..10), ObjectSpan::new("b", 12..n)];
     let err = build_objects::<Watertight>(
         &tris,
         &gap,
@@ -382,16 +361,7 @@ fn bad_objects_are_named() {
     );
     let mut bad = tris.clone();
     bad[15].v1.y = f32::NAN;
-    let spans = [
-        ObjectSpan {
-            name: "a".into(),
-            ids: 0..10,
-        },
-        ObjectSpan {
-            name: "b".into(),
-            ids: 10..n,
-        },
-    ];
+    let spans = [ObjectSpan::new("a", 0..10), ObjectSpan::new("b", 10..n)];
     match build_objects::<Watertight>(
         &bad,
         &spans,
@@ -454,4 +424,113 @@ fn the_stadium_scenes_have_the_knot_and_the_stadium_as_objects() {
         assert_eq!(spans[0].ids, 0..81_920);
         assert_eq!(spans[1].ids.end as usize, s.primitive_count());
     }
+}
+
+#[test]
+fn the_dielectric_shortcut_gives_the_full_traversals_hits() {
+    let scene = volley::scene::load_scene("glass-table").unwrap();
+    let tris = scene.triangles().unwrap();
+    let spans = scene.object_spans();
+    assert_eq!(spans.iter().filter(|s| s.dielectric).count(), 1);
+    let b = build_objects::<Watertight>(
+        tris,
+        &spans,
+        None,
+        BuildParams::default(),
+        &CostModel::FITTED,
+    )
+    .unwrap();
+    assert_eq!(
+        b.shortcuts.len(),
+        1,
+        "the slab is proven: {:?}",
+        b.dielectrics
+    );
+    let shortcut = &b.shortcuts[0];
+    let glass = spans[0].ids.clone();
+
+    let reference = Reference::new(tris);
+    let primary = volley::protocol::primary_rays(&scene);
+    let sample: Vec<Ray> = primary.iter().step_by(7).copied().collect();
+    let ref_hits: Vec<_> = sample.iter().map(|r| reference.closest_hit(r)).collect();
+    let mut rays = volley::protocol::refracted_rays(&scene, &sample, &ref_hits);
+    assert!(
+        rays.len() > 10_000,
+        "the slab fills much of the view: {}",
+        rays.len()
+    );
+    let refracted = rays.len();
+    // Rays from inside the slab in every direction, and from just outside
+    // it, going in and going out.
+    let mut rng = Rng::new(5);
+    for _ in 0..4000 {
+        let o = Vec3::new(
+            rng.range(-0.79, 0.79),
+            rng.range(0.741, 0.779),
+            rng.range(-0.49, 0.49),
+        );
+        rays.push(Ray::infinite(o, rng.unit_vector()));
+        let above = Vec3::new(o.x, 0.78 + rng.range(0.0, 1e-5), o.z);
+        rays.push(Ray::infinite(above, rng.unit_vector()));
+    }
+    let with = build_accelerator("objects-auto-wt", &scene, BuildParams::default()).unwrap();
+    let without =
+        build_accelerator("objects-auto-full-wt", &scene, BuildParams::default()).unwrap();
+    let flat =
+        build_accelerator("bvh2-sah-sign-scalar-wt", &scene, BuildParams::default()).unwrap();
+    let mut exits = 0;
+    for (i, r) in rays.iter().enumerate() {
+        let (a, full, f) = (
+            with.closest_hit(r),
+            without.closest_hit(r),
+            flat.closest_hit(r),
+        );
+        let bits =
+            |h: Option<Hit>| h.map(|h| (h.prim, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()));
+        assert_eq!(
+            bits(a),
+            bits(full),
+            "ray {i} {r:?}: shortcut against full traversal"
+        );
+        assert_eq!(bits(a), bits(f), "ray {i} {r:?}: against the flat BVH");
+        assert_eq!(with.any_hit(r), f.is_some(), "ray {i}: any hit");
+        if let Some(h) = shortcut.exit(r) {
+            assert!(glass.contains(&h.prim));
+            exits += 1;
+        }
+    }
+    assert!(
+        exits >= refracted * 99 / 100,
+        "{exits} of {refracted} refracted rays take the shortcut"
+    );
+}
+
+#[test]
+fn a_dielectric_with_something_inside_gets_no_shortcut() {
+    let mut tris = icosphere(Vec3::ZERO, 1.0, 1);
+    let n = tris.len() as u32;
+    tris.extend(icosphere(Vec3::ZERO, 0.3, 1));
+    let spans = [
+        ObjectSpan {
+            dielectric: true,
+            ..ObjectSpan::new("glass ball", 0..n)
+        },
+        ObjectSpan::new("inside", n..tris.len() as u32),
+    ];
+    let b = build_objects::<Watertight>(
+        &tris,
+        &spans,
+        None,
+        BuildParams::default(),
+        &CostModel::FITTED,
+    )
+    .unwrap();
+    assert!(b.shortcuts.is_empty());
+    let (name, why) = &b.dielectrics[0];
+    assert_eq!(name, "glass ball");
+    let why = why.as_ref().unwrap_err().to_string();
+    assert!(
+        why.contains("not proven empty") && why.contains("\"inside\""),
+        "{why}"
+    );
 }

@@ -81,6 +81,7 @@ fn rays_match_the_test_vectors() {
             let ours: Vec<Ray> = match set {
                 RaySet::Primary => primary[..expected.len()].to_vec(),
                 RaySet::Bounce => first_bounces(&scene, &primary, expected.len()),
+                RaySet::Refract => unreachable!("not a protocol ray set"),
             };
             assert_eq!(ours.len(), expected.len(), "{name} {}", set.name());
             let mut differing = 0;
@@ -101,7 +102,7 @@ fn rays_match_the_test_vectors() {
                         }
                         assert_eq!((a.tmin, a.tmax), (b.tmin, b.tmax));
                     }
-                    RaySet::Bounce => {
+                    RaySet::Bounce | RaySet::Refract => {
                         let close = (0..3).all(|k| {
                             rel(a.origin[k], b.origin[k]) <= 1e-5
                                 && (a.dir[k] - b.dir[k]).abs() <= 1e-5

@@ -16,6 +16,9 @@ use crate::scene::ObjectSpan;
 /// the scene's order, no instance).
 pub struct ObjectsAccelerator<I: BlockTest> {
     pub build: ObjectsBuild<I>,
+    /// Whether rays that start inside a proven dielectric are traced
+    /// against it alone.
+    pub shortcut: bool,
     name: String,
 }
 
@@ -30,25 +33,49 @@ pub struct Decision {
 }
 
 impl<I: BlockTest> ObjectsAccelerator<I> {
+    /// Builds the scene `spec` names (its test must be `I`'s).
     pub fn build(
         tris: &[Triangle],
         spans: &[ObjectSpan],
-        forced: Option<ObjectStructure>,
+        spec: ObjectsSpec,
         params: BuildParams,
     ) -> Result<Self, ObjectsError> {
-        let build = build_objects::<I>(tris, spans, forced, params, &CostModel::FITTED)?;
+        let build = build_objects::<I>(tris, spans, spec.forced, params, &CostModel::FITTED)?;
         let name = AccelSpec::Objects(ObjectsSpec {
-            forced,
             test: I::TEST,
+            ..spec
         })
         .to_string();
-        Ok(ObjectsAccelerator { build, name })
+        Ok(ObjectsAccelerator {
+            build,
+            shortcut: spec.shortcut,
+            name,
+        })
+    }
+
+    /// The exit of `ray` from a proven dielectric it starts inside, when
+    /// the shortcut is on.
+    #[inline]
+    fn shortcut_hit(&self, ray: &Ray) -> Option<Hit> {
+        if !self.shortcut {
+            return None;
+        }
+        self.build.shortcuts.iter().find_map(|s| s.exit(ray))
     }
 }
 
 /// What was chosen for each object, and for the scene as a whole.
 fn decisions<I: BlockTest>(b: &ObjectsBuild<I>) -> Vec<Decision> {
     let mut out: Vec<Decision> = b.choices.iter().map(decision).collect();
+    for (name, proof) in &b.dielectrics {
+        if let Some(d) = out.iter_mut().find(|d| d.object == *name) {
+            let text = match proof {
+                Ok(how) => format!("taken: {how}"),
+                Err(why) => format!("refused: {why}"),
+            };
+            d.figures.insert(0, ("dielectric shortcut", text));
+        }
+    }
     if let (Some(whole), Some(split), Some(merged)) = (&b.merged, b.split_ns, b.merged_ns) {
         let mut d = decision(whole);
         d.reason = match b.partition {
@@ -107,6 +134,9 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     }
 
     fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        if let Some(h) = self.shortcut_hit(ray) {
+            return Some(scene_hit(h));
+        }
         self.build
             .scene
             .closest_hit::<SignOrdered>(ray)
@@ -114,7 +144,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     }
 
     fn any_hit(&self, ray: &Ray) -> bool {
-        self.build.scene.any_hit::<SignOrdered>(ray)
+        self.shortcut_hit(ray).is_some() || self.build.scene.any_hit::<SignOrdered>(ray)
     }
 
     fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
@@ -181,6 +211,19 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
             ("nested left out", format!("{left_out} objects")),
             ("top nodes", b.scene.nodes.len().to_string()),
         ];
+        rows.push((
+            "dielectric shortcuts",
+            if b.dielectrics.is_empty() {
+                "no object is marked as a dielectric".to_string()
+            } else {
+                format!(
+                    "{} of {} dielectrics{}",
+                    b.shortcuts.len(),
+                    b.dielectrics.len(),
+                    if self.shortcut { "" } else { " (off: full)" }
+                )
+            },
+        ));
         if let (Some(split), Some(merged)) = (b.split_ns, b.merged_ns) {
             rows.push(("apart ns/ray", format!("{split:.1}")));
             rows.push(("merged ns/ray", format!("{merged:.1}")));

@@ -308,7 +308,7 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                 }
         }
         AccelSpec::List(_) => false,
-        AccelSpec::Objects(o) => o.forced.is_none() && o.test == Test::Watertight,
+        AccelSpec::Objects(o) => o.forced.is_none() && o.shortcut && o.test == Test::Watertight,
         AccelSpec::Obvhs(o) => matches!(
             o.preset,
             ObvhsPreset::Fast | ObvhsPreset::Medium | ObvhsPreset::Slow
@@ -828,10 +828,13 @@ fn objects<I: BlockTest>(r: &mut Vec<Entry>) {
         None
     };
     let forced = std::iter::once(None).chain(ObjectStructure::ALL.iter().copied().map(Some));
-    let specs = forced.map(|forced| {
-        AccelSpec::Objects(ObjectsSpec {
-            forced,
-            test: I::TEST,
+    let specs = forced.flat_map(|forced| {
+        [true, false].map(|shortcut| {
+            AccelSpec::Objects(ObjectsSpec {
+                forced,
+                shortcut,
+                test: I::TEST,
+            })
         })
     });
     add(r, specs, by_default, build);
@@ -846,10 +849,12 @@ fn build_objects<I: BlockTest>(
         return Err(mismatch(spec));
     };
     let tris = prims::<Triangle>(spec, scene)?;
-    let built = ObjectsAccelerator::<I>::build(tris, &scene.object_spans(), s.forced, params)
-        .map_err(|e| AccelError::Objects {
-            name: spec.to_string(),
-            reason: e.to_string(),
+    let built =
+        ObjectsAccelerator::<I>::build(tris, &scene.object_spans(), s, params).map_err(|e| {
+            AccelError::Objects {
+                name: spec.to_string(),
+                reason: e.to_string(),
+            }
         })?;
     Ok(Box::new(built))
 }

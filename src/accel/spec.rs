@@ -16,9 +16,10 @@
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
 //!   `packet{K}u`, `cgt{K}` or `cgt{R}x{K}`;
 //! - `list-scalar-{test}`: every primitive against every ray ([`ListSpec`]);
-//! - `objects-{auto|bvh2|wide|grid|nested}-{test}`: a two-level scene over
-//!   the scene's objects, each object's structure chosen from measured
-//!   figures or forced ([`ObjectsSpec`], [`crate::objects`]);
+//! - `objects-{auto|bvh2|wide|grid|nested}[-full]-{test}`: a two-level
+//!   scene over the scene's objects, each object's structure chosen from
+//!   measured figures or forced, `full` for no dielectric shortcut
+//!   ([`ObjectsSpec`], [`crate::objects`]);
 //! - `obvhs-{bvh2|cwbvh}-{preset}` and `embree-{quality}[-robust]-{call}`:
 //!   the comparison rows.
 //!
@@ -276,13 +277,17 @@ pub struct ListSpec {
 }
 
 /// A two-level scene over the scene's objects:
-/// `objects-{auto|structure}-{test}`. `auto` chooses each object's
+/// `objects-{auto|structure}[-full]-{test}`. `auto` chooses each object's
 /// structure, and whether to keep the objects apart at all, from figures
 /// measured at build time; a structure name forces it for every object.
+/// Rays that start inside a proven dielectric are traced against it alone
+/// ([`crate::objects::dielectric`]) unless the name says `full`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ObjectsSpec {
     /// `None`: chosen per object.
     pub forced: Option<ObjectStructure>,
+    /// The dielectric shortcut.
+    pub shortcut: bool,
     pub test: Test,
 }
 
@@ -614,14 +619,17 @@ fn parse_name(name: &str, kind: Option<PrimKind>) -> Option<AccelSpec> {
         }
         "objects" => {
             let (body, test) = split_test(rest, kind)?;
-            let [choice] = body else {
-                return None;
+            let (choice, shortcut) = match body {
+                [choice] => (choice, true),
+                [choice, "full"] => (choice, false),
+                _ => return None,
             };
             AccelSpec::Objects(ObjectsSpec {
                 forced: match *choice {
                     "auto" => None,
                     s => Some(ObjectStructure::from_name(s)?),
                 },
+                shortcut,
                 test,
             })
         }
@@ -683,8 +691,9 @@ impl fmt::Display for AccelSpec {
             AccelSpec::List(s) => write!(f, "list-scalar-{}", s.test),
             AccelSpec::Objects(s) => write!(
                 f,
-                "objects-{}-{}",
+                "objects-{}{}-{}",
                 s.forced.map_or("auto", |k| k.name()),
+                if s.shortcut { "" } else { "-full" },
                 s.test
             ),
             AccelSpec::Obvhs(s) => write!(f, "obvhs-{}-{}", s.tree, s.preset),

@@ -125,8 +125,9 @@ struct ReportArgs {
     /// commas); `all` adds the five protocol meshes to the default scene.
     #[arg(long, num_args = 1.., value_delimiter = ',', default_value = scene::DEFAULT_SCENE)]
     scene: Vec<String>,
-    /// Ray sets: `primary`, `bounce`, `both`, or a `.rays` file (repeatable, several
-    /// after one flag, or separated by commas).
+    /// Ray sets: `primary`, `bounce`, `both`, `refract` (primary rays that hit a
+    /// dielectric, refracted into it: scenes with dielectrics only), or a `.rays` file
+    /// (repeatable, several after one flag, or separated by commas).
     #[arg(long, num_args = 1.., value_delimiter = ',', default_value = "both")]
     rays: Vec<String>,
     /// Accelerator names (repeatable, several after one flag, or separated by commas).
@@ -703,6 +704,7 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
         match r.as_str() {
             "primary" => sets.push(RaySet::Primary),
             "bounce" => sets.push(RaySet::Bounce),
+            "refract" => sets.push(RaySet::Refract),
             "both" => sets.extend(RaySet::ALL),
             f => files.push(PathBuf::from(f)),
         }

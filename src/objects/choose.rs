@@ -27,6 +27,7 @@
 //! object's box (the ratio of their areas): the objects stay apart when
 //! that is lower.
 
+use super::dielectric::{Refusal, Shortcut, prove};
 use super::{ObjectAccel, SceneObject, Work};
 use crate::aabb::Aabb;
 use crate::accel::spec::ObjectStructure;
@@ -219,6 +220,12 @@ pub enum ObjectsError {
 /// A built scene of objects and the record of how it was chosen.
 pub struct ObjectsBuild<I: BlockTest> {
     pub scene: TwoLevel<SceneObject<I>>,
+    /// The dielectrics proven to hold nothing, each with its own structure
+    /// for the rays that start inside it.
+    pub shortcuts: Vec<Shortcut<I>>,
+    /// Every object marked as a dielectric: its name, and how its shortcut
+    /// was proven or why it was refused.
+    pub dielectrics: Vec<(String, Result<String, Refusal>)>,
     pub partition: Partition,
     /// One per object of the scene, in id order (for [`Partition::Merged`],
     /// the split that was estimated and not built).
@@ -255,15 +262,13 @@ pub fn build_objects<I: BlockTest>(
     }
     let (mut partition, mut merged, mut split_ns, mut merged_ns) =
         (Partition::Split, None, None, None);
+    let (shortcuts, dielectrics) = prove_dielectrics::<I>(tris, &spans, &choices, params)?;
     let count = objects.len();
     let mut scene = TwoLevel::build(objects, &identities(count), params)?;
     if count <= 1 {
         partition = Partition::Single;
     } else if forced.is_none() {
-        let all = ObjectSpan {
-            name: "(the whole scene)".into(),
-            ids: 0..tris.len() as u32,
-        };
+        let all = ObjectSpan::new("(the whole scene)", 0..tris.len() as u32);
         let (whole, choice) = choose::<I>(&all, tris, None, params, model, u64::MAX)?;
         let scene_area = choice.bounds.half_area() as f64;
         let top_nodes: f64 = scene
@@ -290,6 +295,8 @@ pub fn build_objects<I: BlockTest>(
     }
     Ok(ObjectsBuild {
         scene,
+        shortcuts,
+        dielectrics,
         partition,
         choices,
         merged,
@@ -297,6 +304,44 @@ pub fn build_objects<I: BlockTest>(
         merged_ns,
         build_ms: start.elapsed().as_secs_f64() * 1e3,
     })
+}
+
+/// The shortcut of each object marked as a dielectric, where it is proven
+/// ([`super::dielectric`]), under the structure chosen for the object.
+#[allow(clippy::type_complexity)]
+fn prove_dielectrics<I: BlockTest>(
+    tris: &[Triangle],
+    spans: &[&ObjectSpan],
+    choices: &[ObjectChoice],
+    params: BuildParams,
+) -> Result<(Vec<Shortcut<I>>, Vec<(String, Result<String, Refusal>)>), ObjectsError> {
+    let own = |s: &ObjectSpan| &tris[s.ids.start as usize..s.ids.end as usize];
+    let (mut shortcuts, mut record) = (Vec::new(), Vec::new());
+    for (k, span) in spans.iter().enumerate().filter(|(_, s)| s.dielectric) {
+        let others = spans
+            .iter()
+            .enumerate()
+            .filter(move |&(j, _)| j != k)
+            .map(|(_, s)| (s.name.as_str(), own(s), s.ids.start));
+        match prove(own(span), span.ids.start, others) {
+            Ok(proof) => {
+                let object =
+                    SceneObject::<I>::build(choices[k].chosen, own(span), span.ids.start, params)
+                        .map_err(|source| ObjectsError::Geometry {
+                        object: span.name.clone(),
+                        source,
+                    })?;
+                record.push((span.name.clone(), Ok(proof.how.clone())));
+                shortcuts.push(Shortcut {
+                    object,
+                    proof,
+                    name: span.name.clone(),
+                });
+            }
+            Err(why) => record.push((span.name.clone(), Err(why))),
+        }
+    }
+    Ok((shortcuts, record))
 }
 
 fn identities(n: usize) -> Vec<Instance> {
@@ -509,10 +554,7 @@ mod tests {
 
     #[test]
     fn spans_must_tile_the_ids_in_order() {
-        let span = |s: u32, e: u32| ObjectSpan {
-            name: format!("o{s}"),
-            ids: s..e,
-        };
+        let span = |s: u32, e: u32| ObjectSpan::new(format!("o{s}"), s..e);
         assert!(check_spans(&[span(0, 3), span(3, 5)], 5).is_ok());
         assert_eq!(
             check_spans(&[span(0, 3), span(4, 5)], 5),

@@ -20,6 +20,7 @@
 //! triangles, bit for bit.
 
 pub mod choose;
+pub mod dielectric;
 
 pub use choose::{Candidate, CostModel, ObjectChoice, ObjectsBuild, Partition};
 

@@ -217,7 +217,8 @@ pub struct PreparedRays {
 }
 
 /// The protocol's ray sets of a scene with their reference hits. Bounce
-/// rays need triangles; a sphere scene gets primary rays only.
+/// rays need triangles; a sphere scene gets primary rays only. Refracted
+/// rays ([`RaySet::Refract`]) come only from scenes with dielectrics.
 pub fn protocol_rays(
     scene: &Scene,
     reference: &SceneReference,
@@ -236,6 +237,19 @@ pub fn protocol_rays(
             image_width: None,
             camera: None,
         });
+    }
+    if sets.contains(&RaySet::Refract) {
+        let refract = protocol::refracted_rays(scene, &primary, &primary_ref);
+        if !refract.is_empty() {
+            let refract_ref = reference.hits(&refract);
+            out.push(PreparedRays {
+                name: RaySet::Refract.name().into(),
+                rays: refract,
+                reference: refract_ref,
+                image_width: None,
+                camera: None,
+            });
+        }
     }
     if sets.contains(&RaySet::Primary) {
         out.insert(

@@ -17,9 +17,9 @@ mod registry;
 pub use camera::{Camera, CameraBasis};
 pub use obj::{load_obj, load_obj_bytes, load_obj_objects, write_obj};
 pub use procedural::{
-    FLAKE_LEVEL, FLAKE_SUBDIV, Pcg32, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO, icosphere,
-    sphere_flake, stadium, stadium_parts, tessellate_spheres, torus_knot, triangle_soup,
-    unit_icosphere,
+    FLAKE_LEVEL, FLAKE_SUBDIV, GLASS_TOP, Pcg32, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO,
+    glass_table_parts, icosphere, sphere_flake, stadium, stadium_parts, tessellate_spheres,
+    torus_knot, triangle_soup, unit_icosphere,
 };
 pub use registry::{
     DEFAULT_SCENE, SceneInfo, auto_camera, data_dir, find_mesh, load_scene, mesh_search_dirs,
@@ -116,6 +116,21 @@ pub struct ObjectSpan {
     /// The OBJ object or group name, or the procedural part's name.
     pub name: String,
     pub ids: std::ops::Range<u32>,
+    /// Marked as a dielectric (glass): rays that start inside it may be
+    /// traced against it alone, where that is proven to give the same hit
+    /// ([`crate::objects::dielectric`]).
+    pub dielectric: bool,
+}
+
+impl ObjectSpan {
+    /// An object that is not a dielectric.
+    pub fn new(name: impl Into<String>, ids: std::ops::Range<u32>) -> ObjectSpan {
+        ObjectSpan {
+            name: name.into(),
+            ids,
+            dielectric: false,
+        }
+    }
 }
 
 /// A loaded scene: its primitives, its objects and the camera the benchmark
@@ -146,10 +161,10 @@ impl Scene {
     /// The objects, at least one (the whole scene when none are given).
     pub fn object_spans(&self) -> Vec<ObjectSpan> {
         if self.objects.is_empty() {
-            vec![ObjectSpan {
-                name: self.name.clone(),
-                ids: 0..self.primitive_count() as u32,
-            }]
+            vec![ObjectSpan::new(
+                self.name.clone(),
+                0..self.primitive_count() as u32,
+            )]
         } else {
             self.objects.clone()
         }

@@ -133,10 +133,7 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan
         match spans.last_mut() {
             _ if end == first => {}
             Some(last) if last.name == model.name && last.ids.end == first => last.ids.end = end,
-            _ => spans.push(ObjectSpan {
-                name: model.name.clone(),
-                ids: first..end,
-            }),
+            _ => spans.push(ObjectSpan::new(model.name.clone(), first..end)),
         }
     }
     if tris.is_empty() {

@@ -385,6 +385,141 @@ pub fn stadium(ratio: f32) -> Vec<Triangle> {
 }
 
 // ---------------------------------------------------------------------------
+// A glass table in a cluttered room
+
+/// An axis-aligned box as 12 outward triangles.
+fn cuboid(out: &mut Vec<Triangle>, min: Vec3, max: Vec3) {
+    let corner = |x: f32, z: f32, y: f32| Vec3::new(x, y, z);
+    let ring = |y: f32| {
+        [
+            corner(min.x, min.z, y),
+            corner(max.x, min.z, y),
+            corner(max.x, max.z, y),
+            corner(min.x, max.z, y),
+        ]
+    };
+    hexahedron(out, ring(min.y), ring(max.y));
+}
+
+/// The height of the glass table's top surface.
+pub const GLASS_TOP: f32 = 0.78;
+
+/// The parts of the `glass-table` scene, in id order, as `(name, is
+/// dielectric, triangles)`: a closed glass slab (1.6 × 0.04 × 1, its top at
+/// [`GLASS_TOP`]) on four legs that stop 1 mm below it, in a closed 8 × 3 ×
+/// 6 room with a bookshelf of 150 books, four chairs, 24 balls on the
+/// floor, three knots on the shelf and a ball resting 1 mm above the glass:
+/// 77,106 triangles. Only the slab is a dielectric; nothing touches it.
+/// Deterministic.
+pub fn glass_table_parts() -> Vec<(&'static str, bool, Vec<Triangle>)> {
+    let mut parts = Vec::new();
+    let mut glass = Vec::new();
+    cuboid(
+        &mut glass,
+        Vec3::new(-0.8, GLASS_TOP - 0.04, -0.5),
+        Vec3::new(0.8, GLASS_TOP, 0.5),
+    );
+    parts.push(("glass", true, glass));
+    let mut legs = Vec::new();
+    for (x, z) in [(-0.7, -0.4), (0.7, -0.4), (0.7, 0.4), (-0.7, 0.4)] {
+        cuboid(
+            &mut legs,
+            Vec3::new(x - 0.025, 0.0, z - 0.025),
+            Vec3::new(x + 0.025, GLASS_TOP - 0.041, z + 0.025),
+        );
+    }
+    parts.push(("legs", false, legs));
+    let mut room = Vec::new();
+    cuboid(
+        &mut room,
+        Vec3::new(-4.0, 0.0, -3.0),
+        Vec3::new(4.0, 3.0, 3.0),
+    );
+    parts.push(("room", false, room));
+    // A bookshelf along the back wall: 5 boards, 30 books on each.
+    let mut shelf = Vec::new();
+    let mut rng = Pcg32::new(0x91a55, 1);
+    for k in 0..5 {
+        let y = 0.3 + 0.45 * k as f32;
+        cuboid(
+            &mut shelf,
+            Vec3::new(-2.0, y - 0.03, -2.95),
+            Vec3::new(2.0, y, -2.6),
+        );
+        let mut x = -1.95;
+        for _ in 0..30 {
+            let w = rng.range_f32(0.04, 0.09);
+            let h = rng.range_f32(0.2, 0.38);
+            cuboid(
+                &mut shelf,
+                Vec3::new(x, y + 0.001, -2.93),
+                Vec3::new(x + w, y + 0.001 + h, rng.range_f32(-2.75, -2.65)),
+            );
+            x += w + 0.035;
+        }
+    }
+    parts.push(("bookshelf", false, shelf));
+    let mut chairs = Vec::new();
+    for (x, z) in [(-1.3, 0.0), (1.3, 0.0), (0.0, -1.0), (0.0, 1.0)] {
+        let c = Vec3::new(x, 0.0, z);
+        cuboid(
+            &mut chairs,
+            c + Vec3::new(-0.22, 0.42, -0.22),
+            c + Vec3::new(0.22, 0.46, 0.22),
+        );
+        for (dx, dz) in [(-0.2, -0.2), (0.18, -0.2), (0.18, 0.18), (-0.2, 0.18)] {
+            let f = c + Vec3::new(dx, 0.0, dz);
+            cuboid(&mut chairs, f, f + Vec3::new(0.02, 0.42, 0.02));
+        }
+        // The back: a thin board along the edge away from the table.
+        let (lo, hi) = if x != 0.0 {
+            let bx = x + x.signum() * 0.21;
+            (
+                Vec3::new(bx - 0.01, 0.46, z - 0.22),
+                Vec3::new(bx + 0.01, 0.95, z + 0.22),
+            )
+        } else {
+            let bz = z + z.signum() * 0.21;
+            (
+                Vec3::new(x - 0.22, 0.46, bz - 0.01),
+                Vec3::new(x + 0.22, 0.95, bz + 0.01),
+            )
+        };
+        cuboid(&mut chairs, lo, hi);
+    }
+    parts.push(("chairs", false, chairs));
+    let mut balls = Vec::new();
+    for _ in 0..24 {
+        let r = rng.range_f32(0.1, 0.25);
+        let (x, z) = loop {
+            let (x, z) = (rng.range_f32(-3.6, 3.6), rng.range_f32(-2.2, 2.7));
+            if x.abs() > 1.7 || z.abs() > 1.4 {
+                break (x, z);
+            }
+        };
+        balls.extend(icosphere(Vec3::new(x, r + 0.001, z), r, 3));
+    }
+    parts.push(("balls", false, balls));
+    let mut knots = Vec::new();
+    for k in 0..3 {
+        let at = Vec3::new(-1.0 + k as f32, 2.4, -2.75);
+        knots.extend(
+            torus_knot(2, 3, 256, 16, 0.35)
+                .into_iter()
+                .map(|t| Triangle::new(t.v0 * 0.12 + at, t.v1 * 0.12 + at, t.v2 * 0.12 + at)),
+        );
+    }
+    parts.push(("knots", false, knots));
+    let r = 0.12;
+    parts.push((
+        "ball on the glass",
+        false,
+        icosphere(Vec3::new(0.2, GLASS_TOP + 0.001 + r, 0.1), r, 4),
+    ));
+    parts
+}
+
+// ---------------------------------------------------------------------------
 // Triangle soup
 
 /// `n` random triangles in the unit cube `[0, 1]³`: each has a uniform

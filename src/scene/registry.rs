@@ -1,8 +1,8 @@
 //! The built-in scenes, where their meshes are found, and loading by name.
 
 use super::procedural::{
-    FLAKE_LEVEL, FLAKE_SUBDIV, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO, sphere_flake,
-    stadium_parts, tessellate_spheres, triangle_soup,
+    FLAKE_LEVEL, FLAKE_SUBDIV, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO, glass_table_parts,
+    sphere_flake, stadium_parts, tessellate_spheres, triangle_soup,
 };
 use super::{Camera, Geometry, ObjectSpan, Scene, SceneError, load_obj_objects};
 use crate::aabb::Aabb;
@@ -129,6 +129,11 @@ pub fn scenes() -> Vec<SceneInfo> {
             look([0.0, 0.05, 0.62], [0.0, 0.0, 0.0], 45.0),
         ),
         procedural(
+            "glass-table",
+            "a closed glass slab on legs in a cluttered room, nothing touching the glass: 77,106 triangles in 8 objects, the slab a dielectric",
+            look([0.0, 1.9, 1.9], [0.0, 0.7, 0.0], 50.0),
+        ),
+        procedural(
             "soup",
             "100,000 small random triangles in the unit cube (seed 0x5eed)",
             look([1.05, 1.25, 2.3], [0.5, 0.5, 0.5], 45.0),
@@ -234,14 +239,8 @@ fn load_builtin(info: &SceneInfo) -> Result<Scene, SceneError> {
             let (mut tris, stands) = stadium_parts(ratio);
             let object = tris.len() as u32;
             tris.extend(stands);
-            objects.push(ObjectSpan {
-                name: "knot".into(),
-                ids: 0..object,
-            });
-            objects.push(ObjectSpan {
-                name: "stadium".into(),
-                ids: object..tris.len() as u32,
-            });
+            objects.push(ObjectSpan::new("knot", 0..object));
+            objects.push(ObjectSpan::new("stadium", object..tris.len() as u32));
             Geometry::Triangles(tris)
         };
         match info.name {
@@ -254,6 +253,18 @@ fn load_builtin(info: &SceneInfo) -> Result<Scene, SceneError> {
             "stadium-1e3" => stadium_at(1e3, &mut objects),
             "stadium-1e4" => stadium_at(1e4, &mut objects),
             "soup" => Geometry::Triangles(triangle_soup(SOUP_TRIANGLES, SOUP_SEED)),
+            "glass-table" => {
+                let mut tris = Vec::new();
+                for (name, dielectric, part) in glass_table_parts() {
+                    let start = tris.len() as u32;
+                    tris.extend(part);
+                    objects.push(ObjectSpan {
+                        dielectric,
+                        ..ObjectSpan::new(name, start..tris.len() as u32)
+                    });
+                }
+                Geometry::Triangles(tris)
+            }
             other => unreachable!("procedural scene {other} has no generator"),
         }
     } else {
