@@ -9,12 +9,15 @@
 //! `cargo bench --bench object_costs -- bunny kitchen teapot cornell ogre flake soup`
 //! (scenes by name or OBJ path; meshes are found as `volley` finds them).
 
-use std::time::Instant;
+#[path = "common/object_runs.rs"]
+mod object_runs;
+
+use object_runs::measure;
 use volley::accel::ObjectStructure;
 use volley::bvh::BuildParams;
 use volley::geometry::Watertight;
+use volley::objects::ObjectAccel;
 use volley::objects::choose::CostModel;
-use volley::objects::{ObjectAccel, Work};
 use volley::protocol;
 use volley::reference::Reference;
 use volley::scene::load_scene;
@@ -61,32 +64,14 @@ fn main() {
             for &s in ObjectStructure::ALL {
                 let a = ObjectAccel::<Watertight>::build(s, tris, BuildParams::default())
                     .expect("the scene loaded, so it builds");
-                let mut w = Work::default();
-                for r in rays.iter() {
-                    let (_, x) = a.closest_hit_counted(r);
-                    w.nodes += x.nodes;
-                    w.grids += x.grids;
-                    w.cells += x.cells;
-                    w.prims += x.prims;
-                }
-                let mut times: Vec<f64> = (0..5)
-                    .map(|_| {
-                        let start = Instant::now();
-                        let hits = rays.iter().filter(|r| a.closest_hit(r).is_some()).count();
-                        std::hint::black_box(hits);
-                        start.elapsed().as_secs_f64() * 1e9 / rays.len().max(1) as f64
-                    })
-                    .collect();
-                times.sort_by(f64::total_cmp);
-                let n = rays.len().max(1) as f64;
-                let work = [w.nodes, w.grids, w.cells, w.prims].map(|v| v as f64 / n);
+                let (ns, work) = measure(&a, rays);
                 println!(
                     "{name},{kind},{s},{:.1},{:.3},{:.3},{:.3},{:.3}",
-                    times[2], work[0], work[1], work[2], work[3]
+                    ns, work[0], work[1], work[2], work[3]
                 );
                 rows.push(Row {
                     structure: s,
-                    ns: times[2],
+                    ns,
                     work,
                 });
             }

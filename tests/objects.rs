@@ -534,3 +534,83 @@ fn a_dielectric_with_something_inside_gets_no_shortcut() {
         "{why}"
     );
 }
+
+#[test]
+fn exported_objects_load_back_as_the_same_objects() {
+    let scene = volley::scene::load_scene("glass-table").unwrap();
+    let tris = scene.triangles().unwrap();
+    let mut text = Vec::new();
+    volley::scene::write_obj_objects(tris, &scene.objects, &mut text).unwrap();
+    let dir = std::env::temp_dir().join(format!("volley-export-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("glass-table.obj");
+    std::fs::write(&path, &text).unwrap();
+    let (back, spans) = load_obj_objects(&path).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(back, tris);
+    let names = |s: &[ObjectSpan]| {
+        s.iter()
+            .map(|o| (o.name.clone(), o.ids.clone()))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(names(&spans), names(&scene.objects));
+}
+
+#[test]
+fn a_convex_dielectric_with_neighbours_in_its_box_keeps_the_full_hits() {
+    // A glass ball with a small ball in its box's corner, outside it: rays
+    // from anywhere in the box, in every direction, including those from
+    // the corner that graze the ball.
+    let ball = icosphere(Vec3::ZERO, 1.0, 1);
+    let n = ball.len() as u32;
+    let mut tris = ball;
+    tris.extend(icosphere(Vec3::splat(0.8), 0.07, 1));
+    let spans = vec![
+        ObjectSpan {
+            dielectric: true,
+            ..ObjectSpan::new("glass ball", 0..n)
+        },
+        ObjectSpan::new("corner", n..tris.len() as u32),
+    ];
+    let scene = Scene {
+        name: "ball".into(),
+        geometry: Geometry::Triangles(tris.clone()),
+        camera: Camera::new(Vec3::Z * 4.0, Vec3::ZERO, 45.0),
+        objects: spans.clone(),
+    };
+    let b = build_objects::<Watertight>(
+        &tris,
+        &spans,
+        None,
+        BuildParams::default(),
+        &CostModel::FITTED,
+    )
+    .unwrap();
+    assert_eq!(b.shortcuts.len(), 1, "{:?}", b.dielectrics);
+    let how = b.dielectrics[0].1.as_ref().unwrap();
+    assert!(how.contains("convex"), "the corner ball is near: {how}");
+    let with = build_accelerator("objects-auto-wt", &scene, BuildParams::default()).unwrap();
+    let flat =
+        build_accelerator("bvh2-sah-sign-scalar-wt", &scene, BuildParams::default()).unwrap();
+    let mut rng = Rng::new(9);
+    let mut exits = 0;
+    for i in 0..20_000 {
+        let o = if i % 2 == 0 {
+            rng.vec3(-1.0, 1.0)
+        } else {
+            // The corner region, between the ball and the cube.
+            rng.vec3(0.55, 1.0)
+        };
+        let r = Ray::infinite(o, rng.unit_vector());
+        let bits = |h: Option<Hit>| h.map(|h| (h.prim, h.t.to_bits()));
+        assert_eq!(
+            bits(with.closest_hit(&r)),
+            bits(flat.closest_hit(&r)),
+            "ray {i} {r:?}"
+        );
+        if b.shortcuts[0].exit(&r).is_some() {
+            exits += 1;
+        }
+    }
+    assert!(exits > 3_000, "{exits} rays take the shortcut");
+}

@@ -4,11 +4,12 @@
 
 use super::Accelerator;
 use super::spec::{AccelSpec, ObjectStructure, ObjectsSpec};
+use crate::bvh::instance::Object;
 use crate::bvh::wide::BlockTest;
 use crate::bvh::{BuildParams, SignOrdered};
 use crate::geometry::Triangle;
 use crate::objects::choose::{CostModel, ObjectsError, build_objects};
-use crate::objects::{ObjectChoice, ObjectsBuild, Partition};
+use crate::objects::{ObjectChoice, ObjectsBuild, Partition, SceneObject};
 use crate::ray::{Hit, NO_INSTANCE, Ray};
 use crate::scene::ObjectSpan;
 
@@ -51,6 +52,17 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
             shortcut: spec.shortcut,
             name,
         })
+    }
+
+    /// The one structure of a scene held as one object (one object, or
+    /// merged), traced without the top level: the same hits, since an
+    /// identity instance is the object itself.
+    #[inline]
+    fn single(&self) -> Option<&SceneObject<I>> {
+        match &self.build.scene.leaves.objects[..] {
+            [o] => Some(o),
+            _ => None,
+        }
     }
 
     /// The exit of `ray` from a proven dielectric it starts inside, when
@@ -137,19 +149,31 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
         if let Some(h) = self.shortcut_hit(ray) {
             return Some(scene_hit(h));
         }
-        self.build
-            .scene
-            .closest_hit::<SignOrdered>(ray)
-            .map(scene_hit)
+        match self.single() {
+            Some(o) => o.trace::<false>(ray),
+            None => self.build.scene.closest_hit::<SignOrdered>(ray),
+        }
+        .map(scene_hit)
     }
 
     fn any_hit(&self, ray: &Ray) -> bool {
-        self.shortcut_hit(ray).is_some() || self.build.scene.any_hit::<SignOrdered>(ray)
+        self.shortcut_hit(ray).is_some()
+            || match self.single() {
+                Some(o) => o.trace::<true>(ray).is_some(),
+                None => self.build.scene.any_hit::<SignOrdered>(ray),
+            }
     }
 
     fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
-        for (r, h) in rays.iter().zip(hits.iter_mut()) {
-            *h = self.closest_hit(r);
+        let shortcuts = self.shortcut && !self.build.shortcuts.is_empty();
+        match self.single() {
+            // One structure and no shortcut: its kernel, once per batch.
+            Some(o) if !shortcuts => o.trace_batch(rays, hits),
+            _ => {
+                for (r, h) in rays.iter().zip(hits.iter_mut()) {
+                    *h = self.closest_hit(r);
+                }
+            }
         }
     }
 
@@ -168,6 +192,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
             + s.leaves
                 .objects
                 .iter()
+                .chain(self.build.shortcuts.iter().map(|c| &c.object))
                 .map(|o| o.accel.bytes())
                 .sum::<usize>()
     }

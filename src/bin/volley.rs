@@ -640,7 +640,15 @@ fn cmd_export(scene_name: &str, out: &std::path::Path) -> Result<()> {
     let file =
         std::fs::File::create(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let mut w = std::io::BufWriter::new(file);
-    scene::write_obj(&tris, &mut w).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    // A sphere scene's tessellation has other ids than its spheres: its
+    // objects are not written.
+    let objects = if scene.triangles().is_some() {
+        &scene.objects[..]
+    } else {
+        &[]
+    };
+    scene::write_obj_objects(&tris, objects, &mut w)
+        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     println!("wrote {} ({} triangles)", out.display(), tris.len());
     Ok(())
 }
@@ -891,7 +899,8 @@ fn cmd_rays(scene_name: &str, out: &Path) -> Result<()> {
     let scene = load(scene_name)?;
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let reference = SceneReference::new(&scene);
-    for set in report::protocol_rays(&scene, &reference, &RaySet::ALL) {
+    let sets = [RaySet::Primary, RaySet::Bounce, RaySet::Refract];
+    for set in report::protocol_rays(&scene, &reference, &sets) {
         let path = out.join(format!("{}-{}.rays", scene.name, set.name));
         protocol::write_rays(&path, &set.rays)?;
         println!("wrote {} ({} rays)", path.display(), set.rays.len());

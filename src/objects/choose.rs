@@ -16,6 +16,11 @@
 //! first hit's cell, which no expected-cost formula without termination
 //! sees).
 //!
+//! The sample is half rays that start inside the object's box (as bounce
+//! rays start inside the scene) and half lines from outside: lines alone
+//! price a closed room as its walls, met first from outside, and miss what
+//! a grid costs a ray that starts inside it.
+//!
 //! A candidate is left out, and `stats` says so, where it cannot differ
 //! from another: a nested grid where no cell of the flat grid holds more
 //! than [`GridParams::max_cell_objects`] triangles is the flat grid.
@@ -89,8 +94,10 @@ impl CostModel {
         grid_enter: 59.6,
         grid_cell: 7.4,
         grid_prim: 22.0,
-        // Not fitted: moving a ray into an object's frame and the call.
-        instance: 10.0,
+        // The top level's cost per object entered: the two-level scene of
+        // the stadium at ratio 10⁴ (two objects) against one wide BVH over
+        // it, on bounce rays (papers.md).
+        instance: 35.0,
     };
 
     /// The time `work` costs in `structure`'s kernel, in nanoseconds.
@@ -111,12 +118,43 @@ impl CostModel {
     }
 }
 
+/// The rays an estimate traces: half of them rays from uniform points
+/// inside `bounds` in uniform directions (the rays that start inside the
+/// scene, as bounce rays do: they pay each structure's start cost, the
+/// notes' open question), then half isotropic lines through it
+/// ([`lines_through`]). Deterministic for a `seed`.
+pub fn sample_rays(bounds: &Aabb, n: usize, seed: u64) -> Vec<Ray> {
+    let mut rays = Vec::with_capacity(n);
+    if bounds.is_empty() {
+        return rays;
+    }
+    let mut rng = Pcg32::new(seed, 0x1a51de);
+    let inside = n / 2;
+    while rays.len() < inside {
+        let u = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let origin = bounds.min + (bounds.max - bounds.min) * u;
+        let ray = Ray::infinite(origin, uniform_direction(&mut rng));
+        if ray.validate().is_ok() {
+            rays.push(ray);
+        }
+    }
+    rays.extend(lines_through(bounds, n - inside, seed));
+    rays
+}
+
+fn uniform_direction(rng: &mut Pcg32) -> Vec3 {
+    let z = rng.range_f32(-1.0, 1.0);
+    let phi = rng.range_f32(0.0, std::f32::consts::TAU);
+    let s = (1.0 - z * z).max(0.0).sqrt();
+    Vec3::new(s * phi.cos(), s * phi.sin(), z)
+}
+
 /// Isotropic random lines through `bounds`, as rays from outside its
 /// bounding sphere: a uniform direction, and a uniform point of the disk
 /// across the sphere perpendicular to it, kept if the line meets the box.
 /// Deterministic for a `seed`. Fewer than `n` (none for an empty box) when
 /// the box is so thin that few lines meet it.
-pub fn sample_rays(bounds: &Aabb, n: usize, seed: u64) -> Vec<Ray> {
+pub fn lines_through(bounds: &Aabb, n: usize, seed: u64) -> Vec<Ray> {
     let mut rays = Vec::with_capacity(n);
     if bounds.is_empty() {
         return rays;
@@ -128,10 +166,7 @@ pub fn sample_rays(bounds: &Aabb, n: usize, seed: u64) -> Vec<Ray> {
         if rays.len() == n {
             break;
         }
-        let z = rng.range_f32(-1.0, 1.0);
-        let phi = rng.range_f32(0.0, std::f32::consts::TAU);
-        let s = (1.0 - z * z).max(0.0).sqrt();
-        let dir = Vec3::new(s * phi.cos(), s * phi.sin(), z);
+        let dir = uniform_direction(&mut rng);
         let (e1, e2) = dir.any_orthonormal_pair();
         let (r, a) = (
             radius * rng.next_f32().sqrt(),
@@ -284,7 +319,8 @@ pub fn build_objects<I: BlockTest>(
                     p * (model.instance + chosen_estimate(c))
                 })
                 .sum::<f64>();
-        let whole_ns = model.bvh2_node + model.instance + chosen_estimate(&choice);
+        // One structure is traced without the top level.
+        let whole_ns = chosen_estimate(&choice);
         split_ns = Some(split);
         merged_ns = Some(whole_ns);
         merged = Some(choice);
@@ -454,10 +490,7 @@ fn choose<I: BlockTest>(
         for r in &rays {
             let (_, w) = object.accel.closest_hit_counted(r);
             ns += model.cost(s, &w);
-            total.nodes += w.nodes;
-            total.grids += w.grids;
-            total.cells += w.cells;
-            total.prims += w.prims;
+            total = total + w;
         }
         let n = rays.len().max(1) as f64;
         built.push((
@@ -465,12 +498,7 @@ fn choose<I: BlockTest>(
                 structure: s,
                 left_out: None,
                 estimate_ns: ns / n,
-                work: [
-                    total.nodes as f64 / n,
-                    total.grids as f64 / n,
-                    total.cells as f64 / n,
-                    total.prims as f64 / n,
-                ],
+                work: total.per_ray(rays.len()),
                 build_ms: object.build_ms,
                 bytes: object.accel.bytes(),
             },
@@ -522,9 +550,24 @@ mod tests {
     use super::*;
 
     #[test]
-    fn sample_rays_meet_the_box_and_come_from_every_side() {
+    fn sample_rays_start_inside_or_meet_the_box() {
         let b = Aabb::new(Vec3::new(-1.0, 0.0, 2.0), Vec3::new(3.0, 0.5, 2.25));
-        let rays = sample_rays(&b, 2000, 7);
+        let rays = sample_rays(&b, 100, 7);
+        assert_eq!(rays.len(), 100);
+        let inside = |r: &Ray| r.origin.cmpge(b.min).all() && r.origin.cmple(b.max).all();
+        assert!(rays[..50].iter().all(inside));
+        assert!(
+            rays[50..]
+                .iter()
+                .all(|r| !inside(r) && b.intersect(r, f32::INFINITY).is_some())
+        );
+        assert_eq!(sample_rays(&Aabb::EMPTY, 10, 1).len(), 0);
+    }
+
+    #[test]
+    fn lines_meet_the_box_and_come_from_every_side() {
+        let b = Aabb::new(Vec3::new(-1.0, 0.0, 2.0), Vec3::new(3.0, 0.5, 2.25));
+        let rays = lines_through(&b, 2000, 7);
         assert_eq!(rays.len(), 2000);
         assert!(rays.iter().all(|r| b.intersect(r, f32::INFINITY).is_some()));
         for axis in 0..3 {
@@ -548,8 +591,8 @@ mod tests {
         };
         let (x, z) = (entered(0), entered(2));
         assert!(z > 8.0 * x, "entered through z faces {z}, x faces {x}");
-        assert_eq!(sample_rays(&Aabb::EMPTY, 10, 1).len(), 0);
-        assert_eq!(sample_rays(&b, 50, 3), sample_rays(&b, 50, 3));
+        assert_eq!(lines_through(&Aabb::EMPTY, 10, 1).len(), 0);
+        assert_eq!(lines_through(&b, 50, 3), lines_through(&b, 50, 3));
     }
 
     #[test]

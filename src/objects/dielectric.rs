@@ -15,7 +15,8 @@
 //!   convex is proven empty only when no other triangle comes near its box.
 //!
 //! Per ray ([`Shortcut::exit`]): a ray whose origin lies in the dielectric's
-//! box is traced against the dielectric; if its closest hit there is on a
+//! box (and, where the proof took the face planes, behind every one of
+//! them) is traced against the dielectric; if its closest hit there is on a
 //! face's back (the ray leaves through it), the origin was inside, since
 //! along a ray from outside a closed surface the first crossing enters. With
 //! nothing else within the margin of the dielectric, no other triangle lies
@@ -100,12 +101,16 @@ impl Plane {
     }
 }
 
-/// A proven dielectric: its box and its triangles' outward normals.
+/// A proven dielectric: its box, its triangles' outward normals and, when
+/// emptiness took the face planes, the planes.
 #[derive(Clone, Debug)]
 pub struct Proof {
     bounds: Aabb,
     /// Outward unit normals, by local triangle id.
     normals: Vec<DVec3>,
+    /// The face planes, when other triangles lie in the box outside the
+    /// dielectric: a ray must start behind all of them.
+    planes: Vec<Plane>,
     /// How the emptiness was shown, for `stats`.
     pub how: String,
 }
@@ -174,6 +179,7 @@ pub fn prove<'a>(
         return Ok(Proof {
             bounds,
             normals,
+            planes: Vec::new(),
             how: "closed; no other triangle comes near its box".into(),
         });
     };
@@ -235,12 +241,13 @@ pub fn prove<'a>(
             });
         }
     }
+    let faces = planes.len();
     Ok(Proof {
         bounds,
         normals,
+        planes,
         how: format!(
-            "closed and convex ({} face planes); the {count} other triangles near its box lie beyond a face plane by more than {margin:.2e}",
-            planes.len()
+            "closed and convex ({faces} face planes); the {count} other triangles near its box lie beyond a face plane by more than {margin:.2e}"
         ),
     })
 }
@@ -264,6 +271,14 @@ impl<I: BlockTest> Shortcut<I> {
     pub fn exit(&self, ray: &Ray) -> Option<Hit> {
         let b = &self.proof.bounds;
         if !(ray.origin.cmpge(b.min).all() && ray.origin.cmple(b.max).all()) {
+            return None;
+        }
+        // Where other triangles lie in the box (outside the dielectric), a
+        // ray that starts outside could graze the dielectric's silhouette
+        // and tie there on a back face: the origin must be behind every
+        // face plane, so the ray starts inside.
+        let o = ray.origin.as_dvec3();
+        if self.proof.planes.iter().any(|p| p.distance(o) > 0.0) {
             return None;
         }
         let hit = self.object.trace::<false>(ray)?;

@@ -60,6 +60,26 @@ pub struct Work {
     pub prims: u64,
 }
 
+impl std::ops::Add for Work {
+    type Output = Work;
+    fn add(self, o: Work) -> Work {
+        Work {
+            nodes: self.nodes + o.nodes,
+            grids: self.grids + o.grids,
+            cells: self.cells + o.cells,
+            prims: self.prims + o.prims,
+        }
+    }
+}
+
+impl Work {
+    /// The mean over `rays` rays: nodes, grids, cells, primitive tests.
+    pub fn per_ray(&self, rays: usize) -> [f64; 4] {
+        let n = rays.max(1) as f64;
+        [self.nodes, self.grids, self.cells, self.prims].map(|v| v as f64 / n)
+    }
+}
+
 impl<I: BlockTest> ObjectAccel<I> {
     /// Builds `structure` over `tris` (ids local to them).
     pub fn build(
@@ -98,7 +118,7 @@ impl<I: BlockTest> ObjectAccel<I> {
     }
 
     /// The closest (with `ANY`, any) hit of `ray`, ids the object's own.
-    #[inline]
+    #[inline(always)]
     pub fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
         match self {
             ObjectAccel::Bvh2(b) => b.trace::<ANY>(ray),
@@ -186,6 +206,26 @@ impl<I: BlockTest> SceneObject<I> {
         Hit {
             prim: h.prim + self.first_id,
             ..h
+        }
+    }
+}
+
+impl<I: BlockTest> SceneObject<I> {
+    /// The closest hit of each ray, ids the scene's: the structure is
+    /// matched once for the batch, and its kernel runs in the loop.
+    pub fn trace_batch(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        fn each<S: Object>(s: &S, first: u32, rays: &[Ray], hits: &mut [Option<Hit>]) {
+            for (r, h) in rays.iter().zip(hits.iter_mut()) {
+                *h = s.trace::<false>(r).map(|h| Hit {
+                    prim: h.prim + first,
+                    ..h
+                });
+            }
+        }
+        match &self.accel {
+            ObjectAccel::Bvh2(b) => each(b, self.first_id, rays, hits),
+            ObjectAccel::Wide(w) => each(w, self.first_id, rays, hits),
+            ObjectAccel::Grid(g) => each(g, self.first_id, rays, hits),
         }
     }
 }

@@ -373,7 +373,7 @@ mod tests {
         let texts = ["1.0e-3% wrong", "\n≤1e-12\n", "\n1e-6\n", "bounce (threads"];
         for text in texts
             .into_iter()
-            .chain([0, 1, 3, 5, 6].map(|f| FAMILIES[f].0))
+            .chain([0, 1, 3, 6, 7].map(|f| FAMILIES[f].0))
         {
             assert!(out.contains(text), "{text}");
         }
@@ -388,7 +388,7 @@ mod tests {
             "bvh2-mid-left-packet8-mt",
             "tinybvh",
         ];
-        assert_eq!(names.map(family), [3, 1, 7]);
+        assert_eq!(names.map(family), [3, 1, 8]);
     }
 
     #[test]

@@ -152,6 +152,17 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan
 /// loading rejects). Writes many small lines: give it a `BufWriter` for a
 /// file.
 pub fn write_obj(tris: &[Triangle], w: &mut impl Write) -> io::Result<()> {
+    write_obj_objects(tris, &[], w)
+}
+
+/// [`write_obj`] with an `o` line where each of `objects` starts, so that
+/// [`load_obj_objects`] gives the same spans back (names are written as
+/// they are: a name with a line break or an empty name does not survive).
+pub fn write_obj_objects(
+    tris: &[Triangle],
+    objects: &[ObjectSpan],
+    w: &mut impl Write,
+) -> io::Result<()> {
     let mut index: HashMap<[u32; 3], usize> = HashMap::with_capacity(tris.len());
     let mut faces = Vec::with_capacity(tris.len());
     writeln!(w, "# {} triangles, written by volley", tris.len())?;
@@ -167,7 +178,11 @@ pub fn write_obj(tris: &[Triangle], w: &mut impl Write) -> io::Result<()> {
         }
         faces.push(f);
     }
-    for [a, b, c] in faces {
+    let mut starts = objects.iter().filter(|o| !o.ids.is_empty()).peekable();
+    for (i, [a, b, c]) in faces.into_iter().enumerate() {
+        while let Some(o) = starts.next_if(|o| o.ids.start as usize <= i) {
+            writeln!(w, "o {}", o.name)?;
+        }
         writeln!(w, "f {a} {b} {c}")?;
     }
     Ok(())

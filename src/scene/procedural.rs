@@ -409,7 +409,7 @@ pub const GLASS_TOP: f32 = 0.78;
 /// [`GLASS_TOP`]) on four legs that stop 1 mm below it, in a closed 8 × 3 ×
 /// 6 room with a bookshelf of 150 books, four chairs, 24 balls on the
 /// floor, three knots on the shelf and a ball resting 1 mm above the glass:
-/// 77,106 triangles. Only the slab is a dielectric; nothing touches it.
+/// 62,636 triangles. Only the slab is a dielectric; nothing touches it.
 /// Deterministic.
 pub fn glass_table_parts() -> Vec<(&'static str, bool, Vec<Triangle>)> {
     let mut parts = Vec::new();

@@ -130,7 +130,7 @@ pub fn scenes() -> Vec<SceneInfo> {
         ),
         procedural(
             "glass-table",
-            "a closed glass slab on legs in a cluttered room, nothing touching the glass: 77,106 triangles in 8 objects, the slab a dielectric",
+            "a closed glass slab on legs in a cluttered room, nothing touching the glass: 62,636 triangles in 8 objects, the slab a dielectric",
             look([0.0, 1.9, 1.9], [0.0, 0.7, 0.0], 50.0),
         ),
         procedural(

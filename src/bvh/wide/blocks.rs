@@ -23,8 +23,9 @@ use std::ops::Range;
 /// `K::LANES` triangles: their vertices and plane normals
 /// ([`Triangle::plane_normal`], from which the test takes `t`) per lane,
 /// their input ids, and the lanes that can be hit (not padding, not
-/// degenerate).
-#[repr(C)]
+/// degenerate). Aligned to a cache line, so a block touches no more lines
+/// than its size needs (a 4-lane block pads from 224 to 256 bytes).
+#[repr(C, align(64))]
 pub struct Block<K: Lanes> {
     pub v: [V3<K>; 3],
     pub normal: V3<K>,
@@ -38,6 +39,10 @@ impl<K: Lanes> Clone for Block<K> {
     }
 }
 impl<K: Lanes> Copy for Block<K> {}
+
+const _: () = assert!(std::mem::size_of::<Block<wide::f32x4>>() == 4 * 64);
+const _: () = assert!(std::mem::size_of::<Block<wide::f32x8>>() == 7 * 64);
+const _: () = assert!(std::mem::size_of::<Block<wide::f32x16>>() == 14 * 64);
 
 /// A triangle test that tests a whole [`Block`] in one pass, each lane
 /// computing bit for bit what the test's one-triangle form computes.

@@ -134,7 +134,9 @@ impl WideLanes for f32x16 {
 }
 
 /// A node of `K::LANES` children.
-#[repr(C)]
+/// Aligned to a cache line: a node is a whole number of lines (asserted
+/// below), so one starting off a line boundary would touch one line more.
+#[repr(C, align(64))]
 pub struct WideNode<K: WideLanes> {
     /// `[minima, maxima]`, per axis one register of the children's planes.
     pub planes: [[K; 3]; 2],
