@@ -614,3 +614,33 @@ fn a_convex_dielectric_with_neighbours_in_its_box_keeps_the_full_hits() {
     }
     assert!(exits > 3_000, "{exits} rays take the shortcut");
 }
+
+#[test]
+fn work_per_ray_follows_the_path_each_ray_takes() {
+    let scene = scene();
+    let tris = scene.triangles().unwrap();
+    let rays = rays(tris);
+    let soa = volley::packet::RaySoA::new(&rays, None);
+    let stream = volley::packet::RayStream::new(&rays, &soa);
+    for name in ["objects-auto-wt", "objects-wide-wt", "objects-nested-wt"] {
+        let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+        let work = a.work_per_ray(&stream, None).unwrap();
+        assert_eq!(work.steps_unit, "nodes");
+        for (i, r) in rays.iter().enumerate() {
+            let (s, p) = (work.steps[i], work.prims[i]);
+            if a.closest_hit(r).is_some() {
+                assert!(
+                    s >= 1.0 && p >= 1.0,
+                    "{name}: ray {i} hit with {s} steps, {p} tests"
+                );
+            }
+        }
+        let total: f64 = work.steps.iter().map(|&s| s as f64).sum();
+        let summary = a.work(&stream, None);
+        let (_, per_ray) = summary.figures[0];
+        assert!(
+            (per_ray.value() - total / rays.len() as f64).abs() < 1e-6,
+            "{name}"
+        );
+    }
+}

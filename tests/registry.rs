@@ -70,12 +70,14 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // single-register names + 6 large ones); grids: 2 layouts × 2
     // insertions × 2 nestings × (2 scalar + 11 packet names); wide BVHs in
     // 3 arities × 4 orders × 2 builders × (3 tests + triangle blocks with
-    // 2 tests); 3 lists.
+    // 2 tests); 3 lists; scenes of objects: 2 tests × 5 choices × with and
+    // without the dielectric shortcut.
     let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6);
     let wide = 3 * 4 * 2 * (3 + 2);
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
-    assert_eq!(volley.count(), bvh + wide + grid + 3);
+    let objects = 2 * 5 * 2;
+    assert_eq!(volley.count(), bvh + wide + grid + 3 + objects);
 }
 
 /// Every built entry over a small triangle or sphere scene: the
@@ -255,15 +257,19 @@ fn type_key(spec: &AccelSpec) -> String {
             };
             format!("grid {} {} {shape:?}", g.layout, g.test)
         }
+        // One type per test: the choice and the shortcut are read at run
+        // time.
+        AccelSpec::Objects(o) => format!("objects {}", o.test),
         other => other.to_string(),
     }
 }
 
 /// The full matrix has 111 accelerator types of binary BVHs and grids and
-/// 60 of wide BVHs (each its own monomorphized kernels), and 3 lists; a
-/// default build compiles 43 of the 111 and 21 of the 60.
+/// 60 of wide BVHs (each its own monomorphized kernels), 3 lists and 2
+/// scenes of objects; a default build compiles 43 of the 111, 21 of the 60
+/// and the watertight scene of objects.
 #[test]
-fn a_default_build_compiles_67_of_the_174_accelerator_types() {
+fn a_default_build_compiles_68_of_the_176_accelerator_types() {
     let volley: Vec<_> = registry()
         .entries()
         .iter()
@@ -275,13 +281,13 @@ fn a_default_build_compiles_67_of_the_174_accelerator_types() {
             .collect::<HashSet<_>>()
             .len()
     };
-    assert_eq!(types(false), 111 + 60 + 3);
+    assert_eq!(types(false), 111 + 60 + 3 + 2);
     assert_eq!(
         types(true),
         if FULL_MATRIX {
-            111 + 60 + 3
+            111 + 60 + 3 + 2
         } else {
-            43 + 21 + 3
+            43 + 21 + 3 + 1
         }
     );
 }

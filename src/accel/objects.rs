@@ -10,8 +10,10 @@ use crate::bvh::{BuildParams, SignOrdered};
 use crate::geometry::Triangle;
 use crate::objects::choose::{CostModel, ObjectsError, build_objects};
 use crate::objects::{ObjectChoice, ObjectsBuild, Partition, SceneObject};
+use crate::packet::RayStream;
 use crate::ray::{Hit, NO_INSTANCE, Ray};
 use crate::scene::ObjectSpan;
+use crate::work::{Figure, RayWork, WorkBasis, WorkSummary};
 
 /// A two-level scene over a scene's objects, its hits the scene's (ids in
 /// the scene's order, no instance).
@@ -62,6 +64,29 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
         match &self.build.scene.leaves.objects[..] {
             [o] => Some(o),
             _ => None,
+        }
+    }
+
+    /// The steps and primitive tests of [`Accelerator::closest_hit`] on
+    /// `ray`, along the path it takes.
+    fn ray_work(&self, ray: &Ray) -> (u64, u64) {
+        if self.shortcut {
+            for s in &self.build.shortcuts {
+                if s.exit(ray).is_some() {
+                    let (_, steps, prims) = s.object.trace_counted(ray);
+                    return (steps, prims);
+                }
+            }
+        }
+        match self.single() {
+            Some(o) => {
+                let (_, steps, prims) = o.trace_counted(ray);
+                (steps, prims)
+            }
+            None => {
+                let (_, top, steps, prims) = self.build.scene.closest_hit_work::<SignOrdered>(ray);
+                (top.nodes + steps, prims)
+            }
         }
     }
 
@@ -184,6 +209,33 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
 
     fn decisions(&self) -> Vec<Decision> {
         decisions(&self.build)
+    }
+
+    /// Steps are nodes: the top level's, the objects' tree nodes, and a
+    /// grid object's cells.
+    fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<RayWork> {
+        let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
+        for (k, r) in stream.rays.iter().enumerate() {
+            let (steps, prims) = self.ray_work(r);
+            work.steps[k] = steps as f32;
+            work.prims[k] = prims as f32;
+        }
+        Some(work)
+    }
+
+    fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
+        let (steps, prims) = stream
+            .rays
+            .iter()
+            .map(|r| self.ray_work(r))
+            .fold((0, 0), |(s, p), (a, b)| (s + a, p + b));
+        let n = stream.len().max(1) as f64;
+        WorkSummary {
+            figures: vec![
+                ("nodes per ray", Figure::PerRay(steps as f64 / n)),
+                ("prim tests per ray", Figure::PerRay(prims as f64 / n)),
+            ],
+        }
     }
 
     fn bytes(&self) -> usize {

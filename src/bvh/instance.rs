@@ -26,6 +26,7 @@ use crate::geometry::{Intersector, Primitive};
 use crate::ray::{Hit, Ray};
 use glam::{Affine3A, Vec3};
 use std::ops::Range;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// A structure an instance can place: traced in its own frame.
 pub trait Object: Send + Sync {
@@ -33,6 +34,13 @@ pub trait Object: Send + Sync {
     fn bounds(&self) -> Aabb;
     /// The closest hit of `ray` in `(tmin, tmax]` (with `ANY`, any hit).
     fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit>;
+
+    /// The closest hit with the work it took: traversal steps (nodes, or
+    /// cells of a grid) and primitive tests. Objects that do not count
+    /// report none.
+    fn trace_counted(&self, ray: &Ray) -> (Option<Hit>, u64, u64) {
+        (self.trace::<false>(ray), 0, 0)
+    }
 }
 
 /// A one-level BVH as an object, traversed in the notes' sign order.
@@ -113,6 +121,42 @@ impl<S: Object> InstanceLeaves<S> {
     }
 }
 
+impl<S: Object> InstanceLeaves<S> {
+    /// The leaf test over instances `items`, each object traced by `trace`.
+    #[inline(always)]
+    fn test_with<const ANY: bool>(
+        &self,
+        ray: &Ray,
+        items: Range<usize>,
+        best: &mut Option<Hit>,
+        tmax: &mut f32,
+        mut trace: impl FnMut(&S, &Ray) -> Option<Hit>,
+    ) -> bool {
+        for k in items {
+            let local = self.local_ray(k, ray, *tmax);
+            // A transformed direction can underflow to zero or overflow:
+            // such a ray meets nothing in the instance.
+            if local.validate().is_err() {
+                continue;
+            }
+            let object = &self.objects[self.placed[k].object as usize];
+            let Some(h) = trace(object, &local) else {
+                continue;
+            };
+            let hit = h.in_instance(self.ids[k]);
+            if ANY {
+                *best = Some(hit);
+                return true;
+            }
+            if best.is_none_or(|b| hit.closer_than(&b)) {
+                *best = Some(hit);
+                *tmax = hit.t;
+            }
+        }
+        false
+    }
+}
+
 impl<S: Object> LeafTest for InstanceLeaves<S> {
     type Prepared = ();
 
@@ -128,28 +172,41 @@ impl<S: Object> LeafTest for InstanceLeaves<S> {
         best: &mut Option<Hit>,
         tmax: &mut f32,
     ) -> bool {
-        for k in items {
-            let local = self.local_ray(k, ray, *tmax);
-            // A transformed direction can underflow to zero or overflow:
-            // such a ray meets nothing in the instance.
-            if local.validate().is_err() {
-                continue;
-            }
-            let object = &self.objects[self.placed[k].object as usize];
-            let Some(h) = object.trace::<ANY>(&local) else {
-                continue;
-            };
-            let hit = h.in_instance(self.ids[k]);
-            if ANY {
-                *best = Some(hit);
-                return true;
-            }
-            if best.is_none_or(|b| hit.closer_than(&b)) {
-                *best = Some(hit);
-                *tmax = hit.t;
-            }
-        }
-        false
+        self.test_with::<ANY>(ray, items, best, tmax, |o, r| o.trace::<ANY>(r))
+    }
+}
+
+/// The leaves of a two-level tree, adding up the work of every object
+/// traced ([`Object::trace_counted`]): steps and primitive tests.
+struct CountedLeaves<'a, S: Object> {
+    leaves: &'a InstanceLeaves<S>,
+    /// Steps and primitive tests (atomics: a leaf test is `Sync`; one
+    /// thread counts).
+    steps: AtomicU64,
+    prims: AtomicU64,
+}
+
+impl<S: Object> LeafTest for CountedLeaves<'_, S> {
+    type Prepared = ();
+
+    #[inline(always)]
+    fn prepare(&self, _: &Ray) {}
+
+    fn test<const ANY: bool>(
+        &self,
+        _: &(),
+        ray: &Ray,
+        items: Range<usize>,
+        best: &mut Option<Hit>,
+        tmax: &mut f32,
+    ) -> bool {
+        self.leaves
+            .test_with::<ANY>(ray, items, best, tmax, |o, r| {
+                let (h, steps, prims) = o.trace_counted(r);
+                self.steps.fetch_add(steps, Ordering::Relaxed);
+                self.prims.fetch_add(prims, Ordering::Relaxed);
+                h
+            })
     }
 }
 
@@ -251,6 +308,24 @@ impl<S: Object> TwoLevel<S> {
         counters: &mut TraversalCounters,
     ) -> Option<Hit> {
         traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, counters)
+    }
+
+    /// The closest hit with all the work it took: the top level's nodes
+    /// (`prims` counting instances entered), and the steps and primitive
+    /// tests of the objects traced ([`Object::trace_counted`]).
+    pub fn closest_hit_work<O: ChildOrder>(
+        &self,
+        ray: &Ray,
+    ) -> (Option<Hit>, TraversalCounters, u64, u64) {
+        let counted = CountedLeaves {
+            leaves: &self.leaves,
+            steps: AtomicU64::new(0),
+            prims: AtomicU64::new(0),
+        };
+        let mut top = TraversalCounters::default();
+        let hit = traverse::<_, _, O, false, _>(&self.nodes, &counted, ray, &mut top);
+        let (steps, prims) = (counted.steps.into_inner(), counted.prims.into_inner());
+        (hit, top, steps, prims)
     }
 
     pub fn instances(&self) -> usize {

@@ -297,7 +297,7 @@ pub fn build_objects<I: BlockTest>(
     }
     let (mut partition, mut merged, mut split_ns, mut merged_ns) =
         (Partition::Split, None, None, None);
-    let (shortcuts, dielectrics) = prove_dielectrics::<I>(tris, &spans, &choices, params)?;
+    let (shortcuts, dielectrics) = prove_dielectrics::<I>(tris, &spans, params)?;
     let count = objects.len();
     let mut scene = TwoLevel::build(objects, &identities(count), params)?;
     if count <= 1 {
@@ -343,12 +343,11 @@ pub fn build_objects<I: BlockTest>(
 }
 
 /// The shortcut of each object marked as a dielectric, where it is proven
-/// ([`super::dielectric`]), under the structure chosen for the object.
+/// ([`super::dielectric`]), under a wide BVH of its own.
 #[allow(clippy::type_complexity)]
 fn prove_dielectrics<I: BlockTest>(
     tris: &[Triangle],
     spans: &[&ObjectSpan],
-    choices: &[ObjectChoice],
     params: BuildParams,
 ) -> Result<(Vec<Shortcut<I>>, Vec<(String, Result<String, Refusal>)>), ObjectsError> {
     let own = |s: &ObjectSpan| &tris[s.ids.start as usize..s.ids.end as usize];
@@ -361,12 +360,19 @@ fn prove_dielectrics<I: BlockTest>(
             .map(|(_, s)| (s.name.as_str(), own(s), s.ids.start));
         match prove(own(span), span.ids.start, others) {
             Ok(proof) => {
-                let object =
-                    SceneObject::<I>::build(choices[k].chosen, own(span), span.ids.start, params)
-                        .map_err(|source| ObjectsError::Geometry {
-                        object: span.name.clone(),
-                        source,
-                    })?;
+                // The wide BVH for the rays inside: a dielectric is small
+                // and its rays start inside it, where a block of triangles
+                // per leaf does best whatever the whole-box sample weighs.
+                let object = SceneObject::<I>::build(
+                    ObjectStructure::Wide,
+                    own(span),
+                    span.ids.start,
+                    params,
+                )
+                .map_err(|source| ObjectsError::Geometry {
+                    object: span.name.clone(),
+                    source,
+                })?;
                 record.push((span.name.clone(), Ok(proof.how.clone())));
                 shortcuts.push(Shortcut {
                     object,

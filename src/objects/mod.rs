@@ -239,4 +239,10 @@ impl<I: BlockTest> Object for SceneObject<I> {
     fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
         self.accel.trace::<ANY>(ray).map(|h| self.to_scene(h))
     }
+
+    /// Steps are nodes in a tree and cells in a grid.
+    fn trace_counted(&self, ray: &Ray) -> (Option<Hit>, u64, u64) {
+        let (h, w) = self.accel.closest_hit_counted(ray);
+        (h.map(|h| self.to_scene(h)), w.nodes + w.cells, w.prims)
+    }
 }
