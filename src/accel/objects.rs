@@ -192,9 +192,10 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
         let shortcuts = self.shortcut && !self.build.shortcuts.is_empty();
         match self.single() {
-            // One structure and no shortcut: its kernel, once per batch.
-            Some(o) if !shortcuts => o.trace_batch(rays, hits),
-            _ => {
+            // One structure: its kernel, matched once per batch.
+            Some(o) if shortcuts => o.trace_batch(rays, hits, |r| self.shortcut_hit(r)),
+            Some(o) => o.trace_batch(rays, hits, |_| None),
+            None => {
                 for (r, h) in rays.iter().zip(hits.iter_mut()) {
                     *h = self.closest_hit(r);
                 }

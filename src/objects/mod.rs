@@ -211,21 +211,36 @@ impl<I: BlockTest> SceneObject<I> {
 }
 
 impl<I: BlockTest> SceneObject<I> {
-    /// The closest hit of each ray, ids the scene's: the structure is
-    /// matched once for the batch, and its kernel runs in the loop.
-    pub fn trace_batch(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
-        fn each<S: Object>(s: &S, first: u32, rays: &[Ray], hits: &mut [Option<Hit>]) {
+    /// The closest hit of each ray, ids the scene's, where `first` (tried
+    /// first, for each ray) gives none: the structure is matched once for
+    /// the batch, and its kernel runs in the loop.
+    pub fn trace_batch(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Option<Hit>],
+        first: impl Fn(&Ray) -> Option<Hit>,
+    ) {
+        #[inline(always)]
+        fn each<S: Object>(
+            s: &S,
+            base: u32,
+            rays: &[Ray],
+            hits: &mut [Option<Hit>],
+            first: impl Fn(&Ray) -> Option<Hit>,
+        ) {
             for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                *h = s.trace::<false>(r).map(|h| Hit {
-                    prim: h.prim + first,
-                    ..h
+                *h = first(r).or_else(|| {
+                    s.trace::<false>(r).map(|h| Hit {
+                        prim: h.prim + base,
+                        ..h
+                    })
                 });
             }
         }
         match &self.accel {
-            ObjectAccel::Bvh2(b) => each(b, self.first_id, rays, hits),
-            ObjectAccel::Wide(w) => each(w, self.first_id, rays, hits),
-            ObjectAccel::Grid(g) => each(g, self.first_id, rays, hits),
+            ObjectAccel::Bvh2(b) => each(b, self.first_id, rays, hits, first),
+            ObjectAccel::Wide(w) => each(w, self.first_id, rays, hits, first),
+            ObjectAccel::Grid(g) => each(g, self.first_id, rays, hits, first),
         }
     }
 }
