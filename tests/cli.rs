@@ -245,3 +245,54 @@ fn cost_images_write_a_png_and_json_totals() {
     assert_eq!(img.width(), 96);
     assert!(img.height() > 64, "a legend below the image");
 }
+
+/// `stats` on a scene of objects prints each object's choice and the
+/// dielectric shortcut's proof; a ray set a scene cannot have is named.
+#[test]
+fn objects_say_what_they_chose_and_missing_ray_sets_are_named() {
+    let out = volley(&[
+        "stats",
+        "--scene",
+        "glass-table",
+        "--accel",
+        "objects-auto-wt",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let objects = rows[0]["objects"].as_array().unwrap();
+    assert_eq!(objects.len(), 9, "8 objects and the whole scene");
+    let glass = &objects[0];
+    assert_eq!(glass["object"], "glass");
+    let proof = glass["dielectric_shortcut"].as_str().unwrap();
+    assert!(proof.starts_with("taken: closed"), "{proof}");
+    for o in objects {
+        let chosen = o["chosen"].as_str().unwrap();
+        assert!(o[chosen].as_str().unwrap().contains("ns per ray"), "{o}");
+    }
+    let out = volley(&[
+        "report",
+        "--scene",
+        "teapot.obj",
+        "--rays",
+        "refract",
+        "--accel",
+        "bvh2-sah-sign-scalar-wt",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    if err.contains("not found") {
+        eprintln!("skipped the refract check: {err}");
+        return;
+    }
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains(
+            "teapot: no refract rays: no primary ray hits an object marked as a dielectric"
+        ),
+        "{err}"
+    );
+}

@@ -68,7 +68,9 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
     }
 
     /// The steps and primitive tests of [`Accelerator::closest_hit`] on
-    /// `ray`, along the path it takes.
+    /// `ray`, along the path it takes (a shortcut tried and not taken, for
+    /// a ray in a dielectric's box that does not start inside it, is not
+    /// counted).
     fn ray_work(&self, ray: &Ray) -> (u64, u64) {
         if self.shortcut {
             for s in &self.build.shortcuts {

@@ -765,6 +765,14 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
     let mut bar: Option<ProgressBar> = None;
     let rows = plan.run(|p| match p {
         run::Progress::Reference { scene } => eprintln!("{scene}: computing reference hits ..."),
+        run::Progress::NoRays { scene, set } => eprintln!(
+            "{scene}: no {} rays: {}",
+            set.name(),
+            match set {
+                RaySet::Refract => "no primary ray hits an object marked as a dielectric",
+                _ => "bounce rays need a triangle scene",
+            }
+        ),
         run::Progress::Scene { scene, rows } => bar = Some(progress(rows as u64, scene)),
         run::Progress::Batch { scene, names } => {
             if let Some(b) = &bar {

@@ -44,6 +44,10 @@ pub struct Plan<'a> {
 pub enum Progress<'a> {
     /// The reference hits of a scene's rays are being computed.
     Reference { scene: &'a str },
+    /// A ray set asked for has no rays in this scene (bounce rays of a
+    /// sphere scene; refracted rays where no primary ray hits a
+    /// dielectric).
+    NoRays { scene: &'a str, set: RaySet },
     /// A scene's measurements start: `rows` rows in all.
     Scene { scene: &'a str, rows: usize },
     /// A batch of accelerators is built and measured.
@@ -131,6 +135,14 @@ impl Plan<'_> {
             progress(Progress::Reference { scene: &scene.name });
             let reference = SceneReference::new(scene);
             let mut prepared = protocol_rays(scene, &reference, self.sets);
+            for &set in self.sets {
+                if !prepared.iter().any(|p| p.name == set.name()) {
+                    progress(Progress::NoRays {
+                        scene: &scene.name,
+                        set,
+                    });
+                }
+            }
             for (name, r) in self.files {
                 prepared.push(PreparedRays {
                     name: name.clone(),
