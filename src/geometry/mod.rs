@@ -177,6 +177,13 @@ pub(crate) fn one_lane<P: Primitive, I: PacketIntersector<P>>(
 /// (see [`GeometryError::ExtentOverflow`]; found by fuzzing: a triangle
 /// soup spanning -3.4e38 to 3e38 made grids with infinite cells that missed
 /// hits).
+/// The box around every primitive of `prims` (empty for none).
+pub fn bounds_of<P: Primitive>(prims: &[P]) -> crate::aabb::Aabb {
+    prims
+        .iter()
+        .fold(crate::aabb::Aabb::EMPTY, |acc, p| acc.union(&p.bounds()))
+}
+
 pub fn validate_all<P: Primitive>(prims: &[P]) -> Result<(), GeometryError> {
     if prims.len() > u32::MAX as usize {
         return Err(GeometryError::TooMany { count: prims.len() });

@@ -39,7 +39,7 @@ use crate::accel::spec::ObjectStructure;
 use crate::bvh::BuildParams;
 use crate::bvh::instance::{Instance, InstanceError, TwoLevel};
 use crate::bvh::wide::BlockTest;
-use crate::geometry::{GeometryError, Triangle};
+use crate::geometry::{GeometryError, Triangle, bounds_of};
 use crate::grid::GridParams;
 use crate::ray::Ray;
 use crate::scene::{ObjectSpan, Pcg32};
@@ -444,9 +444,7 @@ fn choose<I: BlockTest>(
         source,
     };
     let build = |s| SceneObject::<I>::build(s, own, span.ids.start, params).map_err(geometry);
-    let bounds = own.iter().fold(Aabb::EMPTY, |b, t| {
-        b.union(&<Triangle as crate::geometry::Primitive>::bounds(t))
-    });
+    let bounds = bounds_of(own);
     let rays = sample_rays(&bounds, SAMPLE_RAYS, seed);
 
     // The figures every choice prints, from the flat grid and the BVH2.

@@ -165,7 +165,7 @@ pub fn prove<'a>(
     if volume < 0.0 {
         normals.iter_mut().for_each(|n| *n = -*n);
     }
-    let bounds = tris.iter().fold(Aabb::EMPTY, |b, t| b.union(&t.bounds()));
+    let bounds = crate::geometry::bounds_of(tris);
     let margin = MARGIN * bounds.diagonal() as f64;
     let pad = glam::Vec3::splat(2.0 * margin as f32);
     let near = Aabb::new(bounds.min - pad, bounds.max + pad);

@@ -194,19 +194,14 @@ impl<I: BlockTest> SceneObject<I> {
         Ok(SceneObject {
             accel,
             first_id,
-            bounds: tris.iter().fold(Aabb::EMPTY, |b, t| {
-                b.union(&<Triangle as crate::geometry::Primitive>::bounds(t))
-            }),
+            bounds: crate::geometry::bounds_of(tris),
             build_ms: start.elapsed().as_secs_f64() * 1e3,
         })
     }
 
     #[inline(always)]
     fn to_scene(&self, h: Hit) -> Hit {
-        Hit {
-            prim: h.prim + self.first_id,
-            ..h
-        }
+        to_scene(h, self.first_id)
     }
 }
 
@@ -229,12 +224,7 @@ impl<I: BlockTest> SceneObject<I> {
             first: impl Fn(&Ray) -> Option<Hit>,
         ) {
             for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                *h = first(r).or_else(|| {
-                    s.trace::<false>(r).map(|h| Hit {
-                        prim: h.prim + base,
-                        ..h
-                    })
-                });
+                *h = first(r).or_else(|| s.trace::<false>(r).map(|h| to_scene(h, base)));
             }
         }
         match &self.accel {
@@ -259,5 +249,15 @@ impl<I: BlockTest> Object for SceneObject<I> {
     fn trace_counted(&self, ray: &Ray) -> (Option<Hit>, u64, u64) {
         let (h, w) = self.accel.closest_hit_counted(ray);
         (h.map(|h| self.to_scene(h)), w.nodes + w.cells, w.prims)
+    }
+}
+
+/// A hit of an object's structure as the scene's: its primitive id offset
+/// by the object's first id.
+#[inline(always)]
+fn to_scene(h: Hit, first_id: u32) -> Hit {
+    Hit {
+        prim: h.prim + first_id,
+        ..h
     }
 }

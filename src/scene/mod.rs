@@ -28,7 +28,7 @@ pub use registry::{
 
 use crate::aabb::Aabb;
 use crate::accel::spec::PrimKind;
-use crate::geometry::{GeometryError, Primitive, Sphere, Triangle};
+use crate::geometry::{GeometryError, Primitive, Sphere, Triangle, bounds_of};
 use std::path::PathBuf;
 
 /// Why a scene or mesh could not be loaded. Every message is one line that
@@ -228,10 +228,4 @@ impl Scene {
             Geometry::Spheres(s) => tessellate_spheres(s, FLAKE_SUBDIV),
         }
     }
-}
-
-fn bounds_of<P: Primitive>(prims: &[P]) -> Aabb {
-    prims
-        .iter()
-        .fold(Aabb::EMPTY, |acc, p| acc.union(&p.bounds()))
 }
