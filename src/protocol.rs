@@ -138,11 +138,13 @@ pub fn bounce_ray(primary: &Ray, index: u32, t: f32, tri: &Triangle, diagonal: f
 /// The bounce rays of a scene from its primary rays and their reference
 /// hits, in primary order (misses make no bounce ray). Degenerate seeding
 /// triangles (no normal) make no bounce ray either, as their direction would
-/// be NaN; the protocol's scenes have none that a primary ray hits.
+/// be NaN; the protocol's scenes have none that a primary ray hits. In an
+/// instanced scene the seeding triangle is the one the hit's instance
+/// places ([`Scene::world_triangle`]).
 pub fn bounce_rays(scene: &Scene, primary: &[Ray], reference: &[Option<RefHit>]) -> Vec<Ray> {
-    let Some(tris) = scene.triangles() else {
+    if scene.triangles().is_none() {
         return Vec::new();
-    };
+    }
     let diagonal = scene.bounds().diagonal();
     primary
         .iter()
@@ -150,13 +152,8 @@ pub fn bounce_rays(scene: &Scene, primary: &[Ray], reference: &[Option<RefHit>])
         .enumerate()
         .filter_map(|(i, (ray, hit))| {
             let hit = hit.as_ref()?;
-            let r = bounce_ray(
-                ray,
-                i as u32,
-                hit.t as f32,
-                &tris[hit.prim as usize],
-                diagonal,
-            );
+            let tri = scene.world_triangle(hit.instance, hit.prim)?;
+            let r = bounce_ray(ray, i as u32, hit.t as f32, &tri, diagonal);
             r.dir.is_finite().then_some(r)
         })
         .collect()
@@ -172,9 +169,9 @@ pub const GLASS_INDEX: f32 = 1.5;
 /// diagonal into the object along the geometric normal, as the bounce rays
 /// are moved off their surface.
 pub fn refracted_rays(scene: &Scene, primary: &[Ray], reference: &[Option<RefHit>]) -> Vec<Ray> {
-    let Some(tris) = scene.triangles() else {
+    if scene.triangles().is_none() {
         return Vec::new();
-    };
+    }
     let glass: Vec<std::ops::Range<u32>> = scene
         .objects
         .iter()
@@ -188,7 +185,7 @@ pub fn refracted_rays(scene: &Scene, primary: &[Ray], reference: &[Option<RefHit
         .filter_map(|(ray, hit)| {
             let hit = hit.as_ref()?;
             glass.iter().any(|g| g.contains(&hit.prim)).then_some(())?;
-            let tri = &tris[hit.prim as usize];
+            let tri = scene.world_triangle(hit.instance, hit.prim)?;
             let p = ray.origin + hit.t as f32 * ray.dir;
             let c = (tri.v1 - tri.v0).cross(tri.v2 - tri.v0);
             let mut n = c / c.length();

@@ -8,14 +8,17 @@
 //! more nodes, never fewer. The tests check the BVH path against brute force.
 
 use crate::geometry::{Sphere, Triangle};
-use crate::ray::Ray;
-use glam::DVec3;
+use crate::ray::{NO_INSTANCE, Ray};
+use glam::{DAffine3, DVec3};
 
 /// A reference hit: primitive id, distance and the barycentric weights of the
 /// second and third vertex (for spheres, 0).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RefHit {
     pub prim: u32,
+    /// The instance of an instanced scene ([`InstancedReference`]);
+    /// [`crate::ray::NO_INSTANCE`] otherwise.
+    pub instance: u32,
     pub t: f64,
     pub b1: f64,
     pub b2: f64,
@@ -168,22 +171,26 @@ struct RefNode {
 /// The reference tracer over one scene's primitives.
 pub struct Reference<P: RefPrimitive> {
     prims: Vec<P>,
-    nodes: Vec<RefNode>,
-    order: Vec<u32>,
+    tree: RefTree,
 }
 
 /// Relative padding of the reference box test, far above f64 rounding of a
 /// slab distance: the padded test can only accept more boxes.
 const PAD: f64 = 1e-9;
 
-impl<P: RefPrimitive> Reference<P> {
-    /// Builds the f64 BVH (median splits on the largest axis, 4 per leaf).
-    pub fn new(prims: &[P]) -> Self {
-        let boxes: Vec<(DVec3, DVec3)> = prims.iter().map(|p| p.bounds_f64()).collect();
-        let mut order: Vec<u32> = (0..prims.len() as u32).collect();
+/// A median-split f64 tree over boxes (4 per leaf), depth-first, and its
+/// conservative walk.
+struct RefTree {
+    nodes: Vec<RefNode>,
+    order: Vec<u32>,
+}
+
+impl RefTree {
+    fn build(boxes: &[(DVec3, DVec3)]) -> RefTree {
+        let mut order: Vec<u32> = (0..boxes.len() as u32).collect();
         let mut nodes = Vec::new();
-        if !prims.is_empty() {
-            let mut stack = vec![(0usize, prims.len(), None::<usize>)];
+        if !boxes.is_empty() {
+            let mut stack = vec![(0usize, boxes.len(), None::<usize>)];
             while let Some((s, e, parent)) = stack.pop() {
                 let me = nodes.len();
                 if let Some(p) = parent {
@@ -232,10 +239,61 @@ impl<P: RefPrimitive> Reference<P> {
                 stack.push((s, s + mid, None));
             }
         }
+        RefTree { nodes, order }
+    }
+
+    /// The closest of the hits `test(id, tmax)` gives over every item whose
+    /// box the ray `o + t d`, `t` in `(tmin, tmax]`, may meet; `tmax`
+    /// shrinks to each hit taken. `closer(new, best)` breaks ties.
+    fn closest(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        tmin: f64,
+        mut tmax: f64,
+        mut test: impl FnMut(u32, f64) -> Option<RefHit>,
+    ) -> Option<RefHit> {
+        let mut best: Option<RefHit> = None;
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut stack = vec![0usize];
+        while let Some(i) = stack.pop() {
+            let n = &self.nodes[i];
+            if !box_hit(n.lo, n.hi, o, d, tmin, tmax) {
+                continue;
+            }
+            if n.count > 0 {
+                for k in n.index as usize..(n.index + n.count) as usize {
+                    if let Some(h) = test(self.order[k], tmax)
+                        && best.is_none_or(|b| closer(&h, &b))
+                    {
+                        tmax = h.t;
+                        best = Some(h);
+                    }
+                }
+            } else {
+                stack.push(n.index as usize);
+                stack.push(i + 1);
+            }
+        }
+        best
+    }
+}
+
+/// The closest-hit rule: smaller `t`, then the lower instance, then the
+/// lower primitive id.
+fn closer(a: &RefHit, b: &RefHit) -> bool {
+    (a.t, a.instance, a.prim) < (b.t, b.instance, b.prim)
+}
+
+impl<P: RefPrimitive> Reference<P> {
+    /// Builds the f64 BVH (median splits on the largest axis, 4 per leaf).
+    pub fn new(prims: &[P]) -> Self {
+        let boxes: Vec<(DVec3, DVec3)> = prims.iter().map(|p| p.bounds_f64()).collect();
         Reference {
             prims: prims.to_vec(),
-            nodes,
-            order,
+            tree: RefTree::build(&boxes),
         }
     }
 
@@ -258,6 +316,7 @@ impl<P: RefPrimitive> Reference<P> {
                 if best.is_none_or(|b| t < b.t) {
                     best = Some(RefHit {
                         prim: i as u32,
+                        instance: NO_INSTANCE,
                         t,
                         b1,
                         b2,
@@ -271,42 +330,136 @@ impl<P: RefPrimitive> Reference<P> {
 
     /// Closest hit through the f64 BVH: the same answer as brute force.
     pub fn closest_hit(&self, ray: &Ray) -> Option<RefHit> {
-        if self.nodes.is_empty() || !ray_is_traceable(ray) {
+        if !ray_is_traceable(ray) {
+            return None;
+        }
+        self.closest_hit_f64(
+            dv(ray.origin),
+            dv(ray.dir),
+            ray.tmin as f64,
+            ray.tmax as f64,
+        )
+    }
+
+    /// The closest hit of the f64 ray `o + t d`, `t` in `(tmin, tmax]`.
+    pub fn closest_hit_f64(&self, o: DVec3, d: DVec3, tmin: f64, tmax: f64) -> Option<RefHit> {
+        self.tree.closest(o, d, tmin, tmax, |id, tmax| {
+            let (t, b1, b2) = self.prims[id as usize].intersect_f64(o, d, tmin, tmax)?;
+            Some(RefHit {
+                prim: id,
+                instance: NO_INSTANCE,
+                t,
+                b1,
+                b2,
+            })
+        })
+    }
+}
+
+/// The f64 reference of an instanced scene: each mesh's [`Reference`] in
+/// its own frame, and a tree over the instances' boxes in the scene's
+/// frame. A ray enters an instance through the f64 inverse of its
+/// transform (the transform itself exact from f32), so that `t` is the
+/// scene's distance; hits name the instance and the mesh triangle's scene
+/// id. Closest hit: smaller `t`, then the lower instance, then the lower
+/// triangle id, as [`crate::ray::Hit::closer_than`].
+pub struct InstancedReference {
+    meshes: Vec<Reference<Triangle>>,
+    /// The scene id of each mesh's first triangle.
+    first: Vec<u32>,
+    /// Per instance: its mesh and the map into the mesh's frame (`None`:
+    /// the identity).
+    placed: Vec<(u32, Option<DAffine3>)>,
+    tree: RefTree,
+}
+
+impl InstancedReference {
+    /// Over an instanced scene's meshes (`spans` of `tris`) and instances,
+    /// which must be valid ([`crate::scene::Scene::validate`]).
+    pub fn new(
+        tris: &[Triangle],
+        spans: &[crate::scene::ObjectSpan],
+        instances: &[crate::bvh::instance::Instance],
+    ) -> Self {
+        let meshes: Vec<Reference<Triangle>> = spans
+            .iter()
+            .map(|s| Reference::new(&tris[s.ids.start as usize..s.ids.end as usize]))
+            .collect();
+        let mesh_box = |m: &Reference<Triangle>| {
+            m.prims
+                .iter()
+                .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), t| {
+                    let (a, b) = t.bounds_f64();
+                    (lo.min(a), hi.max(b))
+                })
+        };
+        let local_boxes: Vec<(DVec3, DVec3)> = meshes.iter().map(mesh_box).collect();
+        let mut boxes = Vec::with_capacity(instances.len());
+        let mut placed = Vec::with_capacity(instances.len());
+        for inst in instances {
+            let (lo, hi) = local_boxes[inst.object as usize];
+            match inst.to_world {
+                None => {
+                    boxes.push((lo, hi));
+                    placed.push((inst.object, None));
+                }
+                Some(m) => {
+                    let m = daffine(&m);
+                    let (mut wlo, mut whi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+                    for k in 0..8 {
+                        let pick =
+                            |bit: usize, a: f64, b: f64| if k >> bit & 1 == 0 { a } else { b };
+                        let c = m.transform_point3(DVec3::new(
+                            pick(0, lo.x, hi.x),
+                            pick(1, lo.y, hi.y),
+                            pick(2, lo.z, hi.z),
+                        ));
+                        wlo = wlo.min(c);
+                        whi = whi.max(c);
+                    }
+                    boxes.push((wlo, whi));
+                    placed.push((inst.object, Some(m.inverse())));
+                }
+            }
+        }
+        InstancedReference {
+            meshes,
+            first: spans.iter().map(|s| s.ids.start).collect(),
+            placed,
+            tree: RefTree::build(&boxes),
+        }
+    }
+
+    /// The closest hit of `ray` over every instance.
+    pub fn closest_hit(&self, ray: &Ray) -> Option<RefHit> {
+        if !ray_is_traceable(ray) {
             return None;
         }
         let (o, d) = (dv(ray.origin), dv(ray.dir));
         let tmin = ray.tmin as f64;
-        let mut tmax = ray.tmax as f64;
-        let mut best: Option<RefHit> = None;
-        let mut stack = vec![0usize];
-        while let Some(i) = stack.pop() {
-            let n = &self.nodes[i];
-            if !box_hit(n.lo, n.hi, o, d, tmin, tmax) {
-                continue;
-            }
-            if n.count > 0 {
-                for k in n.index as usize..(n.index + n.count) as usize {
-                    let id = self.order[k];
-                    if let Some((t, b1, b2)) =
-                        self.prims[id as usize].intersect_f64(o, d, tmin, tmax)
-                        && best.is_none_or(|b| t < b.t || (t == b.t && id < b.prim))
-                    {
-                        best = Some(RefHit {
-                            prim: id,
-                            t,
-                            b1,
-                            b2,
-                        });
-                        tmax = t;
-                    }
-                }
-            } else {
-                stack.push(n.index as usize);
-                stack.push(i + 1);
-            }
-        }
-        best
+        self.tree
+            .closest(o, d, tmin, ray.tmax as f64, |instance, tmax| {
+                let (mesh, to_local) = self.placed[instance as usize];
+                let (lo, ld) = match to_local {
+                    None => (o, d),
+                    Some(m) => (m.transform_point3(o), m.transform_vector3(d)),
+                };
+                let h = self.meshes[mesh as usize].closest_hit_f64(lo, ld, tmin, tmax)?;
+                Some(RefHit {
+                    prim: h.prim + self.first[mesh as usize],
+                    instance,
+                    ..h
+                })
+            })
     }
+}
+
+/// An f32 affine map exactly in f64.
+fn daffine(m: &glam::Affine3A) -> DAffine3 {
+    DAffine3::from_mat3_translation(
+        glam::DMat3::from_cols_array(&m.matrix3.to_cols_array().map(f64::from)),
+        m.translation.as_dvec3(),
+    )
 }
 
 fn ray_is_traceable(ray: &Ray) -> bool {

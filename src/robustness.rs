@@ -661,6 +661,7 @@ pub fn check_case(case: &Case) -> Result<(), Violation> {
         geometry: Geometry::Triangles(tris.clone()),
         camera: Camera::new(Vec3::ZERO, Vec3::Z, 45.0),
         objects: Vec::new(),
+        instances: Vec::new(),
     };
     if valid_scene {
         check_structures(tris)?;

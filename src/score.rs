@@ -28,7 +28,8 @@ pub fn t_error(t: f32, t_ref: f64) -> f64 {
     (t as f64 - t_ref).abs() / t_ref.max(1.0)
 }
 
-/// Classifies one ray.
+/// Classifies one ray. A triangle is the same when its id and its instance
+/// are (in an instanced scene).
 pub fn classify(hit: Option<&Hit>, reference: Option<&RefHit>) -> Agreement {
     match (hit, reference) {
         (None, None) => Agreement::BothMiss,
@@ -36,7 +37,10 @@ pub fn classify(hit: Option<&Hit>, reference: Option<&RefHit>) -> Agreement {
         (None, Some(_)) => Agreement::MissedHit,
         (Some(h), Some(r)) => {
             let t_err = t_error(h.t, r.t);
-            if h.prim == r.prim || t_err <= 1e-6 {
+            // In an instanced scene the same triangle is the same triangle
+            // of the same instance; elsewhere both name no instance.
+            let same = h.prim == r.prim && h.instance == r.instance;
+            if same || t_err <= 1e-6 {
                 Agreement::Agree { t_err }
             } else {
                 Agreement::WrongTriangle { t_err }
@@ -152,6 +156,7 @@ mod tests {
             .map(|i| {
                 Some(RefHit {
                     prim: i as u32,
+                    instance: crate::ray::NO_INSTANCE,
                     t: 10.0,
                     b1: 0.3,
                     b2: 0.3,

@@ -1016,6 +1016,7 @@ fn grid_names_parse_and_build() {
         geometry: volley::scene::Geometry::Triangles(tris),
         camera: volley::scene::auto_camera(&Aabb::new(Vec3::ZERO, Vec3::ONE)),
         objects: Vec::new(),
+        instances: Vec::new(),
     };
     for n in &tri_names {
         let a = build_accelerator(n, &scene, BuildParams::default()).unwrap();
@@ -1041,6 +1042,7 @@ fn grid_names_parse_and_build() {
         geometry: volley::scene::Geometry::Spheres(scene::sphere_flake(1)),
         camera: scene.camera,
         objects: Vec::new(),
+        instances: Vec::new(),
     };
     for n in &grids(PrimKind::Sphere) {
         let a = build_accelerator(n, &spheres, BuildParams::default()).unwrap();

@@ -178,6 +178,7 @@ fn soup_packets_equal_scalar_grid() {
         geometry: Geometry::Triangles(soup(2000, 0.05, 41)),
         camera: scene::Camera::new(Vec3::new(0.5, 0.5, 3.0), Vec3::splat(0.5), 45.0),
         objects: Vec::new(),
+        instances: Vec::new(),
     };
     triangle_scene(&scene, 48, 32);
 }

@@ -63,6 +63,7 @@ fn scene() -> Scene {
         geometry: Geometry::Triangles(tris),
         camera: Camera::new(Vec3::new(0.0, 2.0, 8.0), Vec3::ZERO, 45.0),
         objects,
+        instances: Vec::new(),
     }
 }
 
@@ -225,6 +226,7 @@ fn the_record_holds_the_choice_to_its_estimates() {
     let b = build_objects::<Watertight>(
         tris,
         &scene.objects,
+        &[],
         None,
         BuildParams::default(),
         &CostModel::FITTED,
@@ -290,6 +292,7 @@ fn a_forced_structure_is_every_objects_structure_and_keeps_them_apart() {
         let b = build_objects::<Watertight>(
             tris,
             &scene.objects,
+            &[],
             Some(*s),
             BuildParams::default(),
             &CostModel::FITTED,
@@ -318,6 +321,7 @@ fn one_object_is_one_structure_and_empty_objects_are_dropped() {
     let b = build_objects::<Watertight>(
         &tris,
         &spans,
+        &[],
         None,
         BuildParams::default(),
         &CostModel::FITTED,
@@ -326,9 +330,15 @@ fn one_object_is_one_structure_and_empty_objects_are_dropped() {
     assert_eq!(b.partition, Partition::Single);
     assert_eq!(b.choices.len(), 1);
     assert_eq!(b.scene.leaves.objects.len(), 1);
-    let none =
-        build_objects::<Watertight>(&[], &[], None, BuildParams::default(), &CostModel::FITTED)
-            .unwrap();
+    let none = build_objects::<Watertight>(
+        &[],
+        &[],
+        &[],
+        None,
+        BuildParams::default(),
+        &CostModel::FITTED,
+    )
+    .unwrap();
     assert!(
         none.scene
             .closest_hit::<volley::bvh::SignOrdered>(&Ray::infinite(Vec3::Z, -Vec3::Z))
@@ -344,6 +354,7 @@ fn bad_objects_are_named() {
     let err = build_objects::<Watertight>(
         &tris,
         &gap,
+        &[],
         None,
         BuildParams::default(),
         &CostModel::FITTED,
@@ -365,6 +376,7 @@ fn bad_objects_are_named() {
     match build_objects::<Watertight>(
         &bad,
         &spans,
+        &[],
         None,
         BuildParams::default(),
         &CostModel::FITTED,
@@ -435,6 +447,7 @@ fn the_dielectric_shortcut_gives_the_full_traversals_hits() {
     let b = build_objects::<Watertight>(
         tris,
         &spans,
+        &[],
         None,
         BuildParams::default(),
         &CostModel::FITTED,
@@ -520,6 +533,7 @@ fn a_dielectric_with_something_inside_gets_no_shortcut() {
     let b = build_objects::<Watertight>(
         &tris,
         &spans,
+        &[],
         None,
         BuildParams::default(),
         &CostModel::FITTED,
@@ -577,10 +591,12 @@ fn a_convex_dielectric_with_neighbours_in_its_box_keeps_the_full_hits() {
         geometry: Geometry::Triangles(tris.clone()),
         camera: Camera::new(Vec3::Z * 4.0, Vec3::ZERO, 45.0),
         objects: spans.clone(),
+        instances: Vec::new(),
     };
     let b = build_objects::<Watertight>(
         &tris,
         &spans,
+        &[],
         None,
         BuildParams::default(),
         &CostModel::FITTED,

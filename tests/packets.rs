@@ -173,6 +173,7 @@ fn packets_equal_scalar_on_a_soup_with_axis_and_invalid_rays() {
         geometry: Geometry::Triangles(tris),
         camera: scene::Camera::new(Vec3::new(0.5, 0.5, 3.0), Vec3::splat(0.5), 45.0),
         objects: Vec::new(),
+        instances: Vec::new(),
     };
     let rays: Vec<Ray> = random_rays(2500, 22)
         .into_iter()

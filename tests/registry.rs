@@ -27,6 +27,7 @@ fn soup_scene(n: usize, seed: u64) -> Scene {
         camera: scene::auto_camera(&volley::aabb::Aabb::new(Vec3::ZERO, Vec3::ONE)),
         geometry: Geometry::Triangles(tris),
         objects: Vec::new(),
+        instances: Vec::new(),
     }
 }
 
@@ -37,6 +38,7 @@ fn sphere_scene() -> Scene {
         camera: scene::auto_camera(&volley::aabb::Aabb::new(-Vec3::ONE, Vec3::ONE)),
         geometry: Geometry::Spheres(spheres),
         objects: Vec::new(),
+        instances: Vec::new(),
     }
 }
 
@@ -223,6 +225,7 @@ fn the_list_refuses_what_every_structure_refuses() {
         camera: scene::auto_camera(&volley::aabb::Aabb::new(Vec3::ZERO, Vec3::ONE)),
         geometry: Geometry::Triangles(bad),
         objects: Vec::new(),
+        instances: Vec::new(),
     };
     let list = build_accelerator("list-scalar-wt", &scene, BuildParams::default());
     let bvh = build_accelerator("bvh2-sah-sign-scalar-wt", &scene, BuildParams::default());

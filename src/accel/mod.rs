@@ -22,7 +22,8 @@ mod wide;
 pub use bvh::{BvhAccelerator, BvhPacketAccelerator};
 pub use objects::{Decision, ObjectsAccelerator};
 pub use registry::{
-    AccelError, Entry, Registry, Set, build_accelerator, build_spec, parse_accelerator, registry,
+    AccelError, Entry, Registry, Set, build_accelerator, build_spec, names_for, parse_accelerator,
+    registry, takes_instances,
 };
 pub use spec::{
     AccelSpec, BvhSpec, BvhTraversal, Family, GridSpec, GridTraversal, ObjectStructure,

@@ -4,7 +4,7 @@
 
 use super::Accelerator;
 use super::spec::{AccelSpec, ObjectStructure, ObjectsSpec};
-use crate::bvh::instance::Object;
+use crate::bvh::instance::{Instance, Object};
 use crate::bvh::wide::BlockTest;
 use crate::bvh::{BuildParams, SignOrdered};
 use crate::geometry::Triangle;
@@ -22,6 +22,8 @@ pub struct ObjectsAccelerator<I: BlockTest> {
     /// Whether rays that start inside a proven dielectric are traced
     /// against it alone.
     pub shortcut: bool,
+    /// Whether the scene is instanced: hits keep their instance.
+    instanced: bool,
     name: String,
 }
 
@@ -37,19 +39,31 @@ pub struct Decision {
 
 impl<I: BlockTest> ObjectsAccelerator<I> {
     /// Builds the scene `spec` names (its test must be `I`'s).
+    ///
+    /// `instances` places the objects of an instanced scene (empty: each
+    /// object once, where it lies); its hits then name their instance.
     pub fn build(
         tris: &[Triangle],
         spans: &[ObjectSpan],
+        instances: &[Instance],
         spec: ObjectsSpec,
         params: BuildParams,
     ) -> Result<Self, ObjectsError> {
-        let build = build_objects::<I>(tris, spans, spec.forced, params, &CostModel::FITTED)?;
+        let build = build_objects::<I>(
+            tris,
+            spans,
+            instances,
+            spec.forced,
+            params,
+            &CostModel::FITTED,
+        )?;
         let name = AccelSpec::Objects(ObjectsSpec {
             test: I::TEST,
             ..spec
         })
         .to_string();
         Ok(ObjectsAccelerator {
+            instanced: !instances.is_empty(),
             build,
             shortcut: spec.shortcut,
             name,
@@ -62,8 +76,22 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
     #[inline]
     fn single(&self) -> Option<&SceneObject<I>> {
         match &self.build.scene.leaves.objects[..] {
-            [o] => Some(o),
+            [o] if !self.instanced => Some(o),
             _ => None,
+        }
+    }
+
+    /// A two-level hit as the scene names it: with its instance in an
+    /// instanced scene, else with none (objects are the scene's own parts).
+    #[inline(always)]
+    fn scene_hit(&self, h: Hit) -> Hit {
+        if self.instanced {
+            h
+        } else {
+            Hit {
+                instance: NO_INSTANCE,
+                ..h
+            }
         }
     }
 
@@ -159,14 +187,6 @@ fn decision(c: &ObjectChoice) -> Decision {
     }
 }
 
-#[inline(always)]
-fn scene_hit(h: Hit) -> Hit {
-    Hit {
-        instance: NO_INSTANCE,
-        ..h
-    }
-}
-
 impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     fn name(&self) -> &str {
         &self.name
@@ -174,13 +194,13 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
 
     fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
         if let Some(h) = self.shortcut_hit(ray) {
-            return Some(scene_hit(h));
+            return Some(self.scene_hit(h));
         }
         match self.single() {
             Some(o) => o.trace::<false>(ray),
             None => self.build.scene.closest_hit::<SignOrdered>(ray),
         }
-        .map(scene_hit)
+        .map(|h| self.scene_hit(h))
     }
 
     fn any_hit(&self, ray: &Ray) -> bool {
@@ -276,6 +296,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
                     Partition::Single => "one object",
                     Partition::Split => "objects apart",
                     Partition::Merged => "merged into one",
+                    Partition::Instanced => "instanced",
                 }
                 .to_string(),
             ),
@@ -289,6 +310,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
                     .join(", "),
             ),
             ("nested left out", format!("{left_out} objects")),
+            ("instances", b.scene.instances().to_string()),
             ("top nodes", b.scene.nodes.len().to_string()),
         ];
         rows.push((

@@ -115,6 +115,17 @@ pub enum AccelError {
     /// object's geometry).
     #[error("{name}: {reason}")]
     Objects { name: String, reason: String },
+    /// A one-level structure asked for an instanced scene, whose world is
+    /// never made into one list of triangles.
+    #[error(
+        "'{name}' builds over one list of triangles, but scene {scene} places its meshes by {instances} instances ({triangles} triangles in all); use an objects-… accelerator"
+    )]
+    NeedsFlatScene {
+        name: String,
+        scene: String,
+        instances: usize,
+        triangles: u64,
+    },
     /// A comparison library (Embree) failed to build the named structure.
     #[error("{name}: {reason}")]
     Comparison { name: String, reason: String },
@@ -226,7 +237,33 @@ pub fn build_accelerator(
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
     let (spec, build) = registry().lookup(name, scene.kind())?;
+    if scene.is_instanced() && !takes_instances(&spec) {
+        return Err(AccelError::NeedsFlatScene {
+            name: name.to_string(),
+            scene: scene.name.clone(),
+            instances: scene.instances.len(),
+            triangles: scene.world_primitive_count(),
+        });
+    }
     build(&spec, scene, params)
+}
+
+/// Whether the accelerator of `spec` can trace an instanced scene: the
+/// two-level scenes of objects.
+pub fn takes_instances(spec: &AccelSpec) -> bool {
+    matches!(spec, AccelSpec::Objects(_))
+}
+
+/// The names of `names` that can be built over `scene` (all of them, but
+/// for an instanced scene only those that [`takes_instances`]).
+pub fn names_for(scene: &Scene, names: Vec<String>) -> Vec<String> {
+    if !scene.is_instanced() {
+        return names;
+    }
+    names
+        .into_iter()
+        .filter(|n| AccelSpec::parse_full(n).is_some_and(|s| takes_instances(&s)))
+        .collect()
 }
 
 /// Builds the accelerator of a spec over a scene.
@@ -850,12 +887,11 @@ fn build_objects<I: BlockTest>(
     };
     let tris = prims::<Triangle>(spec, scene)?;
     let built =
-        ObjectsAccelerator::<I>::build(tris, &scene.object_spans(), s, params).map_err(|e| {
-            AccelError::Objects {
+        ObjectsAccelerator::<I>::build(tris, &scene.object_spans(), &scene.instances, s, params)
+            .map_err(|e| AccelError::Objects {
                 name: spec.to_string(),
                 reason: e.to_string(),
-            }
-        })?;
+            })?;
     Ok(Box::new(built))
 }
 

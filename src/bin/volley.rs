@@ -39,7 +39,7 @@ enum Command {
     },
     /// Build accelerators over a scene and print their statistics side by side.
     Stats {
-        /// Scene name or path to an OBJ file.
+        /// Scene name, or path to an OBJ file or a .scene file of instances.
         #[arg(long, default_value = scene::DEFAULT_SCENE)]
         scene: String,
         /// Accelerator names (repeatable, several after one flag, or separated by
@@ -64,7 +64,7 @@ enum Command {
     Report(ReportArgs),
     /// Write the protocol's primary and bounce ray sets of a scene as .rays files.
     Rays {
-        /// Scene name or path to an OBJ file.
+        /// Scene name, or path to an OBJ file or a .scene file of instances.
         #[arg(long, default_value = scene::DEFAULT_SCENE)]
         scene: String,
         /// Output directory (created if missing).
@@ -75,10 +75,10 @@ enum Command {
     Trace(TraceArgs),
     /// Write a scene's triangles as OBJ, so other tracers load the very same triangles.
     Export {
-        /// Scene name or path to an OBJ file.
+        /// Scene name, or path to an OBJ file or a .scene file of instances.
         #[arg(long)]
         scene: String,
-        /// Output .obj file.
+        /// Output .obj file (for an instanced scene, a .scene file, its meshes written beside it).
         #[arg(long)]
         out: PathBuf,
     },
@@ -87,12 +87,13 @@ enum Command {
 /// `volley render`.
 #[derive(clap::Args)]
 struct RenderArgs {
-    /// Scene name or path to an OBJ file.
+    /// Scene name, or path to an OBJ file or a .scene file of instances.
     #[arg(long, default_value = scene::DEFAULT_SCENE)]
     scene: String,
-    /// Accelerator name.
-    #[arg(long, default_value = "bvh2-sah-sign-scalar")]
-    accel: String,
+    /// Accelerator name [default: bvh2-sah-sign-scalar, or objects-auto-wt on an
+    /// instanced scene].
+    #[arg(long)]
+    accel: Option<String>,
     /// Output PNG file.
     #[arg(long)]
     out: PathBuf,
@@ -188,7 +189,7 @@ struct ReportArgs {
 /// `volley trace`.
 #[derive(clap::Args)]
 struct TraceArgs {
-    /// Scene name or path to an OBJ file.
+    /// Scene name, or path to an OBJ file or a .scene file of instances.
     #[arg(long, default_value = scene::DEFAULT_SCENE)]
     scene: String,
     /// The .rays file.
@@ -321,6 +322,34 @@ fn cmd_scenes(json: bool) -> Result<()> {
     Ok(())
 }
 
+/// The accelerator used on an instanced scene when none is named.
+const INSTANCED_DEFAULT: &str = "objects-auto-wt";
+
+/// The accelerator a command uses when none is named: `flat` on a scene
+/// that is one list of primitives, [`INSTANCED_DEFAULT`] on an instanced one.
+fn default_accel(scene: &Scene, flat: &str) -> String {
+    if scene.is_instanced() {
+        INSTANCED_DEFAULT.to_string()
+    } else {
+        flat.to_string()
+    }
+}
+
+/// What a scene holds, for a header line.
+fn describe(scene: &Scene) -> String {
+    if scene.is_instanced() {
+        format!(
+            "{} mesh triangles in {} meshes, {} instances: {} triangles placed",
+            scene.primitive_count(),
+            scene.object_spans().len(),
+            scene.instances.len(),
+            scene.world_primitive_count()
+        )
+    } else {
+        format!("{} {} primitives", scene.primitive_count(), scene.kind())
+    }
+}
+
 fn load(name: &str) -> Result<Scene> {
     Ok(scene::load_scene(name)?)
 }
@@ -333,7 +362,9 @@ fn cmd_stats(
     json: bool,
 ) -> Result<()> {
     let scene = load(scene_name)?;
-    let names: Vec<String> = if accels.is_empty() {
+    let names: Vec<String> = if accels.is_empty() && scene.is_instanced() {
+        vec![INSTANCED_DEFAULT.to_string()]
+    } else if accels.is_empty() {
         Builder::ALL
             .iter()
             .map(|b| format!("bvh2-{}-sign-scalar", b.name()))
@@ -438,10 +469,9 @@ fn cmd_stats(
         return Ok(());
     }
     println!(
-        "scene {} ({} {} primitives), isa {}",
+        "scene {} ({}), isa {}",
         scene.name,
-        scene.primitive_count(),
-        scene.kind(),
+        describe(&scene),
         volley::isa()
     );
     let width = built
@@ -512,6 +542,9 @@ fn cmd_render(args: &RenderArgs) -> Result<()> {
         return Err("image width and height must be at least 1".into());
     }
     let scene = load(scene_name)?;
+    let accel_name = &accel_name
+        .clone()
+        .unwrap_or_else(|| default_accel(&scene, "bvh2-sah-sign-scalar"));
     let accel = build_accelerator(accel_name, &scene, BuildParams::default())?;
     let bar = progress(height as u64, "render");
     if json {
@@ -589,6 +622,9 @@ fn cmd_render_cost(args: &RenderArgs, kind: volley::render::cost::CostKind) -> R
         return Err(format!("--cost-max must be a positive number, not {m}").into());
     }
     let scene = load(scene_name)?;
+    let accel_name = &accel_name
+        .clone()
+        .unwrap_or_else(|| default_accel(&scene, "bvh2-sah-sign-scalar"));
     let accel = build_accelerator(accel_name, &scene, BuildParams::default())?;
     let rays = scene.camera.basis(width, height).rays();
     let stream = volley::packet::RayStream::of_rays(&rays);
@@ -636,6 +672,9 @@ fn cmd_render_cost(args: &RenderArgs, kind: volley::render::cost::CostKind) -> R
 
 fn cmd_export(scene_name: &str, out: &std::path::Path) -> Result<()> {
     let scene = load(scene_name)?;
+    if scene.is_instanced() {
+        return export_instanced(&scene, out);
+    }
     let tris = scene.to_triangles();
     let file =
         std::fs::File::create(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
@@ -650,6 +689,48 @@ fn cmd_export(scene_name: &str, out: &std::path::Path) -> Result<()> {
     scene::write_obj_objects(&tris, objects, &mut w)
         .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     println!("wrote {} ({} triangles)", out.display(), tris.len());
+    Ok(())
+}
+
+/// An instanced scene as a `.scene` file at `out` and one OBJ per mesh
+/// beside it (`<stem>.<mesh>.obj`): its world is too big for one OBJ.
+fn export_instanced(scene: &Scene, out: &Path) -> Result<()> {
+    if !out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("scene"))
+    {
+        return Err(format!(
+            "{}: scene {} is instanced ({} instances, {} triangles placed); export writes it as a .scene file and one OBJ per mesh, so give a path ending in .scene",
+            out.display(),
+            scene.name,
+            scene.instances.len(),
+            scene.world_primitive_count()
+        )
+        .into());
+    }
+    let stem = out
+        .file_stem()
+        .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+    let dir = out.parent().unwrap_or(Path::new(""));
+    let mut files = Vec::new();
+    for span in scene.object_spans() {
+        let file = format!("{stem}.{}.obj", scene::instanced::mesh_word(&span.name));
+        let path = dir.join(&file);
+        let tris = scene::instanced::mesh_triangles(scene, &span);
+        let f = std::fs::File::create(&path)
+            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        scene::write_obj(tris, &mut std::io::BufWriter::new(f))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        println!("wrote {} ({} triangles)", path.display(), tris.len());
+        files.push(file);
+    }
+    write_text(out, &scene::instanced::scene_text(scene, &files))?;
+    println!(
+        "wrote {} ({} instances of {} meshes)",
+        out.display(),
+        scene.instances.len(),
+        files.len()
+    );
     Ok(())
 }
 
@@ -956,6 +1037,13 @@ fn cmd_trace(args: &TraceArgs) -> Result<()> {
                     report_path.display()
                 );
                 n
+            }
+            None if scene.is_instanced() => {
+                eprintln!(
+                    "auto: {INSTANCED_DEFAULT}: {} is instanced, and only a two-level scene traces it",
+                    scene.name
+                );
+                INSTANCED_DEFAULT.to_string()
             }
             None => {
                 let (n, why) = report::auto_default(coherent);

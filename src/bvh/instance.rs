@@ -328,6 +328,16 @@ impl<S: Object> TwoLevel<S> {
         (hit, top, steps, prims)
     }
 
+    /// Gives the instances new ids: the one built from input index `i`
+    /// gets `ids[i]`. The ids must rise with `i`, so that the lower id
+    /// still wins a tie.
+    pub fn renumber(&mut self, ids: &[u32]) {
+        debug_assert!(ids.windows(2).all(|w| w[0] < w[1]));
+        for id in &mut self.leaves.ids {
+            *id = ids[*id as usize];
+        }
+    }
+
     pub fn instances(&self) -> usize {
         self.leaves.ids.len()
     }
@@ -337,7 +347,7 @@ impl<S: Object> TwoLevel<S> {
 /// box of its 8 transformed corners, widened by a few ulps of its
 /// magnitude so that rounding in the corners' transform cannot shrink it
 /// below the exact image.
-fn world_box(m: &Affine3A, local: &Aabb) -> Aabb {
+pub(crate) fn world_box(m: &Affine3A, local: &Aabb) -> Aabb {
     if local.is_empty() {
         return *local;
     }

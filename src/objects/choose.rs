@@ -228,6 +228,9 @@ pub enum Partition {
     /// The whole scene as one object: keeping the objects apart was
     /// estimated to cost more.
     Merged,
+    /// An instanced scene: each mesh under its own structure, placed by
+    /// every instance of it below a top-level BVH over the instances.
+    Instanced,
 }
 
 /// Why a scene of objects cannot be built.
@@ -278,15 +281,26 @@ pub struct ObjectsBuild<I: BlockTest> {
 /// Builds a scene of objects over `tris`, the objects `spans` (which must
 /// tile the ids in order). `forced` gives every object that structure and
 /// keeps the objects apart; `None` chooses. Empty objects are dropped.
+///
+/// `instances` places the objects (indices into `spans`) in an instanced
+/// scene, each object's structure built once and shared by its
+/// instances; empty: each object once where it lies, and the whole scene
+/// may be merged into one structure. Instances of empty objects are
+/// dropped, as they hit nothing. Dielectrics are not proven empty across
+/// instances, so an instanced scene takes no shortcut.
 pub fn build_objects<I: BlockTest>(
     tris: &[Triangle],
     spans: &[ObjectSpan],
+    instances: &[Instance],
     forced: Option<ObjectStructure>,
     params: BuildParams,
     model: &CostModel,
 ) -> Result<ObjectsBuild<I>, ObjectsError> {
     let start = Instant::now();
     check_spans(spans, tris.len())?;
+    if !instances.is_empty() {
+        return build_instanced(tris, spans, instances, forced, params, model, start);
+    }
     let spans: Vec<&ObjectSpan> = spans.iter().filter(|s| !s.ids.is_empty()).collect();
     let mut objects = Vec::with_capacity(spans.len());
     let mut choices = Vec::with_capacity(spans.len());
@@ -338,6 +352,60 @@ pub fn build_objects<I: BlockTest>(
         merged,
         split_ns,
         merged_ns,
+        build_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// [`build_objects`] for an instanced scene.
+fn build_instanced<I: BlockTest>(
+    tris: &[Triangle],
+    spans: &[ObjectSpan],
+    instances: &[Instance],
+    forced: Option<ObjectStructure>,
+    params: BuildParams,
+    model: &CostModel,
+    start: Instant,
+) -> Result<ObjectsBuild<I>, ObjectsError> {
+    // The built objects, and each span's index among them (none if empty).
+    let mut index = vec![None; spans.len()];
+    let (mut objects, mut choices) = (Vec::new(), Vec::new());
+    for (k, span) in spans.iter().enumerate() {
+        if span.ids.is_empty() || !instances.iter().any(|i| i.object as usize == k) {
+            continue;
+        }
+        let (object, choice) = choose::<I>(span, tris, forced, params, model, k as u64)?;
+        index[k] = Some(objects.len() as u32);
+        objects.push(object);
+        choices.push(choice);
+    }
+    // An instance of an empty mesh hits nothing and is dropped; the others
+    // keep their ids, so hits name the scene's instances.
+    let mut placed = Vec::with_capacity(instances.len());
+    let mut ids = Vec::with_capacity(instances.len());
+    for (i, inst) in instances.iter().enumerate() {
+        let object = *index
+            .get(inst.object as usize)
+            .ok_or(InstanceError::NoSuchObject {
+                instance: i,
+                object: inst.object,
+                objects: spans.len(),
+            })?;
+        if let Some(object) = object {
+            placed.push(Instance { object, ..*inst });
+            ids.push(i as u32);
+        }
+    }
+    let mut scene = TwoLevel::build(objects, &placed, params)?;
+    scene.renumber(&ids);
+    Ok(ObjectsBuild {
+        scene,
+        shortcuts: Vec::new(),
+        dielectrics: Vec::new(),
+        partition: Partition::Instanced,
+        choices,
+        merged: None,
+        split_ns: None,
+        merged_ns: None,
         build_ms: start.elapsed().as_secs_f64() * 1e3,
     })
 }

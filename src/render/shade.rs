@@ -2,7 +2,7 @@
 //! ambient occlusion by cosine-weighted any-hit rays.
 
 use crate::accel::Accelerator;
-use crate::ray::Ray;
+use crate::ray::{Hit, Ray};
 use crate::scene::{Geometry, Scene};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -54,7 +54,7 @@ pub fn render(
                     Some(h) => {
                         hits.fetch_add(1, Ordering::Relaxed);
                         let p = ray.at(h.t);
-                        let mut n = normal_at(scene, h.prim, p);
+                        let mut n = normal_at(scene, &h, p);
                         if n.dot(ray.dir) > 0.0 {
                             n = -n;
                         }
@@ -82,10 +82,14 @@ pub fn render(
     }
 }
 
-/// Geometric unit normal of a primitive at a point.
-pub fn normal_at(scene: &Scene, prim: u32, p: Vec3) -> Vec3 {
+/// Geometric unit normal of a hit's primitive at a point, in the scene's
+/// frame (an instanced scene's triangle as its instance places it).
+pub fn normal_at(scene: &Scene, hit: &Hit, p: Vec3) -> Vec3 {
+    let prim = hit.prim;
     match &scene.geometry {
-        Geometry::Triangles(t) => t[prim as usize].normal().normalize_or_zero(),
+        Geometry::Triangles(_) => scene
+            .world_triangle(hit.instance, prim)
+            .map_or(Vec3::ZERO, |t| t.normal().normalize_or_zero()),
         Geometry::Spheres(s) => {
             let s = &s[prim as usize];
             ((p - s.center) / s.radius).normalize_or_zero()
@@ -162,6 +166,7 @@ mod tests {
             geometry: Geometry::Triangles(tris),
             camera: Camera::new(Vec3::new(0.0, 0.0, -3.0), Vec3::ZERO, 40.0),
             objects: Vec::new(),
+            instances: Vec::new(),
         }
     }
 

@@ -186,10 +186,19 @@ pub fn is_comparison(name: &str) -> bool {
 pub enum SceneReference {
     Triangles(Reference<crate::geometry::Triangle>),
     Spheres(Reference<crate::geometry::Sphere>),
+    /// An instanced scene's meshes under its instances.
+    Instanced(crate::reference::InstancedReference),
 }
 
 impl SceneReference {
     pub fn new(scene: &Scene) -> Self {
+        if let (true, Some(tris)) = (scene.is_instanced(), scene.triangles()) {
+            return SceneReference::Instanced(crate::reference::InstancedReference::new(
+                tris,
+                &scene.object_spans(),
+                &scene.instances,
+            ));
+        }
         match &scene.geometry {
             Geometry::Triangles(t) => SceneReference::Triangles(Reference::new(t)),
             Geometry::Spheres(s) => SceneReference::Spheres(Reference::new(s)),
@@ -201,6 +210,10 @@ impl SceneReference {
         match self {
             SceneReference::Triangles(r) => measure::reference_hits(r, rays),
             SceneReference::Spheres(r) => measure::reference_hits(r, rays),
+            SceneReference::Instanced(r) => {
+                use rayon::prelude::*;
+                rays.par_iter().map(|ray| r.closest_hit(ray)).collect()
+            }
         }
     }
 }

@@ -4,7 +4,9 @@
 //! `volley report` is this call with its arguments parsed.
 
 use super::{PreparedRays, Row, SceneReference, protocol_rays};
-use crate::accel::{AccelError, Accelerator, build_accelerator, parse_accelerator, registry};
+use crate::accel::{
+    AccelError, Accelerator, build_accelerator, names_for, parse_accelerator, registry,
+};
 use crate::bvh::BuildParams;
 use crate::measure::{self, PoolStart};
 use crate::protocol::{self, RaySet};
@@ -116,11 +118,13 @@ impl Plan<'_> {
         Ok(())
     }
 
-    /// The accelerator names measured on `scene`.
+    /// The accelerator names measured on `scene`: of the default set and of
+    /// "all", those that can trace it (an instanced scene takes only
+    /// two-level ones).
     fn names(&self, scene: &Scene) -> Vec<String> {
         match self.accels {
-            [] => registry().report_default(scene.kind()),
-            [a] if a == "all" => registry().names(scene.kind()),
+            [] => names_for(scene, registry().report_default(scene.kind())),
+            [a] if a == "all" => names_for(scene, registry().names(scene.kind())),
             named => named.to_vec(),
         }
     }

@@ -10,6 +10,7 @@
 //!   [`stadium`], [`triangle_soup`], ...) need no files and are deterministic.
 
 mod camera;
+pub mod instanced;
 mod obj;
 mod procedural;
 mod registry;
@@ -84,6 +85,10 @@ pub enum SceneError {
     /// Neither a built-in scene name nor an OBJ file path.
     #[error("unknown scene {name:?}; valid scenes: {} (or a path to an .obj file)", valid.join(", "))]
     UnknownScene { name: String, valid: Vec<String> },
+    /// An instanced scene's instances are not valid: a mesh index out of
+    /// range, or a transform that is not finite or not invertible.
+    #[error("scene {scene}: {message}")]
+    Instances { scene: String, message: String },
     /// The geometry failed [`Primitive::validate`].
     #[error(transparent)]
     Geometry(#[from] GeometryError),
@@ -145,6 +150,10 @@ pub struct Scene {
     /// `0..primitive_count()`; empty means one object, the whole scene
     /// ([`Scene::object_spans`] gives them either way).
     pub objects: Vec<ObjectSpan>,
+    /// The instances of an instanced scene ([`instanced`]): each places one
+    /// of the objects (its index in [`Scene::object_spans`]) by a transform
+    /// into the scene's frame. Empty: every object once, where it lies.
+    pub instances: Vec<crate::bvh::instance::Instance>,
 }
 
 impl Scene {
@@ -155,7 +164,45 @@ impl Scene {
             geometry,
             camera,
             objects: Vec::new(),
+            instances: Vec::new(),
         }
+    }
+
+    /// Whether the scene places its objects by instances.
+    pub fn is_instanced(&self) -> bool {
+        !self.instances.is_empty()
+    }
+
+    /// The triangles the scene's world holds: each instance's mesh counted
+    /// once per instance (the primitive count for other scenes).
+    pub fn world_primitive_count(&self) -> u64 {
+        if !self.is_instanced() {
+            return self.primitive_count() as u64;
+        }
+        let spans = self.object_spans();
+        self.instances
+            .iter()
+            .map(|i| spans[i.object as usize].ids.len() as u64)
+            .sum()
+    }
+
+    /// Triangle `prim` as instance `instance` places it in the scene's frame
+    /// (vertices transformed in f64, then rounded); the triangle itself for
+    /// [`crate::ray::NO_INSTANCE`] or a scene that is not instanced.
+    pub fn world_triangle(&self, instance: u32, prim: u32) -> Option<Triangle> {
+        let tri = *self.triangles()?.get(prim as usize)?;
+        if instance == crate::ray::NO_INSTANCE || !self.is_instanced() {
+            return Some(tri);
+        }
+        let Some(m) = self.instances.get(instance as usize)?.to_world else {
+            return Some(tri);
+        };
+        let m = glam::DAffine3::from_mat3_translation(
+            glam::DMat3::from_cols_array(&m.matrix3.to_cols_array().map(f64::from)),
+            m.translation.as_dvec3(),
+        );
+        let place = |v: glam::Vec3| m.transform_point3(v.as_dvec3()).as_vec3();
+        Some(Triangle::new(place(tri.v0), place(tri.v1), place(tri.v2)))
     }
 
     /// The objects, at least one (the whole scene when none are given).
@@ -170,8 +217,12 @@ impl Scene {
         }
     }
 
-    /// The box around every primitive.
+    /// The box around every primitive (in an instanced scene, around every
+    /// instance's box in the scene's frame).
     pub fn bounds(&self) -> Aabb {
+        if self.is_instanced() {
+            return instanced::instanced_bounds(self);
+        }
         match &self.geometry {
             Geometry::Triangles(t) => bounds_of(t),
             Geometry::Spheres(s) => bounds_of(s),
@@ -215,6 +266,14 @@ impl Scene {
         match &self.geometry {
             Geometry::Triangles(t) => crate::geometry::validate_all(t)?,
             Geometry::Spheres(s) => crate::geometry::validate_all(s)?,
+        }
+        if self.is_instanced() {
+            instanced::check_instances(&self.instances, self.object_spans().len()).map_err(
+                |message| SceneError::Instances {
+                    scene: self.name.clone(),
+                    message,
+                },
+            )?;
         }
         Ok(())
     }

@@ -50,6 +50,58 @@ fn procedural(name: &'static str, description: &'static str, camera: Camera) -> 
     }
 }
 
+/// A field of instances of one mesh ([`super::instanced::field`]).
+#[derive(Clone, Copy, Debug)]
+struct Field {
+    count: usize,
+    spacing: f32,
+    seed: u64,
+}
+
+impl Field {
+    fn width(&self) -> f32 {
+        (self.count as f64).sqrt().ceil() as f32 * self.spacing
+    }
+}
+
+/// The bunny (about 0.16 across) in cells of 0.25.
+const BUNNY_FIELD: Field = Field {
+    count: 10_000,
+    spacing: 0.25,
+    seed: 0xb0b,
+};
+
+/// The knot (about 0.6 across) in cells of 1.
+const KNOT_FIELD: Field = Field {
+    count: 10_000,
+    spacing: 1.0,
+    seed: 0xc0c,
+};
+
+fn instanced(
+    name: &'static str,
+    source: &'static str,
+    description: &'static str,
+    field: Field,
+) -> SceneInfo {
+    SceneInfo {
+        name,
+        description,
+        source,
+        camera: super::instanced::field_camera(field.width()),
+        procedural: source == "procedural",
+    }
+}
+
+/// The field of a built-in instanced scene.
+fn field_of(name: &str) -> Option<Field> {
+    match name {
+        "bunnies-1e4" => Some(BUNNY_FIELD),
+        "knots-1e4" => Some(KNOT_FIELD),
+        _ => None,
+    }
+}
+
 fn look(eye: [f32; 3], look_at: [f32; 3], vfov: f32) -> Camera {
     Camera::new(Vec3::from(eye), Vec3::from(look_at), vfov)
 }
@@ -133,6 +185,18 @@ pub fn scenes() -> Vec<SceneInfo> {
             "a closed glass slab on legs in a cluttered room, nothing touching the glass: 62,636 triangles in 8 objects, the slab a dielectric",
             look([0.0, 1.9, 1.9], [0.0, 0.7, 0.0], 50.0),
         ),
+        instanced(
+            "bunnies-1e4",
+            "stanford-bunny.obj",
+            "10,000 instances of the Stanford bunny on a 100 × 100 field, turned and scaled at random: 694 million triangles from one mesh",
+            BUNNY_FIELD,
+        ),
+        instanced(
+            "knots-1e4",
+            "procedural",
+            "10,000 instances of the stadium's 81,920-triangle knot on a 100 × 100 field, turned and scaled at random: 819 million triangles from one mesh",
+            KNOT_FIELD,
+        ),
         procedural(
             "soup",
             "100,000 small random triangles in the unit cube (seed 0x5eed)",
@@ -191,7 +255,8 @@ pub fn find_mesh(file: &str) -> Result<PathBuf, SceneError> {
         })
 }
 
-/// Loads a built-in scene by name (see [`scenes`]), or else an OBJ file:
+/// Loads a built-in scene by name (see [`scenes`]), or else a `.scene`
+/// file of instances ([`super::instanced`]), or else an OBJ file:
 /// `name_or_path` is taken as a path if it exists, ends in `.obj` or holds a
 /// path separator. A bare file name that does not exist is also looked up
 /// with [`find_mesh`] (so `"beast.obj"` finds the data directory's copy). A
@@ -201,6 +266,12 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, SceneError> {
         return load_builtin(&info);
     }
     let path = Path::new(name_or_path);
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("scene"))
+    {
+        return super::instanced::load_scene_file(path);
+    }
     let looks_like_path = path.exists()
         || name_or_path.contains(['/', '\\'])
         || path
@@ -227,12 +298,32 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, SceneError> {
         geometry: Geometry::Triangles(tris),
         camera: Camera::new(Vec3::ZERO, Vec3::Z, 45.0),
         objects,
+        instances: Vec::new(),
     };
     scene.camera = auto_camera(&scene.bounds());
     Ok(scene)
 }
 
 fn load_builtin(info: &SceneInfo) -> Result<Scene, SceneError> {
+    if let Some(field) = field_of(info.name) {
+        let (mesh, tris) = if info.procedural {
+            ("knot", stadium_parts(STADIUM_RATIO).0)
+        } else {
+            ("bunny", super::load_obj(&find_mesh(info.source)?)?)
+        };
+        let instances = super::instanced::field(
+            &crate::geometry::bounds_of(&tris),
+            field.count,
+            field.spacing,
+            field.seed,
+        );
+        return super::instanced::instanced_scene(
+            info.name,
+            vec![(mesh.to_string(), tris)],
+            instances,
+            Some(info.camera),
+        );
+    }
     let mut objects = Vec::new();
     let geometry = if info.procedural {
         let stadium_at = |ratio: f32, objects: &mut Vec<ObjectSpan>| {
@@ -277,5 +368,6 @@ fn load_builtin(info: &SceneInfo) -> Result<Scene, SceneError> {
         geometry,
         camera: info.camera,
         objects,
+        instances: Vec::new(),
     })
 }

@@ -243,6 +243,7 @@ impl StressCase {
                 45.0,
             ),
             objects: Vec::new(),
+            instances: Vec::new(),
         }
     }
 }
