@@ -88,6 +88,8 @@ mod ffi {
     pub const RTC_SCENE_FLAG_NONE: RTCSceneFlags = 0;
     pub const RTC_SCENE_FLAG_ROBUST: RTCSceneFlags = 1 << 2;
     pub const RTC_GEOMETRY_TYPE_TRIANGLE: RTCGeometryType = 0;
+    pub const RTC_GEOMETRY_TYPE_INSTANCE: RTCGeometryType = 121;
+    pub const RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR: RTCFormat = 0x9234;
     pub const RTC_BUFFER_TYPE_INDEX: RTCBufferType = 0;
     pub const RTC_BUFFER_TYPE_VERTEX: RTCBufferType = 1;
     pub const RTC_FORMAT_UINT3: RTCFormat = 0x5003;
@@ -308,6 +310,13 @@ mod ffi {
         pub fn rtcSetGeometryBuildQuality(geometry: RTCGeometry, quality: RTCBuildQuality);
         pub fn rtcCommitGeometry(geometry: RTCGeometry);
         pub fn rtcAttachGeometry(scene: RTCScene, geometry: RTCGeometry) -> c_uint;
+        pub fn rtcSetGeometryInstancedScene(geometry: RTCGeometry, scene: RTCScene);
+        pub fn rtcSetGeometryTransform(
+            geometry: RTCGeometry,
+            time_step: c_uint,
+            format: RTCFormat,
+            xfm: *const c_void,
+        );
         pub fn rtcReleaseGeometry(geometry: RTCGeometry);
         pub fn rtcCommitScene(scene: RTCScene);
         pub fn rtcIntersect1(
@@ -435,6 +444,12 @@ pub struct Embree {
     device: ffi::RTCDevice,
     /// Null until created (so that `Drop` can clean up a failed build).
     scene: ffi::RTCScene,
+    /// An instanced scene's meshes, one Embree scene each, placed in
+    /// `scene` by instance geometries (geometry id = instance id).
+    meshes: Vec<ffi::RTCScene>,
+    /// Per instance, the scene id of its mesh's first triangle (empty for
+    /// a scene of triangles alone).
+    first_of_instance: Vec<u32>,
     call: Call,
     quality: EmbreeQuality,
     robust: bool,
@@ -457,12 +472,17 @@ unsafe impl Sync for Embree {}
 
 impl Drop for Embree {
     fn drop(&mut self) {
-        // SAFETY: the scene (when made) and the device are live handles this
-        // value holds one reference to each and releases once, scene first.
+        // SAFETY: the scene (when made), the meshes' scenes and the device
+        // are live handles this value holds one reference to each and
+        // releases once, scenes first (an instance holds a reference of its
+        // own to its mesh's scene, so the order among scenes is free).
         // The memory monitor's `Memory` outlives both (dropped after this).
         unsafe {
             if !self.scene.is_null() {
                 ffi::rtcReleaseScene(self.scene);
+            }
+            for &m in &self.meshes {
+                ffi::rtcReleaseScene(m);
             }
             ffi::rtcReleaseDevice(self.device);
         }
@@ -546,15 +566,14 @@ fn ray_hit(r: &Ray) -> ffi::RTCRayHit {
     }
 }
 
-/// The hit of a traced `RTCRayHit`: none while the geometry id is invalid.
+/// The hit of a traced `RTCRayHit`: none while the geometry id is invalid;
+/// the instance id (of an instanced scene) as Embree gives it.
 #[inline(always)]
 fn hit_of(rh: &ffi::RTCRayHit) -> Option<Hit> {
-    (rh.hit.geom_id != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit::new(
-        rh.hit.prim_id,
-        rh.ray.tfar,
-        rh.hit.u,
-        rh.hit.v,
-    ))
+    (rh.hit.geom_id != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit {
+        instance: rh.hit.inst_id[0],
+        ..Hit::new(rh.hit.prim_id, rh.ray.tfar, rh.hit.u, rh.hit.v)
+    })
 }
 
 /// Sets lane `k` of a packet to ray `r` (as [`ray_hit`]).
@@ -579,12 +598,10 @@ fn set_lane<const N: usize>(p: &mut ffi::RTCRayHitNt<N>, k: usize, r: &Ray) {
 /// The hit of lane `k` of a traced packet.
 #[inline(always)]
 fn lane_hit<const N: usize>(p: &ffi::RTCRayHitNt<N>, k: usize) -> Option<Hit> {
-    (p.hit.geom_id[k] != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit::new(
-        p.hit.prim_id[k],
-        p.ray.tfar[k],
-        p.hit.u[k],
-        p.hit.v[k],
-    ))
+    (p.hit.geom_id[k] != ffi::RTC_INVALID_GEOMETRY_ID).then_some(Hit {
+        instance: p.hit.inst_id[0][k],
+        ..Hit::new(p.hit.prim_id[k], p.ray.tfar[k], p.hit.u[k], p.hit.v[k])
+    })
 }
 
 impl Embree {
@@ -593,6 +610,36 @@ impl Embree {
     /// geometry (its buffers filled from `tris`) and the commit, not the
     /// device.
     pub fn build(spec: EmbreeSpec, tris: &[Triangle]) -> Result<Embree, String> {
+        Self::build_placed(spec, tris, &[], &[])
+    }
+
+    /// A hit as the scene names it: in an instanced scene, the mesh's
+    /// triangle id made the scene's and the instance kept; else no instance.
+    #[inline(always)]
+    fn in_scene(&self, h: Option<Hit>) -> Option<Hit> {
+        let h = h?;
+        Some(match self.first_of_instance.get(h.instance as usize) {
+            Some(&first) => Hit {
+                prim: h.prim + first,
+                ..h
+            },
+            None => Hit {
+                instance: crate::ray::NO_INSTANCE,
+                ..h
+            },
+        })
+    }
+
+    /// [`Embree::build`] of an instanced scene: each mesh (`spans` of
+    /// `tris`) a scene of its own, built once, and a top-level scene of
+    /// one instance geometry per instance, with its transform. Empty
+    /// `instances`: the triangles alone, as [`Embree::build`].
+    pub fn build_placed(
+        spec: EmbreeSpec,
+        tris: &[Triangle],
+        spans: &[crate::scene::ObjectSpan],
+        instances: &[crate::bvh::instance::Instance],
+    ) -> Result<Embree, String> {
         let EmbreeSpec {
             quality,
             robust,
@@ -611,6 +658,8 @@ impl Embree {
             name: AccelSpec::Embree(spec).to_string(),
             device,
             scene: ptr::null_mut(),
+            meshes: Vec::new(),
+            first_of_instance: Vec::new(),
             call,
             quality,
             robust,
@@ -646,20 +695,32 @@ impl Embree {
             ffi::RTC_SCENE_FLAG_NONE
         };
         let start = Instant::now();
-        // SAFETY: `device` is live; the new scene is owned by `e`.
-        e.scene = unsafe { ffi::rtcNewScene(device) };
-        check(device, "rtcNewScene")?;
-        if e.scene.is_null() {
-            return Err("embree: rtcNewScene returned no scene".to_string());
-        }
-        // SAFETY: `e.scene` is a live scene, not yet committed.
-        unsafe {
-            ffi::rtcSetSceneFlags(e.scene, flags);
-            ffi::rtcSetSceneBuildQuality(e.scene, build_quality);
-        }
-        check(device, "rtcSetSceneFlags/rtcSetSceneBuildQuality")?;
-        if !tris.is_empty() {
-            e.attach_triangles(tris, build_quality)?;
+        e.scene = e.new_scene(flags, build_quality)?;
+        if instances.is_empty() {
+            if !tris.is_empty() {
+                e.attach_triangles(e.scene, tris, build_quality)?;
+            }
+        } else {
+            e.prims = instances
+                .iter()
+                .map(|i| spans[i.object as usize].ids.len())
+                .sum();
+            for span in spans {
+                let mesh = e.new_scene(flags, build_quality)?;
+                e.meshes.push(mesh);
+                let own = &tris[span.ids.start as usize..span.ids.end as usize];
+                if !own.is_empty() {
+                    e.attach_triangles(mesh, own, build_quality)?;
+                }
+                // SAFETY: `mesh` is live; committing builds its BVH.
+                unsafe { ffi::rtcCommitScene(mesh) };
+                check(device, "rtcCommitScene (mesh)")?;
+            }
+            for (i, inst) in instances.iter().enumerate() {
+                e.attach_instance(i, inst, build_quality)?;
+                e.first_of_instance
+                    .push(spans[inst.object as usize].ids.start);
+            }
         }
         // SAFETY: `e.scene` is live; committing builds its BVH.
         unsafe { ffi::rtcCommitScene(e.scene) };
@@ -670,11 +731,88 @@ impl Embree {
         Ok(e)
     }
 
+    /// A new scene with the build's flags and quality, held by `self`'s
+    /// caller (released by `Drop` once stored in `self`).
+    fn new_scene(
+        &self,
+        flags: ffi::RTCSceneFlags,
+        quality: ffi::RTCBuildQuality,
+    ) -> Result<ffi::RTCScene, String> {
+        // SAFETY: `self.device` is live.
+        let scene = unsafe { ffi::rtcNewScene(self.device) };
+        check(self.device, "rtcNewScene")?;
+        if scene.is_null() {
+            return Err("embree: rtcNewScene returned no scene".to_string());
+        }
+        // SAFETY: `scene` is a live scene, not yet committed.
+        unsafe {
+            ffi::rtcSetSceneFlags(scene, flags);
+            ffi::rtcSetSceneBuildQuality(scene, quality);
+        }
+        if let Err(e) = check(self.device, "rtcSetSceneFlags/rtcSetSceneBuildQuality") {
+            // SAFETY: `scene` is live and this function holds its one reference.
+            unsafe { ffi::rtcReleaseScene(scene) };
+            return Err(e);
+        }
+        Ok(scene)
+    }
+
+    /// Places instance `i` in the top-level scene: an instance geometry of
+    /// its mesh's scene with its transform (3×4, column-major; the
+    /// identity for none), attached as geometry `i`.
+    fn attach_instance(
+        &mut self,
+        i: usize,
+        inst: &crate::bvh::instance::Instance,
+        quality: ffi::RTCBuildQuality,
+    ) -> Result<(), String> {
+        let mesh = *self.meshes.get(inst.object as usize).ok_or_else(|| {
+            format!(
+                "embree: instance {i} places mesh {}, which does not exist",
+                inst.object
+            )
+        })?;
+        let m = inst.to_world.unwrap_or(glam::Affine3A::IDENTITY);
+        let mut xfm = [0f32; 12];
+        xfm[..9].copy_from_slice(&m.matrix3.to_cols_array());
+        xfm[9..].copy_from_slice(&m.translation.to_array());
+        // SAFETY: `self.device` is live.
+        let geom = unsafe { ffi::rtcNewGeometry(self.device, ffi::RTC_GEOMETRY_TYPE_INSTANCE) };
+        check(self.device, "rtcNewGeometry (instance)")?;
+        if geom.is_null() {
+            return Err("embree: rtcNewGeometry returned no geometry".to_string());
+        }
+        // SAFETY: `geom` is a live instance geometry and `mesh` a live,
+        // committed scene; `xfm` holds the 12 floats of the
+        // RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR layout, which Embree copies
+        // (rtcSetGeometryTransform(3)). `self.scene` is live.
+        let id = unsafe {
+            ffi::rtcSetGeometryInstancedScene(geom, mesh);
+            ffi::rtcSetGeometryTransform(
+                geom,
+                0,
+                ffi::RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR,
+                xfm.as_ptr().cast(),
+            );
+            ffi::rtcSetGeometryBuildQuality(geom, quality);
+            ffi::rtcCommitGeometry(geom);
+            let id = ffi::rtcAttachGeometry(self.scene, geom);
+            ffi::rtcReleaseGeometry(geom);
+            id
+        };
+        check(self.device, "rtcAttachGeometry (instance)")?;
+        if id as usize != i {
+            return Err(format!("embree: instance {i} got geometry id {id}"));
+        }
+        Ok(())
+    }
+
     /// Makes the triangle geometry (three vertices of its own per triangle,
-    /// indices `3i, 3i + 1, 3i + 2`), commits it and attaches it as
-    /// geometry 0.
+    /// indices `3i, 3i + 1, 3i + 2`), commits it and attaches it to `scene`
+    /// as geometry 0.
     fn attach_triangles(
         &mut self,
+        scene: ffi::RTCScene,
         tris: &[Triangle],
         quality: ffi::RTCBuildQuality,
     ) -> Result<(), String> {
@@ -694,7 +832,7 @@ impl Embree {
         if geom.is_null() {
             return Err("embree: rtcNewGeometry returned no geometry".to_string());
         }
-        let result = self.fill_geometry(geom, tris, vertices, quality);
+        let result = self.fill_geometry(scene, geom, tris, vertices, quality);
         // SAFETY: `geom` is live and this function holds its one reference;
         // once attached, the scene holds its own.
         unsafe { ffi::rtcReleaseGeometry(geom) };
@@ -703,6 +841,7 @@ impl Embree {
 
     fn fill_geometry(
         &mut self,
+        scene: ffi::RTCScene,
         geom: ffi::RTCGeometry,
         tris: &[Triangle],
         vertices: usize,
@@ -764,8 +903,8 @@ impl Embree {
             ffi::rtcCommitGeometry(geom);
         }
         check(self.device, "rtcCommitGeometry")?;
-        // SAFETY: `self.scene` and `geom` are live, the geometry committed.
-        let id = unsafe { ffi::rtcAttachGeometry(self.scene, geom) };
+        // SAFETY: `scene` and `geom` are live, the geometry committed.
+        let id = unsafe { ffi::rtcAttachGeometry(scene, geom) };
         check(self.device, "rtcAttachGeometry")?;
         if id != 0 {
             return Err(format!("embree: the triangles got geometry id {id}, not 0"));
@@ -783,7 +922,7 @@ impl Embree {
         // SAFETY: the scene is live and committed, `ctx` initialized and `rh`
         // an `RTCRayHit` (16-byte aligned) of a valid ray.
         unsafe { ffi::rtcIntersect1(self.scene, ctx, &mut rh) };
-        hit_of(&rh)
+        self.in_scene(hit_of(&rh))
     }
 
     /// Traces `rays` with the call of this accelerator, in image order when
@@ -886,7 +1025,7 @@ impl Embree {
         let p = packet.lanes();
         for (k, &i) in lanes.iter().enumerate() {
             let hit = if valid.0[k] != 0 {
-                lane_hit(p, k)
+                self.in_scene(lane_hit(p, k))
             } else {
                 None
             };
@@ -949,7 +1088,7 @@ impl Embree {
         for (slot, &i) in buf[..m].iter().zip(&index[..m]) {
             // SAFETY: the first `m` entries were written before the call.
             let rh = unsafe { slot.assume_init_ref() };
-            store(i as usize, hit_of(rh));
+            store(i as usize, self.in_scene(hit_of(rh)));
         }
     }
 }

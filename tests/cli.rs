@@ -296,3 +296,57 @@ fn objects_say_what_they_chose_and_missing_ray_sets_are_named() {
         "{err}"
     );
 }
+
+#[test]
+fn an_instanced_scene_exports_as_a_scene_file_and_traces_by_default() {
+    let out = scratch("knots.scene");
+    let run = volley(&[
+        "export",
+        "--scene",
+        "knots-1e4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{run:?}");
+    let mesh = scratch("knots.knot.obj");
+    assert!(mesh.is_file(), "the mesh is written beside the .scene file");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(
+        text.lines()
+            .filter(|l| l.starts_with("instance knot matrix"))
+            .count(),
+        10_000
+    );
+    // The exported file is a scene wherever a scene name is taken; with no
+    // accelerator named, stats builds the two-level one.
+    let stats = volley(&["stats", "--scene", out.to_str().unwrap(), "--json"]);
+    assert!(stats.status.success(), "{stats:?}");
+    let rows: serde_json::Value = serde_json::from_slice(&stats.stdout).unwrap();
+    assert_eq!(rows[0]["accelerator"], "objects-auto-wt", "{rows}");
+    // An OBJ cannot hold it, and a one-level structure cannot trace it.
+    let obj = scratch("knots.obj");
+    let err = volley(&[
+        "export",
+        "--scene",
+        "knots-1e4",
+        "--out",
+        obj.to_str().unwrap(),
+    ]);
+    assert!(!err.status.success());
+    let line = String::from_utf8_lossy(&err.stderr);
+    assert!(line.contains("give a path ending in .scene"), "{line}");
+    assert_eq!(line.trim_end().lines().count(), 1, "{line}");
+    let err = volley(&[
+        "stats",
+        "--scene",
+        "knots-1e4",
+        "--accel",
+        "bvh2-sah-sign-scalar-wt",
+    ]);
+    assert!(!err.status.success());
+    let line = String::from_utf8_lossy(&err.stderr);
+    assert!(
+        line.contains("10000 instances (819200000 triangles in all)"),
+        "{line}"
+    );
+}

@@ -249,9 +249,9 @@ pub fn build_accelerator(
 }
 
 /// Whether the accelerator of `spec` can trace an instanced scene: the
-/// two-level scenes of objects.
+/// two-level scenes of objects, and Embree's instances.
 pub fn takes_instances(spec: &AccelSpec) -> bool {
-    matches!(spec, AccelSpec::Objects(_))
+    matches!(spec, AccelSpec::Objects(_) | AccelSpec::Embree(_))
 }
 
 /// The names of `names` that can be built over `scene` (all of them, but
@@ -953,7 +953,12 @@ mod comparison {
                 return Err(mismatch(spec));
             };
             let tris = prims::<Triangle>(spec, scene)?;
-            let built = crate::embree::Embree::build(*s, tris);
+            let built = crate::embree::Embree::build_placed(
+                *s,
+                tris,
+                &scene.object_spans(),
+                &scene.instances,
+            );
             built
                 .map(|e| Box::new(e) as Box<dyn Accelerator>)
                 .map_err(|reason| AccelError::Comparison {

@@ -24,7 +24,7 @@ use crate::aabb::Aabb;
 use crate::count::NoCount;
 use crate::geometry::{Intersector, Primitive};
 use crate::ray::{Hit, Ray};
-use glam::{Affine3A, Vec3};
+use glam::{Affine3A, DAffine3, Vec3};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -93,7 +93,10 @@ pub enum InstanceError {
 #[derive(Clone, Copy, Debug)]
 struct Placed {
     object: u32,
-    to_local: Option<Affine3A>,
+    /// The exact f64 inverse of the f32 transform: a ray enters the
+    /// instance correctly rounded from its exact image, as the f64
+    /// reference takes it, so that transforms add one rounding and no more.
+    to_local: Option<DAffine3>,
 }
 
 /// The leaves of a two-level tree: instances in leaf order with their ids,
@@ -112,8 +115,8 @@ impl<S: Object> InstanceLeaves<S> {
         match self.placed[k].to_local {
             None => Ray { tmax, ..*ray },
             Some(m) => Ray::new(
-                m.transform_point3(ray.origin),
-                m.transform_vector3(ray.dir),
+                m.transform_point3(ray.origin.as_dvec3()).as_vec3(),
+                m.transform_vector3(ray.dir.as_dvec3()).as_vec3(),
                 ray.tmin,
                 tmax,
             ),
@@ -266,7 +269,7 @@ impl<S: Object> TwoLevel<S> {
                             determinant,
                         });
                     }
-                    (world_box(&m, &local), Some(inverse))
+                    (world_box(&m, &local), Some(exact(&m).inverse()))
                 }
             };
             if !local.is_empty() && !(world.max - world.min).is_finite() {
@@ -341,6 +344,14 @@ impl<S: Object> TwoLevel<S> {
     pub fn instances(&self) -> usize {
         self.leaves.ids.len()
     }
+}
+
+/// An f32 affine map exactly in f64.
+pub(crate) fn exact(m: &Affine3A) -> DAffine3 {
+    DAffine3::from_mat3_translation(
+        glam::DMat3::from_cols_array(&m.matrix3.to_cols_array().map(f64::from)),
+        m.translation.as_dvec3(),
+    )
 }
 
 /// The box in the scene's frame of an object box `local` under `m`: the
