@@ -459,3 +459,47 @@ fn ten_thousand_bunnies_trace_as_the_reference_does() {
         );
     }
 }
+
+/// Embree's instances (feature `embree`): every call and quality traces the
+/// instanced scene as the reference does, hits naming their instance and
+/// the scene's triangle id.
+#[cfg(feature = "embree")]
+#[test]
+fn embree_instances_trace_as_the_reference_does() {
+    use volley::accel::{Family, PrimKind, registry};
+    let scene = scene();
+    let reference = InstancedReference::new(
+        scene.triangles().unwrap(),
+        &scene.object_spans(),
+        &scene.instances,
+    );
+    let rays = rays(&scene, 4000, 3);
+    let refs: Vec<Option<RefHit>> = rays.iter().map(|r| reference.closest_hit(r)).collect();
+    let names: Vec<String> = registry()
+        .specs(PrimKind::Triangle)
+        .filter(|s| s.family() == Family::Embree)
+        .map(|s| s.to_string())
+        .collect();
+    assert!(!names.is_empty());
+    for name in &names {
+        let accel = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+        let mut hits = vec![None; rays.len()];
+        accel.trace(&rays, &mut hits);
+        for (k, h) in hits.iter().enumerate() {
+            if let Some(h) = h {
+                let inst = &scene.instances[h.instance as usize];
+                let span = &scene.object_spans()[inst.object as usize];
+                assert!(span.ids.contains(&h.prim), "{name}: ray {k} hit {h:?}");
+            }
+        }
+        let s = ErrorStats::compare(&hits, &refs);
+        assert!(s.both_hit > rays.len() / 3, "{name}: {s:?}");
+        assert!(
+            s.hitmiss + s.wrong_triangle <= rays.len() / 200,
+            "{name}: {} hit/miss and {} wrong triangles in {} rays",
+            s.hitmiss,
+            s.wrong_triangle,
+            rays.len()
+        );
+    }
+}
