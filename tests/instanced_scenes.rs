@@ -503,3 +503,25 @@ fn embree_instances_trace_as_the_reference_does() {
         );
     }
 }
+
+#[test]
+fn hits_files_name_the_triangle_of_the_world_as_one_list() {
+    let scene = scene();
+    let spans = scene.object_spans();
+    let sizes: Vec<u64> = scene
+        .instances
+        .iter()
+        .map(|i| spans[i.object as usize].ids.len() as u64)
+        .collect();
+    // Instance 3 places mesh 1: its 5th triangle.
+    assert_eq!(scene.instances[3].object, 1);
+    let local = 5;
+    let hit = Hit {
+        instance: 3,
+        ..Hit::new(spans[1].ids.start + local, 2.0, 0.25, 0.5)
+    };
+    let out = volley::scene::instanced::world_ids(&scene, &[Some(hit), None]).unwrap();
+    let want = sizes[..3].iter().sum::<u64>() as u32 + local;
+    assert_eq!(out[0], Some(Hit::new(want, 2.0, 0.25, 0.5)));
+    assert_eq!(out[1], None);
+}

@@ -1085,7 +1085,14 @@ fn cmd_trace(args: &TraceArgs) -> Result<()> {
         explain_disagreements(&rays, &m.hits, &reference, explain);
     }
     if let Some(p) = hits_path {
-        protocol::write_hits(p, &m.hits)?;
+        let flat;
+        let hits = if scene.is_instanced() {
+            flat = scene::instanced::world_ids(&scene, &m.hits)?;
+            &flat
+        } else {
+            &m.hits
+        };
+        protocol::write_hits(p, hits)?;
         eprintln!("wrote {} hits to {}", m.hits.len(), p.display());
     }
     if let Some(p) = json {

@@ -414,3 +414,41 @@ pub fn instanced_bounds(scene: &Scene) -> crate::aabb::Aabb {
             b.union(&world)
         })
 }
+
+/// Hits of an instanced scene with the ids of its world as one list of
+/// triangles, for a `.hits` file (which has no instance field): instance
+/// by instance, each its mesh's triangles in order, so the id is the
+/// triangles of every earlier instance plus the triangle's place in its
+/// mesh. An error when the world has more ids than 32 bits hold.
+pub fn world_ids(
+    scene: &Scene,
+    hits: &[Option<crate::ray::Hit>],
+) -> Result<Vec<Option<crate::ray::Hit>>, String> {
+    let spans = scene.object_spans();
+    let mut first = Vec::with_capacity(scene.instances.len());
+    let mut total = 0u64;
+    for inst in &scene.instances {
+        first.push(total);
+        total += spans[inst.object as usize].ids.len() as u64;
+    }
+    if total >= u64::from(crate::ray::NO_HIT) {
+        return Err(format!(
+            "scene {}: {total} triangles placed; a .hits file's 32-bit triangle ids cannot name them",
+            scene.name
+        ));
+    }
+    Ok(hits
+        .iter()
+        .map(|h| {
+            h.map(|h| {
+                let inst = &scene.instances[h.instance as usize];
+                let local = h.prim - spans[inst.object as usize].ids.start;
+                crate::ray::Hit {
+                    prim: (first[h.instance as usize] + u64::from(local)) as u32,
+                    instance: crate::ray::NO_INSTANCE,
+                    ..h
+                }
+            })
+        })
+        .collect())
+}
