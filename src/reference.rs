@@ -404,7 +404,7 @@ impl InstancedReference {
                     placed.push((inst.object, None));
                 }
                 Some(m) => {
-                    let m = daffine(&m);
+                    let m = crate::bvh::instance::exact(&m);
                     let (mut wlo, mut whi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
                     for k in 0..8 {
                         let pick =
@@ -452,14 +452,6 @@ impl InstancedReference {
                 })
             })
     }
-}
-
-/// An f32 affine map exactly in f64.
-fn daffine(m: &glam::Affine3A) -> DAffine3 {
-    DAffine3::from_mat3_translation(
-        glam::DMat3::from_cols_array(&m.matrix3.to_cols_array().map(f64::from)),
-        m.translation.as_dvec3(),
-    )
 }
 
 fn ray_is_traceable(ray: &Ray) -> bool {

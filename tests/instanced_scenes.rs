@@ -71,6 +71,28 @@ fn rays(scene: &Scene, n: usize, seed: u64) -> Vec<Ray> {
         .collect()
 }
 
+fn reference_of(scene: &Scene) -> InstancedReference {
+    InstancedReference::new(
+        scene.triangles().unwrap(),
+        &scene.object_spans(),
+        &scene.instances,
+    )
+}
+
+/// Every structure's hit of a ray lies in the mesh its instance places.
+fn assert_in_their_instances(name: &str, scene: &Scene, hits: &[Option<Hit>]) {
+    for (k, h) in hits.iter().enumerate() {
+        if let Some(h) = h {
+            let inst = &scene.instances[h.instance as usize];
+            let span = &scene.object_spans()[inst.object as usize];
+            assert!(
+                span.ids.contains(&h.prim),
+                "{name}: ray {k} hit {h:?} outside its instance's mesh"
+            );
+        }
+    }
+}
+
 /// The reference's answer by brute force: every instance, every triangle,
 /// the ray taken into each instance's frame by the exact f64 inverse.
 fn brute(scene: &Scene, ray: &Ray) -> Option<RefHit> {
@@ -115,11 +137,7 @@ fn brute(scene: &Scene, ray: &Ray) -> Option<RefHit> {
 #[test]
 fn the_instanced_reference_is_brute_force_over_every_instance() {
     let scene = scene();
-    let reference = InstancedReference::new(
-        scene.triangles().unwrap(),
-        &scene.object_spans(),
-        &scene.instances,
-    );
+    let reference = reference_of(&scene);
     let rays = rays(&scene, 600, 1);
     let mut hits = 0;
     for (k, ray) in rays.iter().enumerate() {
@@ -133,11 +151,7 @@ fn the_instanced_reference_is_brute_force_over_every_instance() {
 #[test]
 fn every_structure_traces_instances_as_the_reference_does() {
     let scene = scene();
-    let reference = InstancedReference::new(
-        scene.triangles().unwrap(),
-        &scene.object_spans(),
-        &scene.instances,
-    );
+    let reference = reference_of(&scene);
     let rays = rays(&scene, 6000, 2);
     let refs: Vec<Option<RefHit>> = rays.iter().map(|r| reference.closest_hit(r)).collect();
     let names = [
@@ -163,15 +177,8 @@ fn every_structure_traces_instances_as_the_reference_does() {
                 h.is_some(),
                 "{name}: any-hit of ray {k}"
             );
-            if let Some(h) = h {
-                let inst = &scene.instances[h.instance as usize];
-                let span = &scene.object_spans()[inst.object as usize];
-                assert!(
-                    span.ids.contains(&h.prim),
-                    "{name}: ray {k} hit {h:?} outside its instance's mesh"
-                );
-            }
         }
+        assert_in_their_instances(name, &scene, &hits);
         // With the same triangle test, every structure finds the same
         // closest hit: same instance, triangle and t, u, v bits.
         match &first {
@@ -468,11 +475,7 @@ fn ten_thousand_bunnies_trace_as_the_reference_does() {
 fn embree_instances_trace_as_the_reference_does() {
     use volley::accel::{Family, PrimKind, registry};
     let scene = scene();
-    let reference = InstancedReference::new(
-        scene.triangles().unwrap(),
-        &scene.object_spans(),
-        &scene.instances,
-    );
+    let reference = reference_of(&scene);
     let rays = rays(&scene, 4000, 3);
     let refs: Vec<Option<RefHit>> = rays.iter().map(|r| reference.closest_hit(r)).collect();
     let names: Vec<String> = registry()
@@ -485,13 +488,7 @@ fn embree_instances_trace_as_the_reference_does() {
         let accel = build_accelerator(name, &scene, BuildParams::default()).unwrap();
         let mut hits = vec![None; rays.len()];
         accel.trace(&rays, &mut hits);
-        for (k, h) in hits.iter().enumerate() {
-            if let Some(h) = h {
-                let inst = &scene.instances[h.instance as usize];
-                let span = &scene.object_spans()[inst.object as usize];
-                assert!(span.ids.contains(&h.prim), "{name}: ray {k} hit {h:?}");
-            }
-        }
+        assert_in_their_instances(name, &scene, &hits);
         let s = ErrorStats::compare(&hits, &refs);
         assert!(s.both_hit > rays.len() / 3, "{name}: {s:?}");
         assert!(

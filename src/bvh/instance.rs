@@ -250,26 +250,8 @@ impl<S: Object> TwoLevel<S> {
             let (world, to_local) = match inst.to_world {
                 None => (local, None),
                 Some(m) => {
-                    let finite = m.matrix3.to_cols_array().iter().all(|x| x.is_finite())
-                        && m.translation.is_finite();
-                    if !finite {
-                        return Err(InstanceError::NonFiniteTransform { instance: i });
-                    }
-                    let determinant = m.matrix3.determinant();
-                    let inverse = m.inverse();
-                    let inverse_finite = inverse
-                        .matrix3
-                        .to_cols_array()
-                        .iter()
-                        .all(|x| x.is_finite())
-                        && inverse.translation.is_finite();
-                    if determinant == 0.0 || !determinant.is_finite() || !inverse_finite {
-                        return Err(InstanceError::SingularTransform {
-                            instance: i,
-                            determinant,
-                        });
-                    }
-                    (world_box(&m, &local), Some(exact(&m).inverse()))
+                    let to_local = check_transform(i, &m)?;
+                    (world_box(&m, &local), Some(to_local))
                 }
             };
             if !local.is_empty() && !(world.max - world.min).is_finite() {
@@ -346,8 +328,34 @@ impl<S: Object> TwoLevel<S> {
     }
 }
 
+/// Checks instance `instance`'s transform: finite and invertible (in f32,
+/// so that its f32 inverse is finite too). Gives the exact f64 inverse of
+/// it, the map a ray enters the instance by.
+pub fn check_transform(instance: usize, m: &Affine3A) -> Result<DAffine3, InstanceError> {
+    let finite =
+        m.matrix3.to_cols_array().iter().all(|x| x.is_finite()) && m.translation.is_finite();
+    if !finite {
+        return Err(InstanceError::NonFiniteTransform { instance });
+    }
+    let determinant = m.matrix3.determinant();
+    let inverse = m.inverse();
+    let inverse_finite = inverse
+        .matrix3
+        .to_cols_array()
+        .iter()
+        .all(|x| x.is_finite())
+        && inverse.translation.is_finite();
+    if determinant == 0.0 || !determinant.is_finite() || !inverse_finite {
+        return Err(InstanceError::SingularTransform {
+            instance,
+            determinant,
+        });
+    }
+    Ok(exact(m).inverse())
+}
+
 /// An f32 affine map exactly in f64.
-pub(crate) fn exact(m: &Affine3A) -> DAffine3 {
+pub fn exact(m: &Affine3A) -> DAffine3 {
     DAffine3::from_mat3_translation(
         glam::DMat3::from_cols_array(&m.matrix3.to_cols_array().map(f64::from)),
         m.translation.as_dvec3(),

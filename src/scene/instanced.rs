@@ -27,7 +27,7 @@
 //! names the file and line.
 
 use super::{Camera, Geometry, ObjectSpan, Scene, SceneError, auto_camera, load_obj};
-use crate::bvh::instance::Instance;
+use crate::bvh::instance::{Instance, check_transform};
 use crate::geometry::{Triangle, bounds_of};
 use crate::scene::procedural::Pcg32;
 use glam::{Affine3A, Mat3, Vec3};
@@ -45,18 +45,7 @@ pub fn check_instances(instances: &[Instance], meshes: usize) -> Result<(), Stri
             ));
         }
         if let Some(m) = inst.to_world {
-            let entries = m.matrix3.to_cols_array();
-            if !entries.iter().all(|x| x.is_finite()) || !m.translation.is_finite() {
-                return Err(format!(
-                    "instance {i}: transform has a NaN or infinite entry"
-                ));
-            }
-            let det = m.matrix3.determinant();
-            if det == 0.0 || !det.is_finite() || !m.inverse().matrix3.determinant().is_finite() {
-                return Err(format!(
-                    "instance {i}: transform is singular (determinant {det})"
-                ));
-            }
+            check_transform(i, &m).map_err(|e| e.to_string())?;
         }
     }
     Ok(())

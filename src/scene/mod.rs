@@ -197,10 +197,7 @@ impl Scene {
         let Some(m) = self.instances.get(instance as usize)?.to_world else {
             return Some(tri);
         };
-        let m = glam::DAffine3::from_mat3_translation(
-            glam::DMat3::from_cols_array(&m.matrix3.to_cols_array().map(f64::from)),
-            m.translation.as_dvec3(),
-        );
+        let m = crate::bvh::instance::exact(&m);
         let place = |v: glam::Vec3| m.transform_point3(v.as_dvec3()).as_vec3();
         Some(Triangle::new(place(tri.v0), place(tri.v1), place(tri.v2)))
     }
