@@ -19,6 +19,8 @@ use super::leaf::{LeafTest, PrimLeaves};
 use super::node::Node;
 use super::order::{ChildOrder, SignOrdered};
 use super::traverse::traverse;
+use super::wide::collapse::collapse;
+use super::wide::{Handle, WideNode};
 use super::{Bvh, TraversalCounters};
 use crate::aabb::Aabb;
 use crate::count::NoCount;
@@ -27,6 +29,13 @@ use crate::ray::{Hit, Ray};
 use glam::{Affine3A, DAffine3, Vec3};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The lanes of the top level's wide nodes: 16 children where the build
+/// has AVX-512, else 8.
+#[cfg(target_feature = "avx512f")]
+pub type TopLanes = wide::f32x16;
+#[cfg(not(target_feature = "avx512f"))]
+pub type TopLanes = wide::f32x8;
 
 /// A structure an instance can place: traced in its own frame.
 pub trait Object: Send + Sync {
@@ -84,8 +93,8 @@ pub enum InstanceError {
     SingularTransform { instance: usize, determinant: f32 },
     #[error("instance {instance}: its box in the scene's frame overflows f32")]
     WorldBoundsOverflow { instance: usize },
-    #[error("scene has {count} instances, more than the 32-bit index limit")]
-    TooMany { count: usize },
+    #[error("scene has {count} instances, more than the {limit} a top level indexes")]
+    TooMany { count: usize, limit: usize },
 }
 
 /// An instance as the leaves keep it: its object and the map into the
@@ -215,9 +224,13 @@ impl<S: Object> LeafTest for CountedLeaves<'_, S> {
 
 /// A two-level scene: a binary tree over instances of objects `S`.
 pub struct TwoLevel<S: Object> {
-    /// The top-level tree, depth-first, over the instances' boxes in the
-    /// scene's frame.
+    /// The top-level binary tree, depth-first, over the instances' boxes in
+    /// the scene's frame (kept for its figures: the SAH areas, the stats).
     pub nodes: Vec<Node>,
+    /// The same tree widened to [`TopLanes`] children per node, with its
+    /// leaves: the tree rays walk, one SIMD pass per node over all of its
+    /// children's boxes, as Embree's top level is its wide BVH.
+    pub wide: Vec<WideNode<TopLanes>>,
     pub leaves: InstanceLeaves<S>,
 }
 
@@ -231,9 +244,10 @@ impl<S: Object> TwoLevel<S> {
         instances: &[Instance],
         params: BuildParams,
     ) -> Result<Self, InstanceError> {
-        if instances.len() > u32::MAX as usize {
+        if instances.len() >= Handle::MAX_FIRST {
             return Err(InstanceError::TooMany {
                 count: instances.len(),
+                limit: Handle::MAX_FIRST - 1,
             });
         }
         let mut boxes = Vec::with_capacity(instances.len());
@@ -263,9 +277,16 @@ impl<S: Object> TwoLevel<S> {
                 to_local,
             });
         }
+        let params = BuildParams {
+            max_leaf_size: params.max_leaf_size.clamp(1, Handle::MAX_LEAF),
+            ..params
+        };
         let tree = build_over_boxes(boxes.iter().copied(), &params);
         let placed = tree.order.iter().map(|&i| placed[i as usize]).collect();
+        // The limits the collapse checks were checked above.
+        let wide = collapse::<TopLanes>(&tree.nodes).expect("leaves and ids within a wide handle");
         Ok(TwoLevel {
+            wide,
             nodes: tree.nodes,
             leaves: InstanceLeaves {
                 objects,
@@ -277,12 +298,18 @@ impl<S: Object> TwoLevel<S> {
 
     /// The closest hit along `ray`, top-level children in order `O`.
     pub fn closest_hit<O: ChildOrder>(&self, ray: &Ray) -> Option<Hit> {
-        traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, &mut NoCount)
+        traverse::<_, _, O, false, _>(&self.wide, &self.leaves, ray, &mut NoCount)
     }
 
     /// Whether anything is hit in `(tmin, tmax]`.
     pub fn any_hit<O: ChildOrder>(&self, ray: &Ray) -> bool {
-        traverse::<_, _, O, true, _>(&self.nodes, &self.leaves, ray, &mut NoCount).is_some()
+        traverse::<_, _, O, true, _>(&self.wide, &self.leaves, ray, &mut NoCount).is_some()
+    }
+
+    /// [`TwoLevel::closest_hit`] through the binary top level instead of
+    /// the wide one: the same hits, for comparing the two walks.
+    pub fn closest_hit_binary<O: ChildOrder>(&self, ray: &Ray) -> Option<Hit> {
+        traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, &mut NoCount)
     }
 
     /// [`TwoLevel::closest_hit`], counting top-level work (`prims` counts
@@ -292,7 +319,7 @@ impl<S: Object> TwoLevel<S> {
         ray: &Ray,
         counters: &mut TraversalCounters,
     ) -> Option<Hit> {
-        traverse::<_, _, O, false, _>(&self.nodes, &self.leaves, ray, counters)
+        traverse::<_, _, O, false, _>(&self.wide, &self.leaves, ray, counters)
     }
 
     /// The closest hit with all the work it took: the top level's nodes
@@ -308,7 +335,7 @@ impl<S: Object> TwoLevel<S> {
             prims: AtomicU64::new(0),
         };
         let mut top = TraversalCounters::default();
-        let hit = traverse::<_, _, O, false, _>(&self.nodes, &counted, ray, &mut top);
+        let hit = traverse::<_, _, O, false, _>(&self.wide, &counted, ray, &mut top);
         let (steps, prims) = (counted.steps.into_inner(), counted.prims.into_inner());
         (hit, top, steps, prims)
     }
