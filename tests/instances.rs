@@ -176,6 +176,17 @@ fn transformed_instances_agree_with_the_f64_reference() {
     check_agreement("two-level", &tris, &rays, &hits, &refs, 2e-3);
     for (i, (ray, h)) in rays.iter().zip(&hits).enumerate() {
         assert_eq!(scene.any_hit::<SignOrdered>(ray), h.is_some(), "ray {i}");
+        // The wide top level rays walk finds the binary one's hit, bits and all.
+        let (wide, binary) = (
+            scene.closest_hit::<SignOrdered>(ray),
+            scene.closest_hit_binary::<SignOrdered>(ray),
+        );
+        let bits = |h: Option<Hit>| h.map(|h| (h.instance, h.prim, h.t.to_bits(), h.u.to_bits()));
+        assert_eq!(
+            bits(wide),
+            bits(binary),
+            "ray {i}: wide and binary top levels"
+        );
     }
 }
 
