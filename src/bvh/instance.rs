@@ -1,12 +1,14 @@
-//! Two-level scenes: a top-level binary tree whose leaves are instances of
-//! other structures, each with an optional affine transform.
+//! Two-level scenes: a top-level tree whose leaves are instances of other
+//! structures, each with an optional affine transform.
 //!
-//! The top level is the same tree and the same walk as a one-level BVH
-//! ([`super::traverse`]); only its leaf test differs. [`InstanceLeaves`]
-//! takes the ray into an instance's local frame (origin as a point,
-//! direction as a vector, not renormalized, so `t` means the same distance
-//! in both frames) and descends into the instance's object, bounded by the
-//! closest hit so far. Instances share objects by index, as Embree's
+//! The top level is a binary SAH tree over the instances' boxes, widened
+//! to [`TopLanes`] children per node, and walked by the same walk as a
+//! one-level wide BVH ([`super::traverse`]); only its leaf test differs.
+//! [`InstanceLeaves`] takes the ray into an instance's local frame by the
+//! exact f64 inverse of its transform, rounding the local origin and
+//! direction once (the direction not renormalized, so `t` means the same
+//! distance in both frames), and descends into the instance's object,
+//! bounded by the closest hit so far. Instances share objects by index, as Embree's
 //! instanced scenes and pbrt-v4's `TransformedPrimitive` do.
 //!
 //! Hits carry the instance's id ([`Hit::instance`]). The closest-hit rule
