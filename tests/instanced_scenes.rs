@@ -201,18 +201,19 @@ fn every_structure_traces_instances_as_the_reference_does() {
             }
         }
         // Against the exact transforms of the f64 reference: each ray
-        // enters an instance correctly rounded from its exact image, so
-        // only rays within rounding of an edge may differ.
+        // enters an instance correctly rounded from its exact image, moved
+        // up to the instance's box first, so its rounding is the object's
+        // size's, not the distance it came from.
         let s = ErrorStats::compare(&hits, &refs);
         assert!(s.both_hit > rays.len() / 3, "{name}: {s:?}");
         assert!(
-            s.hitmiss + s.wrong_triangle <= rays.len() / 1000,
+            s.hitmiss + s.wrong_triangle == 0,
             "{name}: {} hit/miss and {} wrong triangles in {} rays",
             s.hitmiss,
             s.wrong_triangle,
             rays.len()
         );
-        assert!(s.t_err_p999 < 1e-5, "{name}: {s:?}");
+        assert!(s.t_err_max < 1e-5, "{name}: {s:?}");
     }
 }
 
@@ -458,7 +459,7 @@ fn ten_thousand_bunnies_trace_as_the_reference_does() {
         let s = ErrorStats::compare(&hits, refs);
         assert!(s.both_hit > rays.len() / 5, "{set}: {s:?}");
         assert!(
-            s.hitmiss + s.wrong_triangle <= rays.len() / 10_000,
+            s.hitmiss + s.wrong_triangle == 0,
             "{set}: {} hit/miss and {} wrong triangles in {} rays",
             s.hitmiss,
             s.wrong_triangle,

@@ -28,7 +28,7 @@ use crate::aabb::Aabb;
 use crate::count::NoCount;
 use crate::geometry::{Intersector, Primitive};
 use crate::ray::{Hit, Ray};
-use glam::{Affine3A, DAffine3, Vec3};
+use glam::{Affine3A, DAffine3, DVec3, Vec3};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -114,24 +114,67 @@ struct Placed {
 /// and the objects they place.
 pub struct InstanceLeaves<S: Object> {
     pub objects: Vec<S>,
+    /// Each object's box in its own frame, in f64.
+    object_boxes: Vec<(DVec3, DVec3)>,
     placed: Vec<Placed>,
     /// `ids[i]` is the input index of the `i`-th instance in leaf order.
     pub ids: Vec<u32>,
 }
 
 impl<S: Object> InstanceLeaves<S> {
-    /// `ray` in instance `k`'s frame, with the interval `(tmin, tmax]`.
+    /// `ray` in instance `k`'s frame, with the interval `(tmin, tmax]`, and
+    /// the distance its origin was moved along it (0: not moved).
+    ///
+    /// A transformed ray starting outside the object's box is moved, in
+    /// f64, to just before the box ([`rebase_distance`]) before it is
+    /// rounded to f32: the rounding of its origin is then relative to the
+    /// object's size, not to the distance the ray came from, and the
+    /// rounding of its direction is multiplied by the short way through
+    /// the box, not the whole way from the origin. A hit at local `t'` is
+    /// at `offset + t'` in the scene, summed in f64 and rounded once.
     #[inline(always)]
-    fn local_ray(&self, k: usize, ray: &Ray, tmax: f32) -> Ray {
-        match self.placed[k].to_local {
-            None => Ray { tmax, ..*ray },
-            Some(m) => Ray::new(
-                m.transform_point3(ray.origin.as_dvec3()).as_vec3(),
-                m.transform_vector3(ray.dir.as_dvec3()).as_vec3(),
-                ray.tmin,
-                tmax,
-            ),
+    fn local_ray(&self, k: usize, ray: &Ray, tmax: f32) -> (Ray, f64) {
+        let placed = &self.placed[k];
+        match placed.to_local {
+            None => (Ray { tmax, ..*ray }, 0.0),
+            Some(m) => {
+                let o = m.transform_point3(ray.origin.as_dvec3());
+                let d = m.transform_vector3(ray.dir.as_dvec3());
+                let (lo, hi) = self.object_boxes[placed.object as usize];
+                let offset = rebase_distance(lo, hi, o, d, ray.tmin as f64, tmax as f64);
+                if offset > 0.0 {
+                    // Widened by an ulp so that rounding cannot cut off a
+                    // hit at exactly `tmax`; hits past it are dropped.
+                    let local_tmax = ((tmax as f64 - offset) as f32).next_up();
+                    let origin = (o + d * offset).as_vec3();
+                    (Ray::new(origin, d.as_vec3(), 0.0, local_tmax), offset)
+                } else {
+                    (Ray::new(o.as_vec3(), d.as_vec3(), ray.tmin, tmax), 0.0)
+                }
+            }
         }
+    }
+}
+
+/// How far along `o + t d` to move a ray's origin before it enters the box
+/// `[lo, hi]`: the entry distance less 2⁻¹⁰ of the box's diagonal (in `t`
+/// units), so the moved origin stays outside the box. 0 when the ray starts
+/// inside or near it (the entry is not beyond `tmin`), misses it in
+/// `(tmin, tmax]`, or the box is empty.
+#[inline(always)]
+fn rebase_distance(lo: DVec3, hi: DVec3, o: DVec3, d: DVec3, tmin: f64, tmax: f64) -> f64 {
+    let inv = d.recip();
+    let (a, b) = ((lo - o) * inv, (hi - o) * inv);
+    // An axis the ray is parallel to gives ±inf or NaN (0 · inf): NaN is
+    // dropped by max/min, which keeps the other axes' bounds.
+    let near = a.min(b).max_element();
+    let far = a.max(b).min_element();
+    let margin = (hi - lo).length() * (1.0 / 1024.0) / d.length();
+    let offset = near - margin;
+    if offset > tmin && near <= far && near <= tmax && offset.is_finite() {
+        offset
+    } else {
+        0.0
     }
 }
 
@@ -147,16 +190,22 @@ impl<S: Object> InstanceLeaves<S> {
         mut trace: impl FnMut(&S, &Ray) -> Option<Hit>,
     ) -> bool {
         for k in items {
-            let local = self.local_ray(k, ray, *tmax);
+            let (local, offset) = self.local_ray(k, ray, *tmax);
             // A transformed direction can underflow to zero or overflow:
             // such a ray meets nothing in the instance.
             if local.validate().is_err() {
                 continue;
             }
             let object = &self.objects[self.placed[k].object as usize];
-            let Some(h) = trace(object, &local) else {
+            let Some(mut h) = trace(object, &local) else {
                 continue;
             };
+            if offset > 0.0 {
+                h.t = (offset + h.t as f64) as f32;
+                if h.t > *tmax {
+                    continue;
+                }
+            }
             let hit = h.in_instance(self.ids[k]);
             if ANY {
                 *best = Some(hit);
@@ -291,6 +340,13 @@ impl<S: Object> TwoLevel<S> {
             wide,
             nodes: tree.nodes,
             leaves: InstanceLeaves {
+                object_boxes: objects
+                    .iter()
+                    .map(|o| {
+                        let b = o.bounds();
+                        (b.min.as_dvec3(), b.max.as_dvec3())
+                    })
+                    .collect(),
                 objects,
                 placed,
                 ids: tree.order,
@@ -415,4 +471,42 @@ pub(crate) fn world_box(m: &Affine3A, local: &Aabb) -> Aabb {
     let magnitude = b.min.abs().max(b.max.abs()) + (b.max - b.min);
     let pad = magnitude * (8.0 * f32::EPSILON);
     Aabb::new(b.min - pad, b.max + pad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rebase_distance;
+    use glam::DVec3;
+
+    const LO: DVec3 = DVec3::new(-1.0, -1.0, -1.0);
+    const HI: DVec3 = DVec3::new(1.0, 1.0, 1.0);
+
+    #[test]
+    fn a_far_ray_is_moved_to_just_before_the_box() {
+        let (o, d) = (DVec3::new(-100.0, 0.5, 0.0), DVec3::new(2.0, 0.0, 0.0));
+        let t = rebase_distance(LO, HI, o, d, 0.0, f64::INFINITY);
+        // Entry at x = -1, t = 49.5; the margin is 2⁻¹⁰ of the diagonal.
+        let margin = (HI - LO).length() / 1024.0 / 2.0;
+        assert!((t - (49.5 - margin)).abs() < 1e-12, "{t}");
+        assert!((o + d * t).x < LO.x, "the moved origin is outside the box");
+    }
+
+    #[test]
+    fn rays_inside_near_parallel_outside_or_short_are_not_moved() {
+        let inf = f64::INFINITY;
+        let inside = rebase_distance(LO, HI, DVec3::ZERO, DVec3::X, 0.0, inf);
+        let near = rebase_distance(LO, HI, DVec3::new(-1.001, 0.0, 0.0), DVec3::X, 0.0, inf);
+        let beside = rebase_distance(LO, HI, DVec3::new(-9.0, 3.0, 0.0), DVec3::X, 0.0, inf);
+        let short = rebase_distance(LO, HI, DVec3::new(-9.0, 0.0, 0.0), DVec3::X, 0.0, 5.0);
+        let started = rebase_distance(LO, HI, DVec3::new(-9.0, 0.0, 0.0), DVec3::X, 8.5, inf);
+        let empty = rebase_distance(
+            DVec3::INFINITY,
+            DVec3::NEG_INFINITY,
+            DVec3::new(-9.0, 0.0, 0.0),
+            DVec3::X,
+            0.0,
+            inf,
+        );
+        assert_eq!([inside, near, beside, short, started, empty], [0.0; 6]);
+    }
 }
