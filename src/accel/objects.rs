@@ -264,6 +264,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     fn bytes(&self) -> usize {
         let s = &self.build.scene;
         std::mem::size_of_val(&s.nodes[..])
+            + std::mem::size_of_val(&s.wide[..])
             + s.leaves
                 .objects
                 .iter()
@@ -312,6 +313,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
             ("nested left out", format!("{left_out} objects")),
             ("instances", b.scene.instances().to_string()),
             ("top nodes", b.scene.nodes.len().to_string()),
+            ("top wide nodes", b.scene.wide.len().to_string()),
         ];
         rows.push((
             "dielectric shortcuts",

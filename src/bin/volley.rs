@@ -246,7 +246,28 @@ impl Shading {
     }
 }
 
+/// Ends the program quietly when stdout is closed under it (`volley stats |
+/// head`): `println!` panics on a broken pipe, and a command-line tool
+/// should stop there as if it had been told to, not print a panic. Every
+/// other panic goes to the default hook.
+fn quiet_on_closed_stdout() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if message.starts_with("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info)
+    }));
+}
+
 fn main() -> ExitCode {
+    quiet_on_closed_stdout();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -339,9 +360,14 @@ fn default_accel(scene: &Scene, flat: &str) -> String {
 fn describe(scene: &Scene) -> String {
     if scene.is_instanced() {
         format!(
-            "{} mesh triangles in {} meshes, {} instances: {} triangles placed",
+            "{} mesh triangles in {} mesh{}, {} instances: {} triangles placed",
             scene.primitive_count(),
             scene.object_spans().len(),
+            if scene.object_spans().len() == 1 {
+                ""
+            } else {
+                "es"
+            },
             scene.instances.len(),
             scene.world_primitive_count()
         )
