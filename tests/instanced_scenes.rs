@@ -271,8 +271,7 @@ fn bounds_and_world_triangles_follow_the_transforms() {
 
 #[test]
 fn scene_files_round_trip_bit_for_bit() {
-    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("instanced");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir();
     let scene = scene();
     let mut files = Vec::new();
     for span in scene.object_spans() {
@@ -295,16 +294,27 @@ fn scene_files_round_trip_bit_for_bit() {
     );
 }
 
-#[test]
-fn transform_operations_compose_left_to_right() {
-    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("instanced");
-    std::fs::create_dir_all(&dir).unwrap();
+/// The tests' scratch directory, holding `one.obj`: one triangle.
+fn dir_with_one_triangle() -> std::path::PathBuf {
+    let dir = scratch_dir();
     let one = [Triangle::new(Vec3::X, Vec3::Y, Vec3::Z)];
     write_obj(
         &one,
         &mut std::fs::File::create(dir.join("one.obj")).unwrap(),
     )
     .unwrap();
+    dir
+}
+
+fn scratch_dir() -> std::path::PathBuf {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("instanced");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn transform_operations_compose_left_to_right() {
+    let dir = dir_with_one_triangle();
     let path = dir.join("ops.scene");
     std::fs::write(
         &path,
@@ -325,14 +335,7 @@ fn transform_operations_compose_left_to_right() {
 
 #[test]
 fn bad_scene_files_name_the_line() {
-    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("instanced");
-    std::fs::create_dir_all(&dir).unwrap();
-    let one = [Triangle::new(Vec3::X, Vec3::Y, Vec3::Z)];
-    write_obj(
-        &one,
-        &mut std::fs::File::create(dir.join("one.obj")).unwrap(),
-    )
-    .unwrap();
+    let dir = dir_with_one_triangle();
     let cases = [
         (
             "mesh t one.obj\nwobble\n",
