@@ -54,8 +54,9 @@ pub struct BvhStats {
     pub max_depth: usize,
     pub max_leaf_size: usize,
     pub mean_leaf_size: f64,
-    /// SAH cost with traversal cost `params.traversal_cost` and primitive cost 1,
-    /// relative to the root's area.
+    /// SAH cost with traversal cost `params.traversal_cost` and a leaf's
+    /// cost its tests ([`BuildParams::leaf_tests`]), relative to the root's
+    /// area.
     pub sah_cost: f64,
     pub bytes: usize,
     pub build_ms: f64,
@@ -106,7 +107,7 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
             if n.is_leaf() {
                 leaves += 1;
                 max_leaf = max_leaf.max(n.count() as usize);
-                sah += rel * n.count() as f64;
+                sah += rel * self.params.leaf_tests(n.count() as usize) as f64;
             } else {
                 sah += rel * self.params.traversal_cost as f64;
                 stack.push((i + 1, depth + 1));

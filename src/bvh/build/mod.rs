@@ -62,6 +62,11 @@ pub struct BuildParams {
     pub sah_bins: usize,
     /// Cost of one node traversal step relative to one primitive test.
     pub traversal_cost: f32,
+    /// Primitives a leaf tests in one pass (its SoA block's lanes): a
+    /// leaf of `n` costs `ceil(n / leaf_block)` tests in the SAH, and so
+    /// does each side of a split, as Embree's builders count their
+    /// `Triangle4` blocks. 1: each primitive is a test of its own.
+    pub leaf_block: usize,
 }
 
 impl Default for BuildParams {
@@ -71,6 +76,7 @@ impl Default for BuildParams {
             max_leaf_size: 4,
             sah_bins: 16,
             traversal_cost: 1.0,
+            leaf_block: 1,
         }
     }
 }
@@ -81,6 +87,12 @@ pub const PACKED_LEAF_SIZE: usize = 16;
 pub const PACKED_TRAVERSAL_COST: f32 = 3.0;
 
 impl BuildParams {
+    /// What `count` primitives cost in a leaf: the blocks they fill.
+    #[inline(always)]
+    pub fn leaf_tests(&self, count: usize) -> f32 {
+        count.div_ceil(self.leaf_block.max(1)) as f32
+    }
+
     /// These parameters with larger leaves for packets whose leaves test
     /// packed lanes (`PacketOptions::packed_leaves`): leaves of up to
     /// [`PACKED_LEAF_SIZE`] primitives and a traversal cost of

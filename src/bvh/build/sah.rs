@@ -77,15 +77,16 @@ impl Bins {
     }
 
     /// The cheapest bin boundary over the axes in `axes`, as `(cost, axis,
-    /// boundary)` with cost `A_L N_L + A_R N_R`, or `None` when no axis
-    /// has two filled bins.
+    /// boundary)` with cost `A_L B(N_L) + A_R B(N_R)`, `B(n)` the leaf
+    /// tests of `n` primitives ([`BuildParams::leaf_tests`]), or `None`
+    /// when no axis has two filled bins.
     ///
     /// Each axis is swept over its filled bins only. A boundary right after
     /// an empty bin costs exactly what the boundary before that bin costs
     /// (the same primitives on each side), and only a strictly cheaper
     /// boundary replaces the best, so skipping them picks the boundary that
     /// sweeping every bin would.
-    fn cheapest(&mut self, axes: [bool; 3]) -> Option<(f32, usize, usize)> {
+    fn cheapest(&mut self, axes: [bool; 3], params: &BuildParams) -> Option<(f32, usize, usize)> {
         let mut best: Option<(f32, usize, usize)> = None;
         for axis in (0..3).filter(|&a| axes[a]) {
             let (boxes, counts) = (&self.boxes[axis], &self.counts[axis]);
@@ -106,8 +107,8 @@ impl Bins {
             for k in 0..m.saturating_sub(1) {
                 acc = acc.union(&boxes[filled[k]]);
                 n += counts[filled[k]];
-                let cost = acc.half_area_of_filled() * n as f32
-                    + self.right_area[k + 1] * self.right_count[k + 1] as f32;
+                let cost = acc.half_area_of_filled() * params.leaf_tests(n as usize)
+                    + self.right_area[k + 1] * params.leaf_tests(self.right_count[k + 1] as usize);
                 if best.is_none_or(|(c, _, _)| cost < c) {
                     best = Some((cost, axis, filled[k] + 1));
                 }
@@ -160,8 +161,8 @@ fn split_or_leaf(
     let count = range.refs.len();
     let max_leaf = params.max_leaf_size.max(1);
     let parent_area = range.bounds.half_area();
-    let leaf_cost = count as f32;
-    let Some((cost, axis, boundary)) = b.cheapest(binned) else {
+    let leaf_cost = params.leaf_tests(count);
+    let Some((cost, axis, boundary)) = b.cheapest(binned, params) else {
         // Identical centroids: no binned split exists.
         return if count <= max_leaf {
             Decision::Leaf
@@ -238,8 +239,8 @@ mod tests {
 
     /// The binned SAH as Wald 2007 states it, over an index array: every
     /// axis binned in a pass of its own, every bin boundary swept, each
-    /// node's box a pass over its primitives. The builder must make this
-    /// very tree.
+    /// node's box a pass over its primitives, each side costing its leaf
+    /// tests. The builder must make this very tree.
     fn reference(boxes: &[Aabb], params: &BuildParams) -> (Vec<Node>, Vec<u32>) {
         fn node(
             boxes: &[Aabb],
@@ -281,7 +282,7 @@ mod tests {
                     }
                     let area =
                         |s: &[Aabb]| s.iter().fold(Aabb::EMPTY, |a, b| a.union(b)).half_area();
-                    let cost = area(l) * nl as f32 + area(r) * nr as f32;
+                    let cost = area(l) * params.leaf_tests(nl) + area(r) * params.leaf_tests(nr);
                     if best.is_none_or(|(c, _, _)| cost < c) {
                         best = Some((cost, axis, boundary));
                     }
@@ -290,7 +291,7 @@ mod tests {
             let me = nodes.len();
             let split = best.filter(|&(cost, _, _)| {
                 let split_cost = params.traversal_cost + cost / bounds.half_area();
-                !(count <= params.max_leaf_size && count as f32 <= split_cost)
+                !(count <= params.max_leaf_size && params.leaf_tests(count) <= split_cost)
             });
             let Some((_, axis, boundary)) = split else {
                 assert!(count <= params.max_leaf_size, "no split for {count}");
@@ -338,10 +339,22 @@ mod tests {
 
     #[test]
     fn builds_the_tree_of_the_textbook_binned_sah() {
-        for (n, seed, leaf) in [(1000, 1, 4), (3000, 7, 4), (2000, 3, 16), (17, 5, 1)] {
+        // (boxes, seed, largest leaf, primitives a leaf test takes, node cost)
+        let cases = [
+            (1000, 1, 4, 1, 1.0),
+            (3000, 7, 4, 1, 1.0),
+            (2000, 3, 16, 1, 1.0),
+            (17, 5, 1, 1, 1.0),
+            (3000, 11, 8, 8, 1.0),
+            (2000, 13, 16, 8, 3.0),
+            (1500, 17, 4, 4, 0.5),
+        ];
+        for (n, seed, leaf, leaf_block, traversal_cost) in cases {
             let boxes = soup(n, seed);
             let params = BuildParams {
                 max_leaf_size: leaf,
+                leaf_block,
+                traversal_cost,
                 ..BuildParams::default()
             };
             let (nodes, order) = reference(&boxes, &params);
@@ -351,6 +364,54 @@ mod tests {
             for (i, (a, b)) in tree.nodes.iter().zip(&nodes).enumerate() {
                 assert_eq!(a, b, "node {i} of {n} boxes");
             }
+        }
+    }
+
+    /// With a leaf test taking a block of `B` primitives, leaves of at most
+    /// `B` and a node step costing a block test, a range of at most `B`
+    /// primitives is one block as a leaf and at least one more test split,
+    /// so it is never split: every inner node has more than `B` below it.
+    #[test]
+    fn block_costs_never_split_a_range_that_fits_one_block() {
+        fn below(nodes: &[Node], i: usize) -> usize {
+            let n = &nodes[i];
+            if n.is_leaf() {
+                n.count() as usize
+            } else {
+                below(nodes, i + 1) + below(nodes, n.index as usize)
+            }
+        }
+        for block in [4, 8] {
+            let params = BuildParams {
+                max_leaf_size: block,
+                leaf_block: block,
+                traversal_cost: 1.0,
+                ..BuildParams::default()
+            };
+            let tree = build_over_boxes(soup(3000, 19).into_iter(), &params);
+            let mut leaves = 0;
+            for (i, n) in tree.nodes.iter().enumerate() {
+                if n.is_leaf() {
+                    leaves += 1;
+                    assert!(n.count() as usize <= block, "leaf {i} over a block");
+                } else {
+                    assert!(
+                        below(&tree.nodes, i) > block,
+                        "node {i} split {block} or fewer"
+                    );
+                }
+            }
+            // Per-primitive costs split the same soup into more leaves.
+            let plain = BuildParams {
+                leaf_block: 1,
+                ..params
+            };
+            let plain_leaves = build_over_boxes(soup(3000, 19).into_iter(), &plain)
+                .nodes
+                .iter()
+                .filter(|n| n.is_leaf())
+                .count();
+            assert!(leaves < plain_leaves, "{leaves} against {plain_leaves}");
         }
     }
 }

@@ -31,6 +31,7 @@ use crate::aabb::Aabb;
 use crate::count::NoCount;
 use crate::geometry::{GeometryError, Intersector, Primitive};
 use crate::ray::{Hit, Ray};
+use crate::simd::Lanes;
 use collapse::CollapseError;
 use std::time::Instant;
 
@@ -283,11 +284,9 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
 }
 
 /// A wide BVH whose leaves are SoA blocks of `K::BlockLanes` triangles,
-/// tested with `T` (watertight or Möller–Trumbore): the binary tree is
-/// built with leaves of up to
-/// [`WideBlockBvh::leaf_size`] triangles and a lower traversal cost
-/// ([`BuildParams::for_packed_leaves`]), since a block tests its triangles
-/// at the cost of about one.
+/// tested with `T` (watertight or Möller–Trumbore). The binary tree under
+/// it is built for blocks ([`WideBlockBvh::binary_params`]): a leaf is one
+/// block, and the SAH counts block tests, not triangles.
 pub struct WideBlockBvh<K: WideLanes, T: blocks::BlockTest = crate::geometry::Watertight> {
     pub nodes: Vec<WideNode<K>>,
     pub blocks: blocks::TriangleBlocks<K::BlockLanes, T>,
@@ -298,16 +297,24 @@ pub struct WideBlockBvh<K: WideLanes, T: blocks::BlockTest = crate::geometry::Wa
 }
 
 impl<K: WideLanes, T: blocks::BlockTest> WideBlockBvh<K, T> {
-    /// The largest leaf: two blocks of 8 lanes, one of 16, four of 4.
+    /// The largest leaf: one block.
     pub const fn leaf_size() -> usize {
-        16
+        <K::BlockLanes as Lanes>::LANES
     }
 
-    /// The build parameters of the binary tree under it.
+    /// The build parameters of the binary tree under it: leaves of at most
+    /// one block, each leaf and each side of a split costing its block
+    /// tests ([`BuildParams::leaf_block`]: a block of one triangle costs
+    /// what a full one does), and a node step costing one block test, so
+    /// the SAH fills blocks instead of splitting them, as Embree's builders
+    /// count their `Triangle4` leaves (papers.md, "Leaves that fill their
+    /// blocks").
     pub fn binary_params(params: BuildParams) -> BuildParams {
         BuildParams {
             max_leaf_size: Self::leaf_size(),
-            ..params.for_packed_leaves()
+            leaf_block: Self::leaf_size(),
+            traversal_cost: 1.0,
+            ..params
         }
     }
 
