@@ -350,3 +350,29 @@ fn an_instanced_scene_exports_as_a_scene_file_and_traces_by_default() {
         "{line}"
     );
 }
+
+#[test]
+fn an_exported_glass_table_keeps_its_dielectric_through_a_material_library() {
+    let out = scratch("table.obj");
+    let run = volley(&[
+        "export",
+        "--scene",
+        "glass-table",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{run:?}");
+    let mtl = std::fs::read_to_string(scratch("table.mtl")).unwrap();
+    assert!(mtl.contains("illum 7"), "{mtl}");
+    // Loaded back, the slab is a dielectric again and gets its shortcut.
+    let stats = volley(&[
+        "stats",
+        "--scene",
+        out.to_str().unwrap(),
+        "--accel",
+        "objects-auto-wt",
+    ]);
+    let text = String::from_utf8_lossy(&stats.stdout);
+    assert!(stats.status.success(), "{stats:?}");
+    assert!(text.contains("1 of 1 dielectrics"), "{text}");
+}

@@ -554,20 +554,74 @@ fn exported_objects_load_back_as_the_same_objects() {
     let scene = volley::scene::load_scene("glass-table").unwrap();
     let tris = scene.triangles().unwrap();
     let mut text = Vec::new();
-    volley::scene::write_obj_objects(tris, &scene.objects, &mut text).unwrap();
+    volley::scene::write_obj_objects(tris, &scene.objects, Some("glass-table.mtl"), &mut text)
+        .unwrap();
+    let mut mtl = Vec::new();
+    volley::scene::write_materials(&mut mtl).unwrap();
     let dir = std::env::temp_dir().join(format!("volley-export-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("glass-table.obj");
     std::fs::write(&path, &text).unwrap();
+    std::fs::write(dir.join("glass-table.mtl"), &mtl).unwrap();
     let (back, spans) = load_obj_objects(&path).unwrap();
+    // Without its material library the file loads the same objects, none
+    // of them a dielectric.
+    std::fs::remove_file(dir.join("glass-table.mtl")).unwrap();
+    let (_, unmarked) = load_obj_objects(&path).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
     assert_eq!(back, tris);
-    let names = |s: &[ObjectSpan]| {
+    let objects = |s: &[ObjectSpan]| {
         s.iter()
-            .map(|o| (o.name.clone(), o.ids.clone()))
+            .map(|o| (o.name.clone(), o.ids.clone(), o.dielectric))
             .collect::<Vec<_>>()
     };
-    assert_eq!(names(&spans), names(&scene.objects));
+    assert_eq!(objects(&spans), objects(&scene.objects));
+    assert!(scene.objects.iter().any(|o| o.dielectric));
+    let plain: Vec<ObjectSpan> = scene
+        .objects
+        .iter()
+        .map(|o| ObjectSpan::new(o.name.clone(), o.ids.clone()))
+        .collect();
+    assert_eq!(unmarked, plain);
+}
+
+#[test]
+fn mtl_glass_marks_an_object_a_dielectric_only_when_all_its_faces_are_glass() {
+    let obj = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n\
+               o clear\nusemtl glass\nf 1 2 3\n\
+               o mixed\nusemtl glass\nf 1 2 3\nusemtl paint\nf 1 3 2\n\
+               o painted\nusemtl paint\nf 1 2 3\n\
+               o bare\nf 1 2 3\n\
+               o refracting\nusemtl water\nf 1 2 3\n";
+    // Illumination models 4, 6, 7 and 9 turn glass or refraction on; 2 and
+    // 3 do not, whatever the dissolve.
+    let mtl = "newmtl glass\nillum 9\nd 0.5\n\
+               newmtl paint\nillum 2\nd 0.5\n\
+               newmtl water\nillum 7\nNi 1.33\n";
+    let dir = std::env::temp_dir().join(format!("volley-mtl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("m.obj"), obj).unwrap();
+    std::fs::write(dir.join("m.mtl"), mtl).unwrap();
+    let (_, spans) = load_obj_objects(&dir.join("m.obj")).unwrap();
+    std::fs::write(dir.join("m.mtl"), "newmtl glass\nillum nine\n").unwrap();
+    let (_, malformed) = load_obj_objects(&dir.join("m.obj")).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    let marks: Vec<(&str, bool)> = spans
+        .iter()
+        .map(|s| (s.name.as_str(), s.dielectric))
+        .collect();
+    assert_eq!(
+        marks,
+        vec![
+            ("clear", true),
+            ("mixed", false),
+            ("painted", false),
+            ("bare", false),
+            ("refracting", true)
+        ]
+    );
+    assert!(malformed.iter().all(|s| !s.dielectric), "{malformed:?}");
+    assert_eq!(malformed.len(), spans.len());
 }
 
 #[test]

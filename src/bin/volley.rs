@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
+use std::io::Write as _;
 use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -712,9 +713,29 @@ fn cmd_export(scene_name: &str, out: &std::path::Path) -> Result<()> {
     } else {
         &[]
     };
-    scene::write_obj_objects(&tris, objects, &mut w)
+    // Dielectrics keep their mark through a material library beside the
+    // OBJ file.
+    let mtl = objects
+        .iter()
+        .any(|o| o.dielectric)
+        .then(|| out.with_extension("mtl"));
+    let mtllib = mtl
+        .as_ref()
+        .and_then(|p| p.file_name())
+        .map(|n| n.to_string_lossy().into_owned());
+    scene::write_obj_objects(&tris, objects, mtllib.as_deref(), &mut w)
+        .and_then(|()| w.flush())
         .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     println!("wrote {} ({} triangles)", out.display(), tris.len());
+    if let Some(mtl) = mtl {
+        let file = std::fs::File::create(&mtl)
+            .map_err(|e| format!("cannot create {}: {e}", mtl.display()))?;
+        let mut w = std::io::BufWriter::new(file);
+        scene::write_materials(&mut w)
+            .and_then(|()| w.flush())
+            .map_err(|e| format!("cannot write {}: {e}", mtl.display()))?;
+        println!("wrote {} (the dielectrics' material)", mtl.display());
+    }
     Ok(())
 }
 

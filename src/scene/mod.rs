@@ -16,7 +16,10 @@ mod procedural;
 mod registry;
 
 pub use camera::{Camera, CameraBasis};
-pub use obj::{load_obj, load_obj_bytes, load_obj_objects, write_obj, write_obj_objects};
+pub use obj::{
+    DIELECTRIC_MATERIAL, OPAQUE_MATERIAL, load_obj, load_obj_bytes, load_obj_objects,
+    write_materials, write_obj, write_obj_objects,
+};
 pub use procedural::{
     FLAKE_LEVEL, FLAKE_SUBDIV, GLASS_TOP, Pcg32, SOUP_SEED, SOUP_TRIANGLES, STADIUM_RATIO,
     glass_table_parts, icosphere, sphere_flake, stadium, stadium_parts, tessellate_spheres,

@@ -40,16 +40,41 @@ pub fn load_obj_objects(path: &Path) -> Result<(Vec<Triangle>, Vec<ObjectSpan>),
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    load_from(path, &bytes)
+    load_from(path, &bytes, path.parent())
 }
 
 /// [`load_obj`] on OBJ text already in memory; `name` stands for the path
-/// in errors. Never panics, whatever the bytes.
+/// in errors. Never panics, whatever the bytes. No material library is
+/// read.
 pub fn load_obj_bytes(name: &str, bytes: &[u8]) -> Result<Vec<Triangle>, SceneError> {
-    load_from(Path::new(name), bytes).map(|(tris, _)| tris)
+    load_from(Path::new(name), bytes, None).map(|(tris, _)| tris)
 }
 
-fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan>), SceneError> {
+/// The name of the material [`write_obj_objects`] gives dielectric objects.
+pub const DIELECTRIC_MATERIAL: &str = "volley_dielectric";
+/// The name of the material it gives the other objects.
+pub const OPAQUE_MATERIAL: &str = "volley_opaque";
+
+/// Whether an MTL material is a dielectric: its illumination model turns
+/// glass or refraction on (4: glass, ray-traced reflection; 6: refraction;
+/// 7: refraction and Fresnel; 9: glass, no ray-traced reflection).
+fn is_dielectric(material: &tobj::Material) -> bool {
+    matches!(material.illumination_model, Some(4 | 6 | 7 | 9))
+}
+
+/// Reads the material library `file` named by an OBJ in `dir` (none
+/// without a directory): tobj's loader, reading only plain files.
+fn read_materials(dir: Option<&Path>, file: &Path) -> tobj::MTLLoadResult {
+    let dir = dir.ok_or(tobj::LoadError::OpenFileFailed)?;
+    let text = std::fs::read(dir.join(file)).map_err(|_| tobj::LoadError::OpenFileFailed)?;
+    tobj::load_mtl_buf(&mut &text[..])
+}
+
+fn load_from(
+    path: &Path,
+    bytes: &[u8],
+    dir: Option<&Path>,
+) -> Result<(Vec<Triangle>, Vec<ObjectSpan>), SceneError> {
     let options = tobj::LoadOptions {
         triangulate: true,
         ignore_points: true,
@@ -75,10 +100,11 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan
     // panic message to stderr.
     let parsed = std::panic::catch_unwind(|| {
         let mut reader = bytes;
-        tobj::load_obj_buf(&mut reader, &options, |_| Ok(Default::default()))
+        tobj::load_obj_buf(&mut reader, &options, |file| read_materials(dir, file))
     });
-    let models = match parsed {
-        Ok(Ok((models, _no_materials))) => models,
+    let (models, materials) = match parsed {
+        // A material library that could not be read or parsed marks nothing.
+        Ok(Ok((models, materials))) => (models, materials.unwrap_or_default()),
         Ok(Err(e)) => return Err(locate_error(path, bytes, &e.to_string())),
         Err(_) => return Err(locate_error(path, bytes, "tobj panicked")),
     };
@@ -130,10 +156,21 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan
             tris.push(t);
         }
         let end = tris.len() as u32;
+        let dielectric = mesh
+            .material_id
+            .and_then(|m| materials.get(m))
+            .is_some_and(is_dielectric);
         match spans.last_mut() {
             _ if end == first => {}
-            Some(last) if last.name == model.name && last.ids.end == first => last.ids.end = end,
-            _ => spans.push(ObjectSpan::new(model.name.clone(), first..end)),
+            // An object is a dielectric only when all of its faces are.
+            Some(last) if last.name == model.name && last.ids.end == first => {
+                last.ids.end = end;
+                last.dielectric &= dielectric;
+            }
+            _ => spans.push(ObjectSpan {
+                dielectric,
+                ..ObjectSpan::new(model.name.clone(), first..end)
+            }),
         }
     }
     if tris.is_empty() {
@@ -144,6 +181,17 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan
     Ok((tris, spans))
 }
 
+/// Writes the material library that [`write_obj_objects`] names: a glass
+/// of index 1.5 (illumination model 7, refraction and Fresnel) for
+/// dielectrics and a plain diffuse material for the rest.
+pub fn write_materials(w: &mut impl Write) -> io::Result<()> {
+    writeln!(w, "# materials written by volley")?;
+    writeln!(w, "newmtl {DIELECTRIC_MATERIAL}")?;
+    writeln!(w, "Kd 1 1 1\nNi 1.5\nd 1\nillum 7")?;
+    writeln!(w, "newmtl {OPAQUE_MATERIAL}")?;
+    writeln!(w, "Kd 0.8 0.8 0.8\nNi 1\nd 1\nillum 2")
+}
+
 /// Writes triangles as OBJ text: `v` lines (each distinct vertex once, by
 /// bit pattern, in order of first use) then one `f` line per triangle, in
 /// order. Floats are printed with `{}`, the shortest text that parses back to
@@ -152,20 +200,30 @@ fn load_from(path: &Path, bytes: &[u8]) -> Result<(Vec<Triangle>, Vec<ObjectSpan
 /// loading rejects). Writes many small lines: give it a `BufWriter` for a
 /// file.
 pub fn write_obj(tris: &[Triangle], w: &mut impl Write) -> io::Result<()> {
-    write_obj_objects(tris, &[], w)
+    write_obj_objects(tris, &[], None, w)
 }
 
 /// [`write_obj`] with an `o` line where each of `objects` starts, so that
 /// [`load_obj_objects`] gives the same spans back (names are written as
 /// they are: a name with a line break or an empty name does not survive).
+///
+/// With `mtllib` and a dielectric among `objects`, the file names that
+/// material library and each object's material, [`DIELECTRIC_MATERIAL`] or
+/// [`OPAQUE_MATERIAL`]; [`write_materials`] writes the library. The marks
+/// then load back too.
 pub fn write_obj_objects(
     tris: &[Triangle],
     objects: &[ObjectSpan],
+    mtllib: Option<&str>,
     w: &mut impl Write,
 ) -> io::Result<()> {
     let mut index: HashMap<[u32; 3], usize> = HashMap::with_capacity(tris.len());
     let mut faces = Vec::with_capacity(tris.len());
     writeln!(w, "# {} triangles, written by volley", tris.len())?;
+    let materials = mtllib.filter(|_| objects.iter().any(|o| o.dielectric));
+    if let Some(lib) = materials {
+        writeln!(w, "mtllib {lib}")?;
+    }
     for t in tris {
         let mut f = [0usize; 3];
         for (slot, v) in f.iter_mut().zip(t.vertices()) {
@@ -182,6 +240,14 @@ pub fn write_obj_objects(
     for (i, [a, b, c]) in faces.into_iter().enumerate() {
         while let Some(o) = starts.next_if(|o| o.ids.start as usize <= i) {
             writeln!(w, "o {}", o.name)?;
+            if materials.is_some() {
+                let m = if o.dielectric {
+                    DIELECTRIC_MATERIAL
+                } else {
+                    OPAQUE_MATERIAL
+                };
+                writeln!(w, "usemtl {m}")?;
+            }
         }
         writeln!(w, "f {a} {b} {c}")?;
     }
