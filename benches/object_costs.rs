@@ -9,10 +9,6 @@
 //! `cargo bench --bench object_costs -- bunny kitchen teapot cornell ogre flake soup`
 //! (scenes by name or OBJ path; meshes are found as `volley` finds them).
 
-#[path = "common/object_runs.rs"]
-mod object_runs;
-
-use object_runs::measure;
 use volley::accel::ObjectStructure;
 use volley::bvh::BuildParams;
 use volley::geometry::Watertight;
@@ -64,7 +60,7 @@ fn main() {
             for &s in ObjectStructure::ALL {
                 let a = ObjectAccel::<Watertight>::build(s, tris, BuildParams::default())
                     .expect("the scene loaded, so it builds");
-                let (ns, work) = measure(&a, rays);
+                let (ns, work) = a.time_and_work(rays, 5);
                 println!(
                     "{name},{kind},{s},{:.1},{:.3},{:.3},{:.3},{:.3}",
                     ns, work[0], work[1], work[2], work[3]

@@ -1,28 +1,12 @@
 //! The start cost of a ray that begins inside the scene, the notes' open
 //! question: constant in a grid, growing with depth in a hierarchy.
-//!
-//! For triangle soups of 10³ to 10⁶ triangles in the unit cube, rays start
-//! at uniform points of the cube in uniform directions with a segment of
-//! 10⁻⁶ (so a structure does only what locating the origin takes: the tree
-//! nodes whose boxes hold it, the grid's set-up and first cell), one
-//! thread. Printed per structure: nodes, grids and cells per ray (counted)
-//! and nanoseconds per ray (median of 5 passes), and beside them the same
-//! for rays of unbounded length.
+//! The measurement is `volley report --start-cost`'s
+//! ([`volley::report::start`]); this prints its rows as CSV for soups
+//! only, one thread.
 //!
 //! `cargo bench --bench start_cost` (`-- 1000 10000` for other sizes).
 
-#[path = "common/object_runs.rs"]
-mod object_runs;
-
-use object_runs::measure;
-use volley::accel::ObjectStructure;
-use volley::bvh::BuildParams;
-use volley::geometry::Watertight;
-use volley::objects::ObjectAccel;
-use volley::ray::Ray;
-use volley::scene::{Pcg32, triangle_soup};
-
-const RAYS: usize = 100_000;
+use volley::report::start;
 
 fn main() {
     let sizes: Vec<usize> = std::env::args()
@@ -30,50 +14,35 @@ fn main() {
         .filter_map(|a| a.parse().ok())
         .collect();
     let sizes = if sizes.is_empty() {
-        vec![1_000, 10_000, 100_000, 1_000_000]
+        start::DEFAULT_SIZES.to_vec()
     } else {
         sizes
     };
     println!(
-        "isa {}; {RAYS} rays per row, one thread; start: segment 1e-6; full: unbounded",
-        volley::isa()
+        "isa {}; {} rays per row, one thread; start: segment {:e}; full: unbounded",
+        volley::isa(),
+        start::SOUP_RAYS,
+        start::SEGMENT
     );
     println!(
-        "triangles,structure,start_ns,start_nodes,start_grids,start_cells,full_ns,full_nodes,full_cells,full_prims"
+        "triangles,structure,start_ns,start_nodes,start_grids,start_cells,start_prims,full_ns,full_nodes,full_cells,full_prims"
     );
-    let mut rng = Pcg32::new(0x57a27, 3);
-    let mut dir = || loop {
-        let d = glam::Vec3::new(
-            rng.range_f32(-1.0, 1.0),
-            rng.range_f32(-1.0, 1.0),
-            rng.range_f32(-1.0, 1.0),
+    let rows = start::run(&sizes, &[], 5, |_| {}).expect("soups build");
+    for r in rows {
+        let (s, f) = (r.start_work, r.full_work);
+        println!(
+            "{},{},{:.1},{:.2},{:.2},{:.2},{:.2},{:.1},{:.2},{:.2},{:.2}",
+            r.triangles,
+            r.structure,
+            r.start_ns,
+            s[0],
+            s[1],
+            s[2],
+            s[3],
+            r.full_ns,
+            f[0],
+            f[2],
+            f[3]
         );
-        if (0.01..=1.0).contains(&d.length_squared()) {
-            return d.normalize();
-        }
-    };
-    let mut origins = Pcg32::new(0x57a27, 4);
-    let rays: Vec<Ray> = (0..RAYS)
-        .map(|_| {
-            let o = glam::Vec3::new(origins.next_f32(), origins.next_f32(), origins.next_f32());
-            Ray::new(o, dir(), 0.0, 1e-6)
-        })
-        .collect();
-    let unbounded: Vec<Ray> = rays
-        .iter()
-        .map(|r| Ray::infinite(r.origin, r.dir))
-        .collect();
-    for &n in &sizes {
-        let tris = triangle_soup(n, 0x5eed);
-        for &s in ObjectStructure::ALL {
-            let a = ObjectAccel::<Watertight>::build(s, &tris, BuildParams::default())
-                .expect("a soup builds");
-            let (start_ns, start) = measure(&a, &rays);
-            let (full_ns, full) = measure(&a, &unbounded);
-            println!(
-                "{n},{s},{start_ns:.1},{:.2},{:.2},{:.2},{full_ns:.1},{:.2},{:.2},{:.2}",
-                start[0], start[1], start[2], full[0], full[2], full[3]
-            );
-        }
     }
 }

@@ -376,3 +376,59 @@ fn an_exported_glass_table_keeps_its_dielectric_through_a_material_library() {
     assert!(stats.status.success(), "{stats:?}");
     assert!(text.contains("1 of 1 dielectrics"), "{text}");
 }
+
+#[test]
+fn report_start_cost_writes_its_table_rows_and_figure() {
+    let (json, plot) = (scratch("start.json"), scratch("start.svg"));
+    let run = volley(&[
+        "report",
+        "--start-cost",
+        "--sizes",
+        "300,3000",
+        "--scene",
+        "glass-table",
+        "--json",
+        json.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{run:?}");
+    let table = String::from_utf8_lossy(&run.stdout);
+    // A header, then one line per structure for each soup and the scene.
+    let structures = volley::accel::ObjectStructure::ALL.len();
+    assert!(
+        table
+            .lines()
+            .filter(|l| l.starts_with("soup ") || l.starts_with("glass-table "))
+            .count()
+            == 3 * structures,
+        "{table}"
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 3 * structures);
+    assert_eq!(rows[2 * structures]["origins"], "bounce");
+    assert!(std::fs::read_to_string(&plot).unwrap().starts_with("<svg"));
+    // What does not apply is refused in one line.
+    for args in [
+        &[
+            "report",
+            "--start-cost",
+            "--accel",
+            "bvh2-sah-sign-scalar-wt",
+        ][..],
+        &["report", "--start-cost", "--sizes", "0"][..],
+        &[
+            "report",
+            "--start-cost",
+            "--scene",
+            "flake-spheres",
+            "--sizes",
+            "10",
+        ][..],
+    ] {
+        let err = volley(args);
+        assert!(!err.status.success(), "{args:?}");
+        let line = String::from_utf8_lossy(&err.stderr);
+        assert_eq!(line.trim_end().lines().count(), 1, "{args:?}: {line}");
+    }
+}

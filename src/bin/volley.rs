@@ -185,6 +185,16 @@ struct ReportArgs {
     /// after one flag, or separated by commas).
     #[arg(long, num_args = 1.., value_delimiter = ',')]
     case: Vec<String>,
+    /// Measure the start cost instead of scenes' throughput: what a ray that begins
+    /// inside the scene pays before its first primitive test, in every object
+    /// structure, on triangle soups of --sizes triangles (uniform origins) and at the
+    /// bounce origins of --scene. Takes --scene, --runs, --json and --plot.
+    #[arg(long, conflicts_with = "stress")]
+    start_cost: bool,
+    /// With --start-cost: the soups' sizes in triangles (default 1000, 10000,
+    /// 100000, 1000000).
+    #[arg(long, num_args = 1.., value_delimiter = ',', requires = "start_cost")]
+    sizes: Vec<usize>,
 }
 
 /// `volley trace`.
@@ -297,6 +307,7 @@ fn run(cli: Cli) -> Result<()> {
         },
         Command::Export { scene, out } => cmd_export(&scene, &out),
         Command::Report(args) if args.stress => cmd_stress(&args),
+        Command::Report(args) if args.start_cost => cmd_start_cost(&args),
         Command::Report(args) => cmd_report(&args),
         Command::Rays { scene, out } => cmd_rays(&scene, &out),
         Command::Trace(args) => cmd_trace(&args),
@@ -929,6 +940,91 @@ fn cmd_report(args: &ReportArgs) -> Result<()> {
         for written in report::plot::write(&rows, path)? {
             eprintln!("wrote {}", written.display());
         }
+    }
+    Ok(())
+}
+
+/// `volley report --start-cost`: every object structure's start cost on
+/// soups and at scenes' bounce origins, as a table, JSON rows and a figure.
+fn cmd_start_cost(args: &ReportArgs) -> Result<()> {
+    use volley::report::start;
+    let ReportArgs {
+        scene: scenes,
+        rays,
+        accel,
+        threads,
+        runs,
+        json,
+        plot,
+        list,
+        side_by_side,
+        case,
+        sizes,
+        ..
+    } = args;
+    if !accel.is_empty()
+        || *list
+        || side_by_side.is_some()
+        || !case.is_empty()
+        || rays != &["both"]
+        || threads != &[1]
+    {
+        return Err(
+            "--start-cost measures every object structure on one thread: --accel, --rays, \
+             --threads, --list, --side-by-side and --case do not apply"
+                .into(),
+        );
+    }
+    if *runs < 5 {
+        return Err(format!("--runs {runs}: the protocol asks for at least 5 runs").into());
+    }
+    let sizes = if sizes.is_empty() {
+        start::DEFAULT_SIZES.to_vec()
+    } else {
+        sizes.clone()
+    };
+    if let Some(&bad) = sizes.iter().find(|&&n| n == 0) {
+        return Err(format!("--sizes {bad}: a soup needs at least one triangle").into());
+    }
+    let scenes = scenes
+        .iter()
+        .map(|name| load(name))
+        .collect::<Result<Vec<_>>>()?;
+    for s in &scenes {
+        start::check_scene(s)?;
+    }
+    eprintln!(
+        "volley report --start-cost: soups of {} triangles and the bounce origins of {}, isa {}, 1 thread, {runs} runs each",
+        sizes
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        scenes
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        volley::isa()
+    );
+    let rows = start::run(&sizes, &scenes, *runs, |p| match p {
+        start::Progress::Case { case, triangles } => {
+            eprintln!("{case} ({triangles} triangles): building and tracing ...")
+        }
+        start::Progress::Row(_) => {}
+    })?;
+    print!("{}", start::table(&rows));
+    println!(
+        "(start: rays cut to 1e-6 of the diagonal; full: the same rays unbounded; median of {runs} runs, one thread, isa {})",
+        volley::isa()
+    );
+    if let Some(path) = json {
+        write_text(path, &start::to_json(&rows))?;
+        eprintln!("wrote {} rows to {}", rows.len(), path.display());
+    }
+    if let Some(path) = plot {
+        start::write_plot(&rows, path)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(())
 }

@@ -132,6 +132,29 @@ impl<I: BlockTest> ObjectAccel<I> {
         self.trace::<false>(ray)
     }
 
+    /// The median nanoseconds per ray of [`ObjectAccel::closest_hit`] over
+    /// `runs` passes over `rays` on the calling thread, and the mean work
+    /// per ray (nodes, grids, cells, primitive tests): what the object
+    /// benches and `volley report --start-cost` measure.
+    pub fn time_and_work(&self, rays: &[Ray], runs: usize) -> (f64, [f64; 4]) {
+        let work = rays
+            .iter()
+            .fold(Work::default(), |w, r| w + self.closest_hit_counted(r).1);
+        let mut times: Vec<f64> = (0..runs.max(1))
+            .map(|_| {
+                let start = Instant::now();
+                let hits = rays
+                    .iter()
+                    .filter(|r| self.closest_hit(r).is_some())
+                    .count();
+                std::hint::black_box(hits);
+                start.elapsed().as_secs_f64() * 1e9 / rays.len().max(1) as f64
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        (times[times.len() / 2], work.per_ray(rays.len()))
+    }
+
     /// The closest hit of `ray` with the work it took.
     pub fn closest_hit_counted(&self, ray: &Ray) -> (Option<Hit>, Work) {
         match self {

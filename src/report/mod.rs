@@ -4,6 +4,7 @@
 
 pub mod plot;
 pub mod run;
+pub mod start;
 pub mod stress;
 
 use crate::accel::{AccelSpec, Accelerator};
