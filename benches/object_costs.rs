@@ -89,6 +89,12 @@ fn main() {
             vec![m.wide_node, m.wide_prim],
         ),
         (
+            "wide16 node, prim",
+            &[ObjectStructure::Wide16],
+            &[0, 3],
+            vec![m.wide16_node, m.wide16_prim],
+        ),
+        (
             "grid enter, cell, prim",
             &[ObjectStructure::Grid, ObjectStructure::Nested],
             &[1, 2, 3],

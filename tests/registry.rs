@@ -72,13 +72,13 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // single-register names + 6 large ones); grids: 2 layouts × 2
     // insertions × 2 nestings × (2 scalar + 11 packet names); wide BVHs in
     // 3 arities × 4 orders × 2 builders × (3 tests + triangle blocks with
-    // 2 tests); 3 lists; scenes of objects: 2 tests × 5 choices × with and
-    // without the dielectric shortcut.
+    // 2 tests); 3 lists; scenes of objects: 2 tests × 6 choices (auto and
+    // five structures) × with and without the dielectric shortcut.
     let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6);
     let wide = 3 * 4 * 2 * (3 + 2);
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
-    let objects = 2 * 5 * 2;
+    let objects = 2 * 6 * 2;
     assert_eq!(volley.count(), bvh + wide + grid + 3 + objects);
 }
 

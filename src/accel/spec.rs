@@ -109,6 +109,9 @@ keywords! {
         /// The wide SAH BVH over SoA triangle blocks (8 children per node,
         /// 16 on AVX-512 builds), octant-ordered.
         Wide = "wide",
+        /// The same with 16 children per node whatever the ISA, over blocks
+        /// of 8 (on AVX-512 builds, the `wide` tree itself).
+        Wide16 = "wide16",
         /// A uniform grid with exact insertion, bricked.
         Grid = "grid",
         /// The same grid with nested grids in cells of more than 16 objects.

@@ -47,12 +47,27 @@ use glam::Vec3;
 use std::time::Instant;
 
 /// The candidates, in the order ties are broken.
-pub const CANDIDATES: [ObjectStructure; 4] = [
+pub const CANDIDATES: [ObjectStructure; 5] = [
     ObjectStructure::Wide,
+    ObjectStructure::Wide16,
     ObjectStructure::Bvh2,
     ObjectStructure::Grid,
     ObjectStructure::Nested,
 ];
+
+/// Whether the `wide` candidate is itself 16 wide (AVX-512 builds), so
+/// that `wide16` would build the same tree again.
+const WIDE16_IS_WIDE: bool = cfg!(target_feature = "avx512f");
+/// The 16-wide tree's fitted costs: on AVX-512 builds those of the wide
+/// tree, which it is.
+#[cfg(target_feature = "avx512f")]
+const WIDE16_NODE: f64 = 21.2;
+#[cfg(target_feature = "avx512f")]
+const WIDE16_PRIM: f64 = 3.4;
+#[cfg(not(target_feature = "avx512f"))]
+const WIDE16_NODE: f64 = 25.7;
+#[cfg(not(target_feature = "avx512f"))]
+const WIDE16_PRIM: f64 = 3.0;
 
 /// Sample rays per estimate.
 pub const SAMPLE_RAYS: usize = 1024;
@@ -72,6 +87,10 @@ pub struct CostModel {
     pub wide_node: f64,
     /// A triangle of an SoA block tested.
     pub wide_prim: f64,
+    /// A 16-wide node.
+    pub wide16_node: f64,
+    /// A triangle of a block under 16-wide nodes tested.
+    pub wide16_prim: f64,
     /// Entering a grid (its box and the DDA's set-up).
     pub grid_enter: f64,
     /// One DDA step.
@@ -85,15 +104,17 @@ pub struct CostModel {
 impl CostModel {
     /// The fitted model.
     pub const FITTED: CostModel = CostModel {
-        bvh2_node: 17.4,
+        bvh2_node: 15.9,
         // The fit puts the binary tree's triangle tests inside its node
         // cost (each leaf visit is a node and about one test).
         bvh2_prim: 0.0,
-        wide_node: 24.1,
-        wide_prim: 3.5,
-        grid_enter: 59.6,
-        grid_cell: 7.4,
-        grid_prim: 22.0,
+        wide_node: 21.2,
+        wide_prim: 3.4,
+        wide16_node: WIDE16_NODE,
+        wide16_prim: WIDE16_PRIM,
+        grid_enter: 49.8,
+        grid_cell: 8.0,
+        grid_prim: 23.0,
         // The top level's cost per object entered: the two-level scene of
         // the stadium at ratio 10⁴ (two objects) against one wide BVH over
         // it, on bounce rays (papers.md).
@@ -111,6 +132,7 @@ impl CostModel {
         match structure {
             ObjectStructure::Bvh2 => nodes * self.bvh2_node + prims * self.bvh2_prim,
             ObjectStructure::Wide => nodes * self.wide_node + prims * self.wide_prim,
+            ObjectStructure::Wide16 => nodes * self.wide16_node + prims * self.wide16_prim,
             ObjectStructure::Grid | ObjectStructure::Nested => {
                 grids * self.grid_enter + cells * self.grid_cell + prims * self.grid_prim
             }
@@ -535,6 +557,22 @@ fn choose<I: BlockTest>(
     };
     let (mut flat, mut bvh2) = (Some(flat), Some(bvh2));
     for s in candidates {
+        if s == ObjectStructure::Wide16 && forced.is_none() && WIDE16_IS_WIDE {
+            built.push((
+                Candidate {
+                    structure: s,
+                    left_out: Some(
+                        "on this ISA (AVX-512) the wide tree is 16 wide already".to_string(),
+                    ),
+                    estimate_ns: f64::INFINITY,
+                    work: [0.0; 4],
+                    build_ms: 0.0,
+                    bytes: 0,
+                },
+                None,
+            ));
+            continue;
+        }
         if s == ObjectStructure::Nested && forced.is_none() && g.max_cell <= dense_limit {
             built.push((
                 Candidate {

@@ -45,6 +45,8 @@ pub type ObjectLanes = wide::f32x8;
 pub enum ObjectAccel<I: BlockTest> {
     Bvh2(Bvh<Triangle, I>),
     Wide(WideBlockBvh<ObjectLanes, I>),
+    /// 16 children per node, blocks of 8.
+    Wide16(WideBlockBvh<wide::f32x16, I>),
     /// A flat or a nested grid (its [`GridParams::nested`]).
     Grid(Grid<Triangle, I, Bricked>),
 }
@@ -90,6 +92,7 @@ impl<I: BlockTest> ObjectAccel<I> {
         Ok(match structure {
             ObjectStructure::Bvh2 => ObjectAccel::Bvh2(Bvh::build(tris, params)?),
             ObjectStructure::Wide => ObjectAccel::Wide(WideBlockBvh::build(tris, params)?),
+            ObjectStructure::Wide16 => ObjectAccel::Wide16(WideBlockBvh::build(tris, params)?),
             ObjectStructure::Grid | ObjectStructure::Nested => {
                 let nested = structure == ObjectStructure::Nested;
                 ObjectAccel::Grid(Grid::build(
@@ -104,6 +107,7 @@ impl<I: BlockTest> ObjectAccel<I> {
         match self {
             ObjectAccel::Bvh2(_) => ObjectStructure::Bvh2,
             ObjectAccel::Wide(_) => ObjectStructure::Wide,
+            ObjectAccel::Wide16(_) => ObjectStructure::Wide16,
             ObjectAccel::Grid(g) if g.params.nested => ObjectStructure::Nested,
             ObjectAccel::Grid(_) => ObjectStructure::Grid,
         }
@@ -113,6 +117,7 @@ impl<I: BlockTest> ObjectAccel<I> {
         match self {
             ObjectAccel::Bvh2(b) => b.bytes(),
             ObjectAccel::Wide(w) => w.bytes(),
+            ObjectAccel::Wide16(w) => w.bytes(),
             ObjectAccel::Grid(g) => g.bytes(),
         }
     }
@@ -123,6 +128,7 @@ impl<I: BlockTest> ObjectAccel<I> {
         match self {
             ObjectAccel::Bvh2(b) => b.trace::<ANY>(ray),
             ObjectAccel::Wide(w) => w.trace::<ANY>(ray),
+            ObjectAccel::Wide16(w) => w.trace::<ANY>(ray),
             ObjectAccel::Grid(g) => g.trace::<ANY>(ray),
         }
     }
@@ -164,6 +170,11 @@ impl<I: BlockTest> ObjectAccel<I> {
                 (h, tree_work(c))
             }
             ObjectAccel::Wide(w) => {
+                let mut c = TraversalCounters::default();
+                let h = w.closest_hit_counted::<SignOrdered>(ray, &mut c);
+                (h, tree_work(c))
+            }
+            ObjectAccel::Wide16(w) => {
                 let mut c = TraversalCounters::default();
                 let h = w.closest_hit_counted::<SignOrdered>(ray, &mut c);
                 (h, tree_work(c))
@@ -253,6 +264,7 @@ impl<I: BlockTest> SceneObject<I> {
         match &self.accel {
             ObjectAccel::Bvh2(b) => each(b, self.first_id, rays, hits, first),
             ObjectAccel::Wide(w) => each(w, self.first_id, rays, hits, first),
+            ObjectAccel::Wide16(w) => each(w, self.first_id, rays, hits, first),
             ObjectAccel::Grid(g) => each(g, self.first_id, rays, hits, first),
         }
     }

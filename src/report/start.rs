@@ -264,9 +264,10 @@ pub fn to_json(rows: &[StartRow]) -> String {
 }
 
 /// Colours of the structures (Okabe–Ito), in [`ObjectStructure::ALL`] order.
-const COLOURS: [RGBColor; 4] = [
+const COLOURS: [RGBColor; 5] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
+    RGBColor(230, 159, 0),
     RGBColor(0, 158, 115),
     RGBColor(204, 121, 167),
 ];
