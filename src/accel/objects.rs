@@ -287,7 +287,11 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
         let left_out = b
             .choices
             .iter()
-            .filter(|c| c.candidates.iter().any(|k| k.left_out.is_some()))
+            .filter(|c| {
+                c.candidates
+                    .iter()
+                    .any(|k| k.structure == ObjectStructure::Nested && k.left_out.is_some())
+            })
             .count();
         let mut rows = vec![
             ("scene objects", b.choices.len().to_string()),

@@ -217,6 +217,20 @@ pub struct Candidate {
     pub bytes: usize,
 }
 
+impl Candidate {
+    /// A candidate not built, for the reason `why`.
+    fn left_out(structure: ObjectStructure, why: String) -> Candidate {
+        Candidate {
+            structure,
+            left_out: Some(why),
+            estimate_ns: f64::INFINITY,
+            work: [0.0; 4],
+            build_ms: 0.0,
+            bytes: 0,
+        }
+    }
+}
+
 /// What was measured about one object, and what was chosen for it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObjectChoice {
@@ -557,37 +571,20 @@ fn choose<I: BlockTest>(
     };
     let (mut flat, mut bvh2) = (Some(flat), Some(bvh2));
     for s in candidates {
-        if s == ObjectStructure::Wide16 && forced.is_none() && WIDE16_IS_WIDE {
-            built.push((
-                Candidate {
-                    structure: s,
-                    left_out: Some(
-                        "on this ISA (AVX-512) the wide tree is 16 wide already".to_string(),
-                    ),
-                    estimate_ns: f64::INFINITY,
-                    work: [0.0; 4],
-                    build_ms: 0.0,
-                    bytes: 0,
-                },
-                None,
-            ));
-            continue;
-        }
-        if s == ObjectStructure::Nested && forced.is_none() && g.max_cell <= dense_limit {
-            built.push((
-                Candidate {
-                    structure: s,
-                    left_out: Some(format!(
-                        "no cell holds more than {dense_limit} triangles (the densest holds {}), so it is the flat grid",
-                        g.max_cell
-                    )),
-                    estimate_ns: f64::INFINITY,
-                    work: [0.0; 4],
-                    build_ms: 0.0,
-                    bytes: 0,
-                },
-                None,
-            ));
+        // A candidate that would be another one is left out, with why.
+        let same_as_another = match s {
+            _ if forced.is_some() => None,
+            ObjectStructure::Wide16 if WIDE16_IS_WIDE => {
+                Some("on this ISA (AVX-512) the wide tree is 16 wide already".to_string())
+            }
+            ObjectStructure::Nested if g.max_cell <= dense_limit => Some(format!(
+                "no cell holds more than {dense_limit} triangles (the densest holds {}), so it is the flat grid",
+                g.max_cell
+            )),
+            _ => None,
+        };
+        if let Some(why) = same_as_another {
+            built.push((Candidate::left_out(s, why), None));
             continue;
         }
         let object = match s {
