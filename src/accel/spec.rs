@@ -16,7 +16,7 @@
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
 //!   `packet{K}u`, `cgt{K}` or `cgt{R}x{K}`;
 //! - `list-scalar-{test}`: every primitive against every ray ([`ListSpec`]);
-//! - `objects-{auto|bvh2|wide|grid|nested}[-full]-{test}`: a two-level
+//! - `objects-{auto|bvh2|wide|wide16|grid|nested}[-full]-{test}`: a two-level
 //!   scene over the scene's objects, each object's structure chosen from
 //!   measured figures or forced, `full` for no dielectric shortcut
 //!   ([`ObjectsSpec`], [`crate::objects`]);
