@@ -158,6 +158,7 @@ fn every_structure_traces_instances_as_the_reference_does() {
         "objects-auto-wt",
         "objects-bvh2-wt",
         "objects-wide-wt",
+        "objects-wide16-wt",
         "objects-grid-wt",
         "objects-nested-wt",
     ];
