@@ -58,16 +58,13 @@ pub const CANDIDATES: [ObjectStructure; 5] = [
 /// Whether the `wide` candidate is itself 16 wide (AVX-512 builds), so
 /// that `wide16` would build the same tree again.
 const WIDE16_IS_WIDE: bool = cfg!(target_feature = "avx512f");
-/// The 16-wide tree's fitted costs: on AVX-512 builds those of the wide
-/// tree, which it is.
-#[cfg(target_feature = "avx512f")]
-const WIDE16_NODE: f64 = 21.2;
-#[cfg(target_feature = "avx512f")]
-const WIDE16_PRIM: f64 = 3.4;
-#[cfg(not(target_feature = "avx512f"))]
-const WIDE16_NODE: f64 = 25.7;
-#[cfg(not(target_feature = "avx512f"))]
-const WIDE16_PRIM: f64 = 3.0;
+/// The wide tree's fitted costs per node and per block triangle.
+const WIDE_NODE: f64 = 21.2;
+const WIDE_PRIM: f64 = 3.4;
+/// The 16-wide tree's: on AVX-512 builds those of the wide tree, which it
+/// is.
+const WIDE16_NODE: f64 = if WIDE16_IS_WIDE { WIDE_NODE } else { 25.7 };
+const WIDE16_PRIM: f64 = if WIDE16_IS_WIDE { WIDE_PRIM } else { 3.0 };
 
 /// Sample rays per estimate.
 pub const SAMPLE_RAYS: usize = 1024;
@@ -108,8 +105,8 @@ impl CostModel {
         // The fit puts the binary tree's triangle tests inside its node
         // cost (each leaf visit is a node and about one test).
         bvh2_prim: 0.0,
-        wide_node: 21.2,
-        wide_prim: 3.4,
+        wide_node: WIDE_NODE,
+        wide_prim: WIDE_PRIM,
         wide16_node: WIDE16_NODE,
         wide16_prim: WIDE16_PRIM,
         grid_enter: 49.8,

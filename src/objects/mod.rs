@@ -27,7 +27,7 @@ pub use choose::{Candidate, CostModel, ObjectChoice, ObjectsBuild, Partition};
 use crate::aabb::Aabb;
 use crate::accel::spec::ObjectStructure;
 use crate::bvh::instance::Object;
-use crate::bvh::wide::BlockTest;
+use crate::bvh::wide::{BlockTest, WideLanes};
 use crate::bvh::{BuildParams, Bvh, SignOrdered, TraversalCounters, WideBlockBvh};
 use crate::geometry::{GeometryError, Triangle};
 use crate::grid::{Bricked, Grid, GridCounters, GridParams, Insertion};
@@ -169,16 +169,8 @@ impl<I: BlockTest> ObjectAccel<I> {
                 let h = b.closest_hit_counted::<SignOrdered>(ray, &mut c);
                 (h, tree_work(c))
             }
-            ObjectAccel::Wide(w) => {
-                let mut c = TraversalCounters::default();
-                let h = w.closest_hit_counted::<SignOrdered>(ray, &mut c);
-                (h, tree_work(c))
-            }
-            ObjectAccel::Wide16(w) => {
-                let mut c = TraversalCounters::default();
-                let h = w.closest_hit_counted::<SignOrdered>(ray, &mut c);
-                (h, tree_work(c))
-            }
+            ObjectAccel::Wide(w) => wide_counted(w, ray),
+            ObjectAccel::Wide16(w) => wide_counted(w, ray),
             ObjectAccel::Grid(g) => {
                 let mut c = GridCounters::default();
                 let h = g.closest_hit_counted(ray, false, &mut c);
@@ -192,6 +184,16 @@ impl<I: BlockTest> ObjectAccel<I> {
             }
         }
     }
+}
+
+/// A wide tree's closest hit of `ray`, with its work.
+fn wide_counted<K: WideLanes, I: BlockTest>(
+    w: &WideBlockBvh<K, I>,
+    ray: &Ray,
+) -> (Option<Hit>, Work) {
+    let mut c = TraversalCounters::default();
+    let h = w.closest_hit_counted::<SignOrdered>(ray, &mut c);
+    (h, tree_work(c))
 }
 
 fn tree_work(c: TraversalCounters) -> Work {

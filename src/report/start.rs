@@ -38,13 +38,30 @@ pub const SOUP_RAYS: usize = 100_000;
 /// A start ray's segment, relative to the scene's diagonal.
 pub const SEGMENT: f32 = 1e-6;
 
+/// Where a case's rays start.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Origins {
+    /// Uniform points of a soup's cube.
+    Uniform,
+    /// A scene's protocol bounce origins.
+    Bounce,
+}
+
+impl Origins {
+    pub fn name(self) -> &'static str {
+        match self {
+            Origins::Uniform => "uniform",
+            Origins::Bounce => "bounce",
+        }
+    }
+}
+
 /// One structure on one case.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StartRow {
     /// `soup` or the scene's name.
     pub case: String,
-    /// Where the rays start: `uniform` (soups) or `bounce` (scenes).
-    pub origins: &'static str,
+    pub origins: Origins,
     pub triangles: usize,
     pub structure: ObjectStructure,
     pub rays: usize,
@@ -112,7 +129,7 @@ pub fn bounce_start_rays(scene: &Scene) -> Vec<Ray> {
 /// are made from them).
 fn case_rows(
     case: &str,
-    origins: &'static str,
+    origins: Origins,
     tris: &[Triangle],
     rays: &[Ray],
     runs: usize,
@@ -183,7 +200,7 @@ pub fn run(
         let tris = triangle_soup(n, 0x5eed);
         rows.extend(case_rows(
             "soup",
-            "uniform",
+            Origins::Uniform,
             &tris,
             &uniform,
             runs,
@@ -195,7 +212,7 @@ pub fn run(
         let rays = bounce_start_rays(scene);
         rows.extend(case_rows(
             &scene.name,
-            "bounce",
+            Origins::Bounce,
             tris,
             &rays,
             runs,
@@ -247,7 +264,7 @@ pub fn to_json(rows: &[StartRow]) -> String {
         .map(|r| {
             json!({
                 "case": r.case,
-                "origins": r.origins,
+                "origins": r.origins.name(),
                 "triangles": r.triangles,
                 "structure": r.structure.name(),
                 "rays": r.rays,
@@ -366,12 +383,14 @@ fn draw<B: DrawingBackend>(backend: B, rows: &[StartRow]) -> Result<(), String> 
             .map_err(|e| msg(&e))?;
         for (k, &structure) in ObjectStructure::ALL.iter().enumerate() {
             let colour = COLOURS[k % COLOURS.len()];
-            let soup: Vec<(f64, f64)> = rows
-                .iter()
-                .filter(|r| r.structure == structure && r.origins == "uniform")
-                .map(|r| (r.triangles as f64, value(r)))
-                .filter(|&(_, y)| positive(y))
-                .collect();
+            let points = |origins: Origins| -> Vec<(f64, f64)> {
+                rows.iter()
+                    .filter(|r| r.structure == structure && r.origins == origins)
+                    .map(|r| (r.triangles as f64, value(r)))
+                    .filter(|&(_, y)| positive(y))
+                    .collect()
+            };
+            let soup = points(Origins::Uniform);
             chart
                 .draw_series(LineSeries::new(soup.clone(), colour.stroke_width(2)))
                 .map_err(|e| msg(&e))?
@@ -382,12 +401,7 @@ fn draw<B: DrawingBackend>(backend: B, rows: &[StartRow]) -> Result<(), String> 
             chart
                 .draw_series(soup.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                 .map_err(|e| msg(&e))?;
-            let bounce: Vec<(f64, f64)> = rows
-                .iter()
-                .filter(|r| r.structure == structure && r.origins == "bounce")
-                .map(|r| (r.triangles as f64, value(r)))
-                .filter(|&(_, y)| positive(y))
-                .collect();
+            let bounce = points(Origins::Bounce);
             chart
                 .draw_series(
                     bounce

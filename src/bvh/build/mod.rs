@@ -90,7 +90,13 @@ impl BuildParams {
     /// What `count` primitives cost in a leaf: the blocks they fill.
     #[inline(always)]
     pub fn leaf_tests(&self, count: usize) -> f32 {
-        count.div_ceil(self.leaf_block.max(1)) as f32
+        // The sweep calls this twice per bin boundary: no division when
+        // every primitive is a test of its own.
+        if self.leaf_block <= 1 {
+            count as f32
+        } else {
+            count.div_ceil(self.leaf_block) as f32
+        }
     }
 
     /// These parameters with larger leaves for packets whose leaves test
