@@ -95,6 +95,12 @@ fn main() {
             vec![m.wide16_node, m.wide16_prim],
         ),
         (
+            "kd node, prim",
+            &[ObjectStructure::Kd],
+            &[0, 3],
+            vec![m.kd_node, m.kd_prim],
+        ),
+        (
             "grid enter, cell, prim",
             &[ObjectStructure::Grid, ObjectStructure::Nested],
             &[1, 2, 3],

@@ -16,6 +16,8 @@
 //!   (left-first, sign-ordered, reversed-sign, distance-ordered), a walk
 //!   generic over the node layout and the leaf test, and two-level scenes
 //!   of transformed instances.
+//! - [`kd`]: the SAH kd-tree with Wald's 8-byte nodes, exact clipped
+//!   splits, and single-ray and packet traversal.
 //! - [`reference`]: the f64 watertight closest hit every accelerator is
 //!   scored against, and [`score`]: the protocol's error columns.
 //! - [`scene`]: OBJ loading, the protocol's scenes and cameras, procedural
@@ -67,6 +69,7 @@ pub mod geometry;
 pub mod grid;
 pub mod hits;
 mod isa;
+pub mod kd;
 pub mod list;
 pub mod measure;
 pub mod objects;

@@ -159,6 +159,7 @@ fn every_structure_traces_instances_as_the_reference_does() {
         "objects-bvh2-wt",
         "objects-wide-wt",
         "objects-wide16-wt",
+        "objects-kd-wt",
         "objects-grid-wt",
         "objects-nested-wt",
     ];

@@ -172,6 +172,7 @@ fn every_choice_hits_what_the_flat_bvh_hits() {
         "objects-bvh2-wt",
         "objects-wide-wt",
         "objects-wide16-wt",
+        "objects-kd-wt",
         "objects-grid-wt",
         "objects-nested-wt",
     ] {

@@ -72,14 +72,16 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // single-register names + 6 large ones); grids: 2 layouts × 2
     // insertions × 2 nestings × (2 scalar + 11 packet names); wide BVHs in
     // 3 arities × 4 orders × 2 builders × (3 tests + triangle blocks with
-    // 2 tests); 3 lists; scenes of objects: 2 tests × 6 choices (auto and
-    // five structures) × with and without the dielectric shortcut.
+    // 2 tests); kd-trees: 3 tests × (1 scalar + 3 packet names); 3 lists;
+    // scenes of objects: 2 tests × 7 choices (auto and six structures) ×
+    // with and without the dielectric shortcut.
     let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6);
     let wide = 3 * 4 * 2 * (3 + 2);
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
-    let objects = 2 * 6 * 2;
-    assert_eq!(volley.count(), bvh + wide + grid + 3 + objects);
+    let kd = 3 * (1 + 3);
+    let objects = 2 * 7 * 2;
+    assert_eq!(volley.count(), bvh + wide + grid + kd + 3 + objects);
 }
 
 /// Every built entry over a small triangle or sphere scene: the
@@ -267,12 +269,14 @@ fn type_key(spec: &AccelSpec) -> String {
     }
 }
 
-/// The full matrix has 111 accelerator types of binary BVHs and grids and
-/// 60 of wide BVHs (each its own monomorphized kernels), 3 lists and 2
-/// scenes of objects; a default build compiles 43 of the 111, 21 of the 60
-/// and the watertight scene of objects.
+/// The full matrix has 111 accelerator types of binary BVHs and grids, 60
+/// of wide BVHs (each its own monomorphized kernels), 12 kd-trees (three
+/// tests, one ray or 4, 8, 16 lanes), 3 lists and 2 scenes of objects; a
+/// default build compiles 43 of the 111, 21 of the 60, 10 of the kd-trees
+/// (Möller–Trumbore only one ray at a time and at 8 lanes) and the
+/// watertight scene of objects.
 #[test]
-fn a_default_build_compiles_68_of_the_176_accelerator_types() {
+fn a_default_build_compiles_78_of_the_188_accelerator_types() {
     let volley: Vec<_> = registry()
         .entries()
         .iter()
@@ -284,13 +288,13 @@ fn a_default_build_compiles_68_of_the_176_accelerator_types() {
             .collect::<HashSet<_>>()
             .len()
     };
-    assert_eq!(types(false), 111 + 60 + 3 + 2);
+    assert_eq!(types(false), 111 + 60 + 12 + 3 + 2);
     assert_eq!(
         types(true),
         if FULL_MATRIX {
-            111 + 60 + 3 + 2
+            111 + 60 + 12 + 3 + 2
         } else {
-            43 + 21 + 3 + 1
+            43 + 21 + 10 + 3 + 1
         }
     );
 }

@@ -1,6 +1,7 @@
 //! The stress suite at the size CI affords: every case through a
 //! representative set of accelerators (scalar with both triangle tests,
-//! single-register and large packets, flat and nested grids), checked
+//! single-register and large packets, flat and nested grids, the kd-tree
+//! one ray at a time and in packets), checked
 //! against the f64 reference within the stated tolerances of
 //! `tests/common`, and against each case's own expectations: no leaks with
 //! the watertight test, no hit and no NaN from degenerate triangles or
@@ -23,7 +24,7 @@ use volley::reference::{RefHit, Reference};
 use volley::stress::mesh::{IndexedMesh, MeshError};
 use volley::stress::{Expect, StressCase, StressScore, StressSize, cases, invalid, score};
 
-const ACCELS: [&str; 7] = [
+const ACCELS: [&str; 9] = [
     "bvh2-sah-sign-scalar-wt",
     "bvh2-sah-sign-scalar-mt",
     "bvh2-mid-dist-scalar-wt",
@@ -31,6 +32,8 @@ const ACCELS: [&str; 7] = [
     "bvh2-sah-sign-packet256x16-mt",
     "grid-exact-linear-flat-scalar-wt",
     "grid-exact-brick-nested-scalar-mt",
+    "kd-sah-scalar-wt",
+    "kd-sah-packet8-wt",
 ];
 
 struct Traced {

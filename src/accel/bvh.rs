@@ -321,7 +321,7 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder> Accelerator for BvhAccelera
 
 /// Per ray, the nodes and primitives a one-ray kernel (`trace`, filling
 /// its counters) visits.
-pub(super) fn scalar_ray_work(
+pub(crate) fn scalar_ray_work(
     stream: &RayStream,
     mut trace: impl FnMut(&Ray, &mut TraversalCounters),
 ) -> crate::work::RayWork {
@@ -337,7 +337,7 @@ pub(super) fn scalar_ray_work(
 }
 
 /// The mean work per ray of a one-ray kernel over `stream`.
-pub(super) fn scalar_work(
+pub(crate) fn scalar_work(
     stream: &RayStream,
     mut trace: impl FnMut(&Ray, &mut TraversalCounters),
 ) -> WorkSummary {

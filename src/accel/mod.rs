@@ -13,7 +13,7 @@
 //! code. A dynamic call happens once per batch of rays
 //! ([`Accelerator::trace`]), never per node or per primitive.
 
-mod bvh;
+pub(crate) mod bvh;
 mod objects;
 pub mod registry;
 pub mod spec;

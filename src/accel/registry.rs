@@ -22,8 +22,8 @@ use super::Accelerator;
 use super::bvh::{BvhAccelerator, BvhPacketAccelerator};
 use super::objects::ObjectsAccelerator;
 use super::spec::{
-    AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, Layout, ListSpec, ObjectStructure,
-    ObjectsSpec, Order, PrimKind, Test, WideSpec, WideTraversal,
+    AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, KdSpec, KdTraversal, Layout,
+    ListSpec, ObjectStructure, ObjectsSpec, Order, PrimKind, Test, WideSpec, WideTraversal,
 };
 use super::wide::{WideAccelerator, WideBlockAccelerator};
 use crate::bvh::wide::{BlockTest, WideLanes};
@@ -36,9 +36,10 @@ use crate::geometry::{
     Triangle, Watertight,
 };
 use crate::grid::{
-    Bricked, CellLayout, CellOverlap, GridAccelerator, GridLanes, GridPacketAccelerator,
-    GridParams, Insertion, Linear, PacketWalk,
+    Bricked, CellLayout, GridAccelerator, GridLanes, GridPacketAccelerator, GridParams, Insertion,
+    Linear, PacketWalk,
 };
+use crate::kd::{KdAccelerator, KdClip, KdPacketAccelerator, KdParams};
 use crate::list::ListAccelerator;
 use crate::scene::Scene;
 use crate::simd::Lanes;
@@ -146,6 +147,9 @@ impl Registry {
         grids::<Triangle, Watertight>(&mut r);
         grids::<Triangle, MollerTrumbore>(&mut r);
         grids::<Sphere, SphereIntersector>(&mut r);
+        kd::<Triangle, Watertight>(&mut r);
+        kd::<Triangle, MollerTrumbore>(&mut r);
+        kd::<Sphere, SphereIntersector>(&mut r);
         list::<Triangle, Watertight>(&mut r);
         list::<Triangle, MollerTrumbore>(&mut r);
         list::<Sphere, SphereIntersector>(&mut r);
@@ -344,6 +348,13 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                     _ => false,
                 }
         }
+        AccelSpec::Kd(k) => {
+            k.test != Test::MollerTrumbore
+                && matches!(
+                    k.traversal,
+                    KdTraversal::Scalar | KdTraversal::Packet { lanes: 8 }
+                )
+        }
         AccelSpec::List(_) => false,
         AccelSpec::Objects(o) => o.forced.is_none() && o.shortcut && o.test == Test::Watertight,
         AccelSpec::Obvhs(o) => matches!(
@@ -419,7 +430,7 @@ mod codegen {
 }
 
 /// A primitive kind a scene can hold.
-trait ScenePrimitive: Primitive + CellOverlap {
+trait ScenePrimitive: Primitive + KdClip {
     fn of(scene: &Scene) -> Option<&[Self]>;
 }
 
@@ -893,6 +904,57 @@ fn build_objects<I: BlockTest>(
                 reason: e.to_string(),
             })?;
     Ok(Box::new(built))
+}
+
+/// The kd-tree of each test: one ray at a time, and packets of 4, 8 and
+/// 16 lanes (Möller–Trumbore at 8 lanes only, but with `full-matrix`).
+fn kd<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {
+    let spec = |traversal| {
+        AccelSpec::Kd(KdSpec {
+            traversal,
+            test: I::TEST,
+        })
+    };
+    let scalar: Constructor = build_kd::<P, I>;
+    add(r, [spec(KdTraversal::Scalar)], true, Some(scalar));
+    kd_packet::<P, I, f32x4>(r);
+    kd_packet::<P, I, f32x8>(r);
+    kd_packet::<P, I, f32x16>(r);
+}
+
+fn kd_packet<P: ScenePrimitive, I: PacketIntersector<P>, K: Lanes>(r: &mut Vec<Entry>) {
+    let spec = AccelSpec::Kd(KdSpec {
+        traversal: KdTraversal::Packet { lanes: K::LANES },
+        test: I::TEST,
+    });
+    let by_default = I::TEST != Test::MollerTrumbore || K::LANES == 8;
+    let build: Option<Constructor> =
+        (by_default || FULL_MATRIX).then_some(build_kd_packet::<P, I, K> as Constructor);
+    add(r, [spec], by_default, build);
+}
+
+fn build_kd<P: ScenePrimitive, I: PacketIntersector<P>>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    _: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let prims = prims::<P>(spec, scene)?;
+    Ok(Box::new(KdAccelerator::<P, I>::build(
+        prims,
+        KdParams::default(),
+    )?))
+}
+
+fn build_kd_packet<P: ScenePrimitive, I: PacketIntersector<P>, K: Lanes>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    _: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let prims = prims::<P>(spec, scene)?;
+    Ok(Box::new(KdPacketAccelerator::<P, I, K>::build(
+        prims,
+        KdParams::default(),
+    )?))
 }
 
 fn list<P: ScenePrimitive, I: PacketIntersector<P>>(r: &mut Vec<Entry>) {

@@ -15,8 +15,11 @@
 //! - `grid-{insertion}-{layout}-{flat|nested}-{traversal}-{test}[-mbox]`: a
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
 //!   `packet{K}u`, `cgt{K}` or `cgt{R}x{K}`;
+//! - `kd-sah-{scalar|packet{K}}-{test}`: the SAH kd-tree with 8-byte nodes,
+//!   one ray at a time or in packets of K lanes ([`KdSpec`],
+//!   [`crate::kd`]);
 //! - `list-scalar-{test}`: every primitive against every ray ([`ListSpec`]);
-//! - `objects-{auto|bvh2|wide|wide16|grid|nested}[-full]-{test}`: a two-level
+//! - `objects-{auto|bvh2|wide|wide16|kd|grid|nested}[-full]-{test}`: a two-level
 //!   scene over the scene's objects, each object's structure chosen from
 //!   measured figures or forced, `full` for no dielectric shortcut
 //!   ([`ObjectsSpec`], [`crate::objects`]);
@@ -112,6 +115,8 @@ keywords! {
         /// The same with 16 children per node whatever the ISA, over blocks
         /// of 8 (on AVX-512 builds, the `wide` tree itself).
         Wide16 = "wide16",
+        /// The SAH kd-tree with 8-byte nodes, one primitive at a time.
+        Kd = "kd",
         /// A uniform grid with exact insertion, bricked.
         Grid = "grid",
         /// The same grid with nested grids in cells of more than 16 objects.
@@ -273,6 +278,23 @@ pub struct GridSpec {
     pub mailbox: bool,
 }
 
+/// How a kd-tree is traversed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum KdTraversal {
+    Scalar,
+    /// Registers of `lanes` rays, one direction octant at a time.
+    Packet {
+        lanes: usize,
+    },
+}
+
+/// The SAH kd-tree: `kd-sah-{traversal}-{test}`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct KdSpec {
+    pub traversal: KdTraversal,
+    pub test: Test,
+}
+
 /// Every primitive tested against every ray: `list-scalar-{test}`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ListSpec {
@@ -316,6 +338,7 @@ pub enum AccelSpec {
     Bvh(BvhSpec),
     Wide(WideSpec),
     Grid(GridSpec),
+    Kd(KdSpec),
     List(ListSpec),
     Objects(ObjectsSpec),
     Obvhs(ObvhsSpec),
@@ -329,6 +352,7 @@ pub enum Family {
     PacketBvh,
     WideBvh,
     Grid,
+    KdTree,
     List,
     TwoLevel,
     Obvhs,
@@ -337,11 +361,12 @@ pub enum Family {
 
 impl Family {
     /// Every family, in legend order.
-    pub const ALL: [Family; 8] = [
+    pub const ALL: [Family; 9] = [
         Family::ScalarBvh,
         Family::PacketBvh,
         Family::WideBvh,
         Family::Grid,
+        Family::KdTree,
         Family::List,
         Family::TwoLevel,
         Family::Obvhs,
@@ -355,6 +380,7 @@ impl Family {
             Family::PacketBvh => "packet BVH",
             Family::WideBvh => "wide BVH",
             Family::Grid => "grid",
+            Family::KdTree => "kd-tree",
             Family::List => "list",
             Family::TwoLevel => "two-level",
             Family::Obvhs => "obvhs",
@@ -384,6 +410,7 @@ impl AccelSpec {
             AccelSpec::Bvh(s) => Some(s.test),
             AccelSpec::Wide(s) => Some(s.test),
             AccelSpec::Grid(s) => Some(s.test),
+            AccelSpec::Kd(s) => Some(s.test),
             AccelSpec::List(s) => Some(s.test),
             AccelSpec::Objects(s) => Some(s.test),
             AccelSpec::Obvhs(_) | AccelSpec::Embree(_) => None,
@@ -399,6 +426,7 @@ impl AccelSpec {
             AccelSpec::Bvh(_) => Family::PacketBvh,
             AccelSpec::Wide(_) => Family::WideBvh,
             AccelSpec::Grid(_) => Family::Grid,
+            AccelSpec::Kd(_) => Family::KdTree,
             AccelSpec::List(_) => Family::List,
             AccelSpec::Objects(_) => Family::TwoLevel,
             AccelSpec::Obvhs(_) => Family::Obvhs,
@@ -411,6 +439,7 @@ impl AccelSpec {
         match self {
             AccelSpec::Bvh(s) => !matches!(s.traversal, BvhTraversal::Scalar),
             AccelSpec::Grid(s) => !matches!(s.traversal, GridTraversal::Scalar),
+            AccelSpec::Kd(s) => !matches!(s.traversal, KdTraversal::Scalar),
             _ => false,
         }
     }
@@ -613,6 +642,19 @@ fn parse_name(name: &str, kind: Option<PrimKind>) -> Option<AccelSpec> {
                 mailbox,
             })
         }
+        "kd" => {
+            let (body, test) = split_test(rest, kind)?;
+            let ["sah", traversal] = body else {
+                return None;
+            };
+            let traversal = match *traversal {
+                "scalar" => KdTraversal::Scalar,
+                t => KdTraversal::Packet {
+                    lanes: number(t.strip_prefix("packet")?)?,
+                },
+            };
+            AccelSpec::Kd(KdSpec { traversal, test })
+        }
         "list" => {
             let (body, test) = split_test(rest, kind)?;
             let ["scalar"] = body else {
@@ -691,6 +733,10 @@ impl fmt::Display for AccelSpec {
                 s.test,
                 if s.mailbox { "-mbox" } else { "" }
             ),
+            AccelSpec::Kd(s) => match s.traversal {
+                KdTraversal::Scalar => write!(f, "kd-sah-scalar-{}", s.test),
+                KdTraversal::Packet { lanes } => write!(f, "kd-sah-packet{lanes}-{}", s.test),
+            },
             AccelSpec::List(s) => write!(f, "list-scalar-{}", s.test),
             AccelSpec::Objects(s) => write!(
                 f,

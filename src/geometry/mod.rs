@@ -33,6 +33,10 @@ pub enum GeometryError {
     TooManyForWide { count: usize, limit: usize },
     #[error("a leaf of {count} primitives is more than a wide BVH's leaf holds ({limit})")]
     WideLeafTooLarge { count: usize, limit: usize },
+    #[error(
+        "a kd-tree over these primitives needs {items} nodes or leaf entries, more than its 8-byte nodes address (2^30)"
+    )]
+    KdTooLarge { items: usize },
     /// The primitives' bounding box is wider than f32 can represent on some
     /// axis (`max - min` overflows): box extents, cell sizes and vertices
     /// relative to a ray origin would be infinite.
@@ -173,10 +177,6 @@ pub(crate) fn one_lane<P: Primitive, I: PacketIntersector<P>>(
     })
 }
 
-/// Validates every primitive, the 32-bit index limit and the scene's extent
-/// (see [`GeometryError::ExtentOverflow`]; found by fuzzing: a triangle
-/// soup spanning -3.4e38 to 3e38 made grids with infinite cells that missed
-/// hits).
 /// The box around every primitive of `prims` (empty for none).
 pub fn bounds_of<P: Primitive>(prims: &[P]) -> crate::aabb::Aabb {
     prims
@@ -184,6 +184,10 @@ pub fn bounds_of<P: Primitive>(prims: &[P]) -> crate::aabb::Aabb {
         .fold(crate::aabb::Aabb::EMPTY, |acc, p| acc.union(&p.bounds()))
 }
 
+/// Validates every primitive, the 32-bit index limit and the scene's extent
+/// (see [`GeometryError::ExtentOverflow`]; found by fuzzing: a triangle
+/// soup spanning -3.4e38 to 3e38 made grids with infinite cells that missed
+/// hits).
 pub fn validate_all<P: Primitive>(prims: &[P]) -> Result<(), GeometryError> {
     if prims.len() > u32::MAX as usize {
         return Err(GeometryError::TooMany { count: prims.len() });

@@ -47,10 +47,11 @@ use glam::Vec3;
 use std::time::Instant;
 
 /// The candidates, in the order ties are broken.
-pub const CANDIDATES: [ObjectStructure; 5] = [
+pub const CANDIDATES: [ObjectStructure; 6] = [
     ObjectStructure::Wide,
     ObjectStructure::Wide16,
     ObjectStructure::Bvh2,
+    ObjectStructure::Kd,
     ObjectStructure::Grid,
     ObjectStructure::Nested,
 ];
@@ -59,12 +60,16 @@ pub const CANDIDATES: [ObjectStructure; 5] = [
 /// that `wide16` would build the same tree again.
 const WIDE16_IS_WIDE: bool = cfg!(target_feature = "avx512f");
 /// The wide tree's fitted costs per node and per block triangle.
-const WIDE_NODE: f64 = 21.2;
-const WIDE_PRIM: f64 = 3.4;
+const WIDE_NODE: f64 = 17.7;
+const WIDE_PRIM: f64 = 3.7;
 /// The 16-wide tree's: on AVX-512 builds those of the wide tree, which it
 /// is.
-const WIDE16_NODE: f64 = if WIDE16_IS_WIDE { WIDE_NODE } else { 25.7 };
-const WIDE16_PRIM: f64 = if WIDE16_IS_WIDE { WIDE_PRIM } else { 3.0 };
+const WIDE16_NODE: f64 = if WIDE16_IS_WIDE { WIDE_NODE } else { 20.3 };
+const WIDE16_PRIM: f64 = if WIDE16_IS_WIDE { WIDE_PRIM } else { 4.2 };
+
+/// The kd-tree's fitted costs per node and per triangle test.
+const KD_NODE: f64 = 4.0;
+const KD_PRIM: f64 = 24.0;
 
 /// Sample rays per estimate.
 pub const SAMPLE_RAYS: usize = 1024;
@@ -88,6 +93,10 @@ pub struct CostModel {
     pub wide16_node: f64,
     /// A triangle of a block under 16-wide nodes tested.
     pub wide16_prim: f64,
+    /// A kd-tree node (inner or leaf).
+    pub kd_node: f64,
+    /// A triangle test in a kd-tree leaf.
+    pub kd_prim: f64,
     /// Entering a grid (its box and the DDA's set-up).
     pub grid_enter: f64,
     /// One DDA step.
@@ -101,7 +110,7 @@ pub struct CostModel {
 impl CostModel {
     /// The fitted model.
     pub const FITTED: CostModel = CostModel {
-        bvh2_node: 15.9,
+        bvh2_node: 15.4,
         // The fit puts the binary tree's triangle tests inside its node
         // cost (each leaf visit is a node and about one test).
         bvh2_prim: 0.0,
@@ -109,9 +118,11 @@ impl CostModel {
         wide_prim: WIDE_PRIM,
         wide16_node: WIDE16_NODE,
         wide16_prim: WIDE16_PRIM,
-        grid_enter: 49.8,
-        grid_cell: 8.0,
-        grid_prim: 23.0,
+        kd_node: KD_NODE,
+        kd_prim: KD_PRIM,
+        grid_enter: 16.8,
+        grid_cell: 7.7,
+        grid_prim: 23.7,
         // The top level's cost per object entered: the two-level scene of
         // the stadium at ratio 10⁴ (two objects) against one wide BVH over
         // it, on bounce rays (papers.md).
@@ -130,6 +141,7 @@ impl CostModel {
             ObjectStructure::Bvh2 => nodes * self.bvh2_node + prims * self.bvh2_prim,
             ObjectStructure::Wide => nodes * self.wide_node + prims * self.wide_prim,
             ObjectStructure::Wide16 => nodes * self.wide16_node + prims * self.wide16_prim,
+            ObjectStructure::Kd => nodes * self.kd_node + prims * self.kd_prim,
             ObjectStructure::Grid | ObjectStructure::Nested => {
                 grids * self.grid_enter + cells * self.grid_cell + prims * self.grid_prim
             }

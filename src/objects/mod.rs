@@ -31,6 +31,7 @@ use crate::bvh::wide::{BlockTest, WideLanes};
 use crate::bvh::{BuildParams, Bvh, SignOrdered, TraversalCounters, WideBlockBvh};
 use crate::geometry::{GeometryError, Triangle};
 use crate::grid::{Bricked, Grid, GridCounters, GridParams, Insertion};
+use crate::kd::{KdParams, KdTree};
 use crate::ray::{Hit, Ray};
 use std::time::Instant;
 
@@ -47,6 +48,7 @@ pub enum ObjectAccel<I: BlockTest> {
     Wide(WideBlockBvh<ObjectLanes, I>),
     /// 16 children per node, blocks of 8.
     Wide16(WideBlockBvh<wide::f32x16, I>),
+    Kd(KdTree<Triangle, I>),
     /// A flat or a nested grid (its [`GridParams::nested`]).
     Grid(Grid<Triangle, I, Bricked>),
 }
@@ -93,6 +95,7 @@ impl<I: BlockTest> ObjectAccel<I> {
             ObjectStructure::Bvh2 => ObjectAccel::Bvh2(Bvh::build(tris, params)?),
             ObjectStructure::Wide => ObjectAccel::Wide(WideBlockBvh::build(tris, params)?),
             ObjectStructure::Wide16 => ObjectAccel::Wide16(WideBlockBvh::build(tris, params)?),
+            ObjectStructure::Kd => ObjectAccel::Kd(KdTree::build(tris, KdParams::default())?),
             ObjectStructure::Grid | ObjectStructure::Nested => {
                 let nested = structure == ObjectStructure::Nested;
                 ObjectAccel::Grid(Grid::build(
@@ -108,6 +111,7 @@ impl<I: BlockTest> ObjectAccel<I> {
             ObjectAccel::Bvh2(_) => ObjectStructure::Bvh2,
             ObjectAccel::Wide(_) => ObjectStructure::Wide,
             ObjectAccel::Wide16(_) => ObjectStructure::Wide16,
+            ObjectAccel::Kd(_) => ObjectStructure::Kd,
             ObjectAccel::Grid(g) if g.params.nested => ObjectStructure::Nested,
             ObjectAccel::Grid(_) => ObjectStructure::Grid,
         }
@@ -118,6 +122,7 @@ impl<I: BlockTest> ObjectAccel<I> {
             ObjectAccel::Bvh2(b) => b.bytes(),
             ObjectAccel::Wide(w) => w.bytes(),
             ObjectAccel::Wide16(w) => w.bytes(),
+            ObjectAccel::Kd(k) => k.bytes(),
             ObjectAccel::Grid(g) => g.bytes(),
         }
     }
@@ -129,6 +134,7 @@ impl<I: BlockTest> ObjectAccel<I> {
             ObjectAccel::Bvh2(b) => b.trace::<ANY>(ray),
             ObjectAccel::Wide(w) => w.trace::<ANY>(ray),
             ObjectAccel::Wide16(w) => w.trace::<ANY>(ray),
+            ObjectAccel::Kd(k) => k.trace::<ANY>(ray),
             ObjectAccel::Grid(g) => g.trace::<ANY>(ray),
         }
     }
@@ -171,6 +177,11 @@ impl<I: BlockTest> ObjectAccel<I> {
             }
             ObjectAccel::Wide(w) => wide_counted(w, ray),
             ObjectAccel::Wide16(w) => wide_counted(w, ray),
+            ObjectAccel::Kd(k) => {
+                let mut c = TraversalCounters::default();
+                let h = k.closest_hit_counted(ray, &mut c);
+                (h, tree_work(c))
+            }
             ObjectAccel::Grid(g) => {
                 let mut c = GridCounters::default();
                 let h = g.closest_hit_counted(ray, false, &mut c);
@@ -267,6 +278,7 @@ impl<I: BlockTest> SceneObject<I> {
             ObjectAccel::Bvh2(b) => each(b, self.first_id, rays, hits, first),
             ObjectAccel::Wide(w) => each(w, self.first_id, rays, hits, first),
             ObjectAccel::Wide16(w) => each(w, self.first_id, rays, hits, first),
+            ObjectAccel::Kd(k) => each(k, self.first_id, rays, hits, first),
             ObjectAccel::Grid(g) => each(g, self.first_id, rays, hits, first),
         }
     }

@@ -26,18 +26,20 @@ pub const FLOOR: f64 = 1e-12;
 /// Size of one panel in pixels (SVG user units), and the top strip's height.
 const PANEL: (u32, u32) = (720, 500);
 const HEADER: u32 = 44;
-/// Family names and Okabe–Ito colours, indexed by [`family`]: the
+/// Family names and Okabe–Ito colours (and Tol's wine for the kd-tree),
+/// indexed by [`family`]: the
 /// [`Family`] values in order, then rows whose names are not volley's
 /// (another tracer's JSON).
-const FAMILIES: [(&str, RGBColor); 9] = [
+const FAMILIES: [(&str, RGBColor); 10] = [
     (Family::ALL[0].label(), RGBColor(0, 114, 178)),
     (Family::ALL[1].label(), RGBColor(213, 94, 0)),
     (Family::ALL[2].label(), RGBColor(0, 0, 0)),
     (Family::ALL[3].label(), RGBColor(0, 158, 115)),
-    (Family::ALL[4].label(), RGBColor(86, 180, 233)),
-    (Family::ALL[5].label(), RGBColor(240, 228, 66)),
-    (Family::ALL[6].label(), RGBColor(204, 121, 167)),
-    (Family::ALL[7].label(), RGBColor(230, 159, 0)),
+    (Family::ALL[4].label(), RGBColor(136, 34, 85)),
+    (Family::ALL[5].label(), RGBColor(86, 180, 233)),
+    (Family::ALL[6].label(), RGBColor(240, 228, 66)),
+    (Family::ALL[7].label(), RGBColor(204, 121, 167)),
+    (Family::ALL[8].label(), RGBColor(230, 159, 0)),
     ("other", RGBColor(120, 120, 120)),
 ];
 /// The slot of each family in the best-row bars: volley, obvhs, Embree,
@@ -373,7 +375,7 @@ mod tests {
         let texts = ["1.0e-3% wrong", "\n≤1e-12\n", "\n1e-6\n", "bounce (threads"];
         for text in texts
             .into_iter()
-            .chain([0, 1, 3, 6, 7].map(|f| FAMILIES[f].0))
+            .chain([0, 1, 3, 7, 8].map(|f| FAMILIES[f].0))
         {
             assert!(out.contains(text), "{text}");
         }

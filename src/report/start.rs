@@ -280,11 +280,13 @@ pub fn to_json(rows: &[StartRow]) -> String {
     serde_json::to_string_pretty(&v).expect("rows serialize")
 }
 
-/// Colours of the structures (Okabe–Ito), in [`ObjectStructure::ALL`] order.
-const COLOURS: [RGBColor; 5] = [
+/// Colours of the structures (Okabe–Ito, and Tol's wine for the kd-tree),
+/// in [`ObjectStructure::ALL`] order.
+const COLOURS: [RGBColor; 6] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(230, 159, 0),
+    RGBColor(136, 34, 85),
     RGBColor(0, 158, 115),
     RGBColor(204, 121, 167),
 ];
@@ -462,7 +464,11 @@ mod tests {
             assert!((0.99..=1.0).contains(&grid[1]), "grid entries {grid:?}");
             assert!((0.99..=1.01).contains(&grid[2]), "cells {grid:?}");
         }
-        for s in [ObjectStructure::Bvh2, ObjectStructure::Wide] {
+        for s in [
+            ObjectStructure::Bvh2,
+            ObjectStructure::Wide,
+            ObjectStructure::Kd,
+        ] {
             let (small, large) = (row(1_000, s).start_work[0], row(20_000, s).start_work[0]);
             assert!(large > small + 1.0, "{s}: {small} then {large} nodes");
             // The full trace does more than its start.

@@ -252,7 +252,8 @@ impl StressCase {
 /// triangle tests on the scalar sign-ordered SAH BVH, the midpoint builder,
 /// both tests on a 16-lane packet, the large 256-ray packet, and the exact
 /// bricked nested grid with both tests (a flat grid is left out: it takes
-/// minutes on the stadium at ratio 10⁵).
+/// minutes on the stadium at ratio 10⁵), and the watertight kd-tree, one
+/// ray at a time and in 8-lane packets.
 pub fn default_accelerators() -> Vec<String> {
     [
         "bvh2-sah-sign-scalar-wt",
@@ -263,6 +264,8 @@ pub fn default_accelerators() -> Vec<String> {
         "bvh2-sah-sign-packet256x16-wt",
         "grid-exact-brick-nested-scalar-wt",
         "grid-exact-brick-nested-scalar-mt",
+        "kd-sah-scalar-wt",
+        "kd-sah-packet8-wt",
     ]
     .map(String::from)
     .to_vec()
