@@ -71,6 +71,11 @@ fn variants<P: CellOverlap, I: Intersector<P>>(prims: &[P], mailbox: bool) -> Ve
             }
         }
     }
+    let two_level = build_checked::<P, I, Bricked>(prims, GridParams::two_level(), mailbox);
+    out.push(Variant {
+        label: format!("two-level {}", two_level.name()),
+        accel: Box::new(two_level),
+    });
     out
 }
 
@@ -536,6 +541,7 @@ fn small_params() -> Vec<GridParams> {
             ..GridParams::new(insertion, true)
         });
     }
+    out.push(GridParams::two_level());
     out
 }
 
@@ -687,6 +693,56 @@ fn sphere_insertion_is_exact() {
             }
         }
     });
+}
+
+/// Kalojanov et al.'s two-level grid: one level of leaf grids, one in every
+/// top cell of more than one object that it separates, each of the
+/// resolution its own object count gives at the leaf density; cells of one
+/// object stay single.
+#[test]
+fn two_level_grids_refine_every_shared_top_cell_at_its_own_density() {
+    let mut tris = icosphere(Vec3::splat(0.5), 0.01, 4);
+    tris.extend(soup(300, 0.02, 5));
+    let p = GridParams::two_level();
+    let g = Grid::<Triangle, Watertight, Bricked>::build(&tris, p).unwrap();
+    g.check_invariants().unwrap();
+    g.check_cells_brute_force().unwrap();
+    let root = g.grids[0];
+    let top = volley::grid::build::resolution(
+        root.bounds.max - root.bounds.min,
+        tris.len(),
+        p.lambda,
+        p.max_resolution,
+    );
+    assert_eq!(root.res, top);
+    assert!(g.grids.len() > 10, "{} grids", g.grids.len());
+    let mut singles = 0;
+    volley::grid::for_each_cell(root.res, |c| match g.cell_child(0, c) {
+        Some(child) => {
+            let h = g.grids[child];
+            assert_eq!(h.depth, 1);
+            let n = (0..h.res[0] * h.res[1] * h.res[2])
+                .map(|k| {
+                    [
+                        k % h.res[0],
+                        k / h.res[0] % h.res[1],
+                        k / (h.res[0] * h.res[1]),
+                    ]
+                })
+                .flat_map(|cc| g.cell_items(child, cc).to_vec())
+                .collect::<std::collections::HashSet<u32>>()
+                .len();
+            let want = volley::grid::build::resolution(
+                h.bounds.max - h.bounds.min,
+                n,
+                volley::grid::TWO_LEVEL_LEAF_LAMBDA,
+                p.max_resolution,
+            );
+            assert_eq!(h.res, want, "cell {c:?}: {n} objects");
+        }
+        None => singles += (g.cell_items(0, c).len() <= 1) as usize,
+    });
+    assert!(singles > 0);
 }
 
 #[test]

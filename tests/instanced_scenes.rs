@@ -162,6 +162,7 @@ fn every_structure_traces_instances_as_the_reference_does() {
         "objects-kd-wt",
         "objects-grid-wt",
         "objects-nested-wt",
+        "objects-adaptive-wt",
     ];
     let mut first: Option<Vec<Option<Hit>>> = None;
     for name in names {

@@ -175,6 +175,7 @@ fn every_choice_hits_what_the_flat_bvh_hits() {
         "objects-kd-wt",
         "objects-grid-wt",
         "objects-nested-wt",
+        "objects-adaptive-wt",
     ] {
         let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
         assert_eq!(a.name(), name);
@@ -184,7 +185,9 @@ fn every_choice_hits_what_the_flat_bvh_hits() {
             &rays,
             a.as_ref(),
             flat.as_ref(),
-            name.contains("grid") || name.contains("nested") || name.contains("auto"),
+            ["grid", "nested", "adaptive", "auto"]
+                .iter()
+                .any(|k| name.contains(k)),
         );
     }
 }

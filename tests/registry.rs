@@ -73,14 +73,14 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // insertions × 2 nestings × (2 scalar + 11 packet names); wide BVHs in
     // 3 arities × 4 orders × 2 builders × (3 tests + triangle blocks with
     // 2 tests); kd-trees: 3 tests × (1 scalar + 3 packet names); 3 lists;
-    // scenes of objects: 2 tests × 7 choices (auto and six structures) ×
+    // scenes of objects: 2 tests × 8 choices (auto and seven structures) ×
     // with and without the dielectric shortcut.
     let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6);
     let wide = 3 * 4 * 2 * (3 + 2);
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
     let kd = 3 * (1 + 3);
-    let objects = 2 * 7 * 2;
+    let objects = 2 * 8 * 2;
     assert_eq!(volley.count(), bvh + wide + grid + kd + 3 + objects);
 }
 

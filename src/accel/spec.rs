@@ -19,7 +19,7 @@
 //!   one ray at a time or in packets of K lanes ([`KdSpec`],
 //!   [`crate::kd`]);
 //! - `list-scalar-{test}`: every primitive against every ray ([`ListSpec`]);
-//! - `objects-{auto|bvh2|wide|wide16|kd|grid|nested}[-full]-{test}`: a two-level
+//! - `objects-{auto|bvh2|wide|wide16|kd|grid|nested|adaptive}[-full]-{test}`: a two-level
 //!   scene over the scene's objects, each object's structure chosen from
 //!   measured figures or forced, `full` for no dielectric shortcut
 //!   ([`ObjectsSpec`], [`crate::objects`]);
@@ -121,6 +121,10 @@ keywords! {
         Grid = "grid",
         /// The same grid with nested grids in cells of more than 16 objects.
         Nested = "nested",
+        /// The two-level grid of Kalojanov et al. 2011: a coarse top grid,
+        /// each top cell with its own resolution
+        /// ([`GridParams::two_level`](crate::grid::GridParams::two_level)).
+        Adaptive = "adaptive",
     }
 }
 

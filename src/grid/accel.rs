@@ -138,6 +138,11 @@ fn grid_stat_rows<P: Primitive, I: Intersector<P>, L: CellLayout>(
         ),
         ("mailbox", mailbox.to_string()),
         ("lambda", format!("{}", p.lambda)),
+        (
+            "leaf lambda",
+            p.leaf_lambda
+                .map_or("as the root's".into(), |l| l.to_string()),
+        ),
         ("primitives", s.primitives.to_string()),
         ("resolution", format!("{x}x{y}x{z}")),
         ("cells", s.cells.to_string()),

@@ -111,7 +111,7 @@ pub fn header<L: CellLayout>(
     parent_cell: [u32; 3],
 ) -> GridHeader {
     let extent = bounds.max - bounds.min;
-    let res = resolution(extent, n, params.lambda, params.max_resolution);
+    let res = resolution(extent, n, params.lambda_at(depth), params.max_resolution);
     let cell_size = extent / Vec3::from(res.map(|r| r as f32));
     GridHeader {
         bounds,

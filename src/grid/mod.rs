@@ -110,6 +110,9 @@ pub struct GridParams {
     pub max_cell_objects: usize,
     /// How many levels of grids may lie below the root (root = depth 0).
     pub max_nested_depth: u32,
+    /// λ of the grids below the root, where it differs from the root's:
+    /// the two-level grid's leaf density ([`GridParams::two_level`]).
+    pub leaf_lambda: Option<f32>,
 }
 
 impl Default for GridParams {
@@ -121,11 +124,50 @@ impl Default for GridParams {
             nested: false,
             max_cell_objects: 16,
             max_nested_depth: 2,
+            leaf_lambda: None,
         }
     }
 }
 
+/// The two-level grid's top density: a top cell per 16 objects.
+pub const TWO_LEVEL_TOP_LAMBDA: f32 = 1.0 / 16.0;
+/// Its leaf density, per object of a top cell.
+pub const TWO_LEVEL_LEAF_LAMBDA: f32 = 2.0;
+
 impl GridParams {
+    /// The two-level grid of Kalojanov, Billeter and Slusallek 2011
+    /// ("Two-level grids for ray tracing on GPUs", EG): a coarse top grid
+    /// ([`TWO_LEVEL_TOP_LAMBDA`] cells per object), and in every top cell
+    /// with more than one object a leaf grid of its own resolution from
+    /// that cell's object count ([`TWO_LEVEL_LEAF_LAMBDA`] cells per
+    /// object), one level deep. Empty regions cost one empty top cell, and
+    /// dense ones get fine cells, without the notes' threshold of 16.
+    pub fn two_level() -> Self {
+        GridParams {
+            insertion: Insertion::Exact,
+            lambda: TWO_LEVEL_TOP_LAMBDA,
+            nested: true,
+            max_cell_objects: 1,
+            max_nested_depth: 1,
+            leaf_lambda: Some(TWO_LEVEL_LEAF_LAMBDA),
+            ..Self::default()
+        }
+    }
+
+    /// Whether these are [`GridParams::two_level`]'s kind: leaf grids of
+    /// their own density.
+    pub fn is_two_level(&self) -> bool {
+        self.nested && self.leaf_lambda.is_some()
+    }
+
+    /// λ of a grid at `depth` (the root at 0).
+    pub fn lambda_at(&self, depth: u32) -> f32 {
+        match self.leaf_lambda {
+            Some(l) if depth > 0 => l,
+            _ => self.lambda,
+        }
+    }
+
     /// Defaults with the given insertion and nesting.
     pub fn new(insertion: Insertion, nested: bool) -> Self {
         GridParams {

@@ -47,13 +47,14 @@ use glam::Vec3;
 use std::time::Instant;
 
 /// The candidates, in the order ties are broken.
-pub const CANDIDATES: [ObjectStructure; 6] = [
+pub const CANDIDATES: [ObjectStructure; 7] = [
     ObjectStructure::Wide,
     ObjectStructure::Wide16,
     ObjectStructure::Bvh2,
     ObjectStructure::Kd,
     ObjectStructure::Grid,
     ObjectStructure::Nested,
+    ObjectStructure::Adaptive,
 ];
 
 /// Whether the `wide` candidate is itself 16 wide (AVX-512 builds), so
@@ -142,7 +143,7 @@ impl CostModel {
             ObjectStructure::Wide => nodes * self.wide_node + prims * self.wide_prim,
             ObjectStructure::Wide16 => nodes * self.wide16_node + prims * self.wide16_prim,
             ObjectStructure::Kd => nodes * self.kd_node + prims * self.kd_prim,
-            ObjectStructure::Grid | ObjectStructure::Nested => {
+            ObjectStructure::Grid | ObjectStructure::Nested | ObjectStructure::Adaptive => {
                 grids * self.grid_enter + cells * self.grid_cell + prims * self.grid_prim
             }
         }

@@ -49,7 +49,7 @@ pub enum ObjectAccel<I: BlockTest> {
     /// 16 children per node, blocks of 8.
     Wide16(WideBlockBvh<wide::f32x16, I>),
     Kd(KdTree<Triangle, I>),
-    /// A flat or a nested grid (its [`GridParams::nested`]).
+    /// A flat, a nested or a two-level grid (its [`GridParams`]).
     Grid(Grid<Triangle, I, Bricked>),
 }
 
@@ -103,6 +103,9 @@ impl<I: BlockTest> ObjectAccel<I> {
                     GridParams::new(Insertion::Exact, nested),
                 )?)
             }
+            ObjectStructure::Adaptive => {
+                ObjectAccel::Grid(Grid::build(tris, GridParams::two_level())?)
+            }
         })
     }
 
@@ -112,6 +115,7 @@ impl<I: BlockTest> ObjectAccel<I> {
             ObjectAccel::Wide(_) => ObjectStructure::Wide,
             ObjectAccel::Wide16(_) => ObjectStructure::Wide16,
             ObjectAccel::Kd(_) => ObjectStructure::Kd,
+            ObjectAccel::Grid(g) if g.params.is_two_level() => ObjectStructure::Adaptive,
             ObjectAccel::Grid(g) if g.params.nested => ObjectStructure::Nested,
             ObjectAccel::Grid(_) => ObjectStructure::Grid,
         }

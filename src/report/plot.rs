@@ -388,9 +388,10 @@ mod tests {
         let names = [
             "grid-exact-brick-nested-cgt16-wt",
             "bvh2-mid-left-packet8-mt",
+            "kd-sah-packet8-wt",
             "tinybvh",
         ];
-        assert_eq!(names.map(family), [3, 1, 8]);
+        assert_eq!(names.map(family), [3, 1, 4, 9]);
     }
 
     #[test]

@@ -282,13 +282,14 @@ pub fn to_json(rows: &[StartRow]) -> String {
 
 /// Colours of the structures (Okabe–Ito, and Tol's wine for the kd-tree),
 /// in [`ObjectStructure::ALL`] order.
-const COLOURS: [RGBColor; 6] = [
+const COLOURS: [RGBColor; 7] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(230, 159, 0),
     RGBColor(136, 34, 85),
     RGBColor(0, 158, 115),
     RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
 ];
 
 /// Draws the start cost against triangles, log–log, to an `.svg` or
