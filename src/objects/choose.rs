@@ -44,6 +44,7 @@ use crate::grid::GridParams;
 use crate::ray::Ray;
 use crate::scene::{ObjectSpan, Pcg32};
 use glam::Vec3;
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// The candidates, in the order ties are broken.
@@ -574,34 +575,12 @@ fn choose<I: BlockTest>(
     };
     let sah_cost = tree.stats().sah_cost;
 
-    let mut built: Vec<(Candidate, Option<SceneObject<I>>)> = Vec::new();
     let candidates: Vec<ObjectStructure> = match forced {
         Some(s) => vec![s],
         None => CANDIDATES.to_vec(),
     };
-    let (mut flat, mut bvh2) = (Some(flat), Some(bvh2));
-    for s in candidates {
-        // A candidate that would be another one is left out, with why.
-        let same_as_another = match s {
-            _ if forced.is_some() => None,
-            ObjectStructure::Wide16 if WIDE16_IS_WIDE => {
-                Some("on this ISA (AVX-512) the wide tree is 16 wide already".to_string())
-            }
-            ObjectStructure::Nested if g.max_cell <= dense_limit => Some(format!(
-                "no cell holds more than {dense_limit} triangles (the densest holds {}), so it is the flat grid",
-                g.max_cell
-            )),
-            _ => None,
-        };
-        if let Some(why) = same_as_another {
-            built.push((Candidate::left_out(s, why), None));
-            continue;
-        }
-        let object = match s {
-            ObjectStructure::Grid => flat.take().expect("built once"),
-            ObjectStructure::Bvh2 => bvh2.take().expect("built once"),
-            _ => build(s)?,
-        };
+    // The estimate of one built candidate over the sample rays.
+    let estimate = |s: ObjectStructure, object: SceneObject<I>| {
         let mut total = Work::default();
         let mut ns = 0.0;
         for r in &rays {
@@ -610,18 +589,52 @@ fn choose<I: BlockTest>(
             total = total + w;
         }
         let n = rays.len().max(1) as f64;
-        built.push((
-            Candidate {
-                structure: s,
-                left_out: None,
-                estimate_ns: ns / n,
-                work: total.per_ray(rays.len()),
-                build_ms: object.build_ms,
-                bytes: object.accel.bytes(),
-            },
-            Some(object),
-        ));
-    }
+        let candidate = Candidate {
+            structure: s,
+            left_out: None,
+            estimate_ns: ns / n,
+            work: total.per_ray(rays.len()),
+            build_ms: object.build_ms,
+            bytes: object.accel.bytes(),
+        };
+        (candidate, Some(object))
+    };
+    let (mut flat, mut bvh2) = (Some(flat), Some(bvh2));
+    // Each candidate is built and estimated on its own, in parallel (the
+    // kd-tree's build alone takes as long as all the others'); the order
+    // of `CANDIDATES` is kept for the ties.
+    let jobs: Vec<(ObjectStructure, Result<Option<SceneObject<I>>, String>)> = candidates
+        .into_iter()
+        .map(|s| {
+            // A candidate that would be another one is left out, with why.
+            let same_as_another = match s {
+                _ if forced.is_some() => None,
+                ObjectStructure::Wide16 if WIDE16_IS_WIDE => {
+                    Some("on this ISA (AVX-512) the wide tree is 16 wide already".to_string())
+                }
+                ObjectStructure::Nested if g.max_cell <= dense_limit => Some(format!(
+                    "no cell holds more than {dense_limit} triangles (the densest holds {}), so it is the flat grid",
+                    g.max_cell
+                )),
+                _ => None,
+            };
+            let prebuilt = match s {
+                ObjectStructure::Grid => flat.take(),
+                ObjectStructure::Bvh2 => bvh2.take(),
+                _ => None,
+            };
+            (s, same_as_another.map_or(Ok(prebuilt), Err))
+        })
+        .collect();
+    let built: Vec<Result<(Candidate, Option<SceneObject<I>>), ObjectsError>> = jobs
+        .into_par_iter()
+        .map(|(s, job)| match job {
+            Err(why) => Ok((Candidate::left_out(s, why), None)),
+            Ok(Some(object)) => Ok(estimate(s, object)),
+            Ok(None) => Ok(estimate(s, build(s)?)),
+        })
+        .collect();
+    let mut built = built.into_iter().collect::<Result<Vec<_>, _>>()?;
     let best = (0..built.len())
         .filter(|&i| built[i].1.is_some())
         .fold(None::<usize>, |b, i| match b {
