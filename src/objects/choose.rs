@@ -543,6 +543,13 @@ fn check_spans(spans: &[ObjectSpan], primitives: usize) -> Result<(), ObjectsErr
     Ok(())
 }
 
+/// A candidate's figures, with its structure where it was built.
+type Estimated<I> = (Candidate, Option<SceneObject<I>>);
+
+/// A candidate to estimate: left out (`Err`, why), or built already
+/// (`Ok(Some)`) or still to build (`Ok(None)`).
+type Job<I> = (ObjectStructure, Result<Option<SceneObject<I>>, String>);
+
 /// Builds the candidates for one object, estimates each over the same
 /// sample rays, and keeps the cheapest (or the forced one).
 fn choose<I: BlockTest>(
@@ -603,7 +610,7 @@ fn choose<I: BlockTest>(
     // Each candidate is built and estimated on its own, in parallel (the
     // kd-tree's build alone takes as long as all the others'); the order
     // of `CANDIDATES` is kept for the ties.
-    let jobs: Vec<(ObjectStructure, Result<Option<SceneObject<I>>, String>)> = candidates
+    let jobs: Vec<Job<I>> = candidates
         .into_iter()
         .map(|s| {
             // A candidate that would be another one is left out, with why.
@@ -626,7 +633,7 @@ fn choose<I: BlockTest>(
             (s, same_as_another.map_or(Ok(prebuilt), Err))
         })
         .collect();
-    let built: Vec<Result<(Candidate, Option<SceneObject<I>>), ObjectsError>> = jobs
+    let built: Vec<Result<Estimated<I>, ObjectsError>> = jobs
         .into_par_iter()
         .map(|(s, job)| match job {
             Err(why) => Ok((Candidate::left_out(s, why), None)),
