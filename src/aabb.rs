@@ -142,6 +142,22 @@ impl Aabb {
         if t0 <= t1 { Some(t0) } else { None }
     }
 
+    /// The ray's span in the box, `[t₀, t₁]`, or `None` if it misses it:
+    /// the slab interval clipped to the ray's interval, its far end padded
+    /// relative to its magnitude (also right for a negative far distance)
+    /// and kept finite, so a ray that never leaves the box (every moving
+    /// component denormal) still ends a walk. Where grids and kd-trees
+    /// start their walks.
+    #[inline(always)]
+    pub fn span(&self, ray: &Ray) -> Option<(f32, f32)> {
+        let (near, far) = self.slab_interval(ray);
+        let t0 = near.max(ray.tmin);
+        let t1 = (far + far.abs() * (FAR_SCALE - 1.0))
+            .min(ray.tmax)
+            .min(f32::MAX);
+        (t0 <= t1).then_some((t0, t1))
+    }
+
     /// The unclipped slab interval `(t_near, t_far)`, planes chosen by sign
     /// bits. NaN plane distances (`0 · ∞`) drop out of the max/min.
     #[inline(always)]

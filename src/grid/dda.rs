@@ -48,7 +48,6 @@
 
 use super::layout::CellLayout;
 use super::{CHILD, Grid, GridHeader};
-use crate::aabb::FAR_SCALE;
 use crate::count::{Count, NoCount};
 use crate::geometry::{Intersector, Primitive};
 use crate::ray::{Hit, Ray};
@@ -182,19 +181,11 @@ impl Axis {
     }
 }
 
-/// The ray's span in the root grid `[t0, t1]`, or `None` if it misses it.
-/// Clips the ray to the grid box; the far end is padded relative to its
-/// magnitude (also right for a negative far distance), and kept finite: a
-/// ray that never leaves the box (every moving component denormal) then
-/// still ends its walk.
+/// The ray's span in the root grid `[t0, t1]`, or `None` if it misses it
+/// ([`Aabb::span`](crate::aabb::Aabb::span) of the grid box).
 #[inline(always)]
 pub(super) fn root_span(root: &GridHeader, ray: &Ray) -> Option<(f32, f32)> {
-    let (near, far) = root.bounds.slab_interval(ray);
-    let t0 = near.max(ray.tmin);
-    let t1 = (far + far.abs() * (FAR_SCALE - 1.0))
-        .min(ray.tmax)
-        .min(f32::MAX);
-    (t0 <= t1).then_some((t0, t1))
+    root.bounds.span(ray)
 }
 
 /// The three axes of a walk of grid `h` starting at distance `t0`. The start

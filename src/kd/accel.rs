@@ -201,6 +201,18 @@ impl<P: Primitive, I: PacketIntersector<P>, K: Lanes> Accelerator for KdPacketAc
         rows
     }
 
+    fn work_per_ray(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+    ) -> Option<crate::work::RayWork> {
+        let mut hits = vec![None; stream.len()];
+        Some(
+            self.tree
+                .trace_packets_work::<K>(stream, image_width, &mut hits),
+        )
+    }
+
     fn work(&self, stream: &RayStream, image_width: Option<usize>) -> WorkSummary {
         let mut c = KdPacketCounters::default();
         let mut hits = vec![None; stream.len()];

@@ -25,6 +25,7 @@ use crate::geometry::{PacketIntersector, Primitive};
 use crate::packet::{MAX_LANES, RayChunk, RayStream, for_each_packet};
 use crate::ray::{Hit, Ray, closer_lanes};
 use crate::simd::{Lanes, Mask};
+use crate::work::{RayWork, WorkBasis};
 
 /// What packet traversal did, for the work figures.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -71,6 +72,38 @@ impl KdPacketCount for KdPacketCounters {
     }
 }
 
+/// One packet's work lane by lane, for [`KdTree::trace_packets_work`].
+#[derive(Clone, Copy, Debug, Default)]
+struct LaneWork {
+    packet: KdPacketCounters,
+    steps: [u32; MAX_LANES],
+    prims: [u32; MAX_LANES],
+}
+
+impl KdPacketCount for LaneWork {
+    fn packet(&mut self) {
+        self.packet.packet();
+    }
+    fn walk(&mut self) {
+        self.packet.walk();
+    }
+    fn step(&mut self, lanes: u32) {
+        self.packet.step(lanes);
+        for_each_lane(lanes, |i| self.steps[i] += 1);
+    }
+    fn prim(&mut self, lanes: u32) {
+        self.packet.prim(lanes);
+        for_each_lane(lanes, |i| self.prims[i] += 1);
+    }
+}
+
+fn for_each_lane(mut bits: u32, mut f: impl FnMut(usize)) {
+    while bits != 0 {
+        f(bits.trailing_zeros() as usize);
+        bits &= bits - 1;
+    }
+}
+
 /// A pushed far child: node, the lanes' interval, the lanes.
 type Entry<K> = (u32, K, K, u32);
 
@@ -83,7 +116,38 @@ impl<P: Primitive, I: PacketIntersector<P>> KdTree<P, I> {
         image_width: Option<usize>,
         hits: &mut [Option<Hit>],
     ) {
-        self.trace_packets_impl::<K, _>(stream, image_width, hits, &mut NoCount);
+        self.trace_packets_impl::<K, _>(stream, image_width, hits, &mut NoCount, |_, _| {});
+    }
+
+    /// [`KdTree::trace_packets`], also giving each ray its lane's work:
+    /// the nodes its register visited while the lane was active, its
+    /// primitive tests, and its packet's step utilization
+    /// ([`crate::work`]).
+    pub fn trace_packets_work<K: Lanes>(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut [Option<Hit>],
+    ) -> RayWork {
+        let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Lane, true);
+        let mut lanes = LaneWork::default();
+        self.trace_packets_impl::<K, _>(stream, image_width, hits, &mut lanes, |c, ids| {
+            let p = c.packet;
+            let share = if p.steps == 0 {
+                f32::NAN
+            } else {
+                p.step_lanes as f32 / (p.steps as f32 * K::LANES as f32)
+            };
+            for (i, &r) in ids.iter().enumerate() {
+                work.steps[r as usize] = c.steps[i] as f32;
+                work.prims[r as usize] = c.prims[i] as f32;
+                if let Some(l) = &mut work.lanes {
+                    l[r as usize] = share;
+                }
+            }
+            *c = LaneWork::default();
+        });
+        work
     }
 
     /// [`KdTree::trace_packets`], also counting the work.
@@ -94,15 +158,18 @@ impl<P: Primitive, I: PacketIntersector<P>> KdTree<P, I> {
         hits: &mut [Option<Hit>],
         counters: &mut KdPacketCounters,
     ) {
-        self.trace_packets_impl::<K, _>(stream, image_width, hits, counters);
+        self.trace_packets_impl::<K, _>(stream, image_width, hits, counters, |_, _| {});
     }
 
+    /// The packets' loop; `after_packet` sees the counter and the packet's
+    /// ray indices after each packet.
     fn trace_packets_impl<K: Lanes, C: KdPacketCount>(
         &self,
         stream: &RayStream,
         image_width: Option<usize>,
         hits: &mut [Option<Hit>],
         counter: &mut C,
+        mut after_packet: impl FnMut(&mut C, &[u32]),
     ) {
         let mut stack: Vec<Entry<K>> = Vec::with_capacity(super::MAX_DEPTH as usize + 4);
         for_each_packet(stream, K::LANES, image_width, |ids, positions| {
@@ -110,6 +177,7 @@ impl<P: Primitive, I: PacketIntersector<P>> KdTree<P, I> {
             counter.packet();
             self.packet(&mut c, stream.rays, ids, &mut stack, counter);
             self.store_hits(&c, stream.rays, ids, hits);
+            after_packet(counter, ids);
         });
     }
 

@@ -14,7 +14,6 @@
 //! rule and why it is exact are in the module docs of [`super`].
 
 use super::{KdTree, MAX_DEPTH};
-use crate::aabb::FAR_SCALE;
 use crate::bvh::{LeafTest, TraversalCounters};
 use crate::count::{Count, NoCount};
 use crate::geometry::{Intersector, Primitive};
@@ -25,16 +24,10 @@ const STACK: usize = MAX_DEPTH as usize + 4;
 
 impl<P: Primitive, I: Intersector<P>> KdTree<P, I> {
     /// The ray's interval in the root voxel `[t₀, t₁]`, or `None` if it
-    /// misses: the slab test, its far end padded as in
-    /// [`Aabb::intersect`](crate::aabb::Aabb::intersect) and kept finite.
+    /// misses ([`Aabb::span`](crate::aabb::Aabb::span)).
     #[inline(always)]
     pub(super) fn root_span(&self, ray: &Ray) -> Option<(f32, f32)> {
-        let (near, far) = self.bounds.slab_interval(ray);
-        let t0 = near.max(ray.tmin);
-        let t1 = (far + far.abs() * (FAR_SCALE - 1.0))
-            .min(ray.tmax)
-            .min(f32::MAX);
-        (t0 <= t1).then_some((t0, t1))
+        self.bounds.span(ray)
     }
 
     /// The query kernel over the leaf test `leaves` (the tree's own
