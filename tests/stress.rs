@@ -24,7 +24,7 @@ use volley::reference::{RefHit, Reference};
 use volley::stress::mesh::{IndexedMesh, MeshError};
 use volley::stress::{Expect, StressCase, StressScore, StressSize, cases, invalid, score};
 
-const ACCELS: [&str; 11] = [
+const ACCELS: [&str; 12] = [
     "bvh2-sah-sign-scalar-wt",
     "bvh2-sah-sign-scalar-mt",
     "bvh2-mid-dist-scalar-wt",
@@ -36,6 +36,7 @@ const ACCELS: [&str; 11] = [
     "kd-sah-packet8-wt",
     "bvh2-sah-sign-stream16384x8-wt",
     "bvh2-sah-dist-stream64x16h0-wt",
+    "bvh8-sah-sign-soaq-wt",
 ];
 
 struct Traced {

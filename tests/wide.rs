@@ -7,7 +7,8 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use volley::bvh::wide::{BlockTest, WideBlockBvh, WideBvh, WideLanes};
+use volley::bvh::wide::quantized::check_quantized;
+use volley::bvh::wide::{BlockTest, QuantLanes, QuantNode, WideBlockBvh, WideBvh, WideLanes};
 use volley::bvh::{
     BuildParams, Builder, Bvh, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered,
 };
@@ -259,6 +260,87 @@ fn triangle_block_hits_are_the_binary_trees_bit_for_bit() {
         }
     }
     let empty = WideBlockBvh::<f32x8>::build(&[], BuildParams::default()).unwrap();
+    assert_eq!(
+        empty.closest_hit::<SignOrdered>(&random_rays(1, 1)[0]),
+        None
+    );
+}
+
+/// Quantized nodes over the same tree: each node holds the full node's
+/// handles and ranks, its decoded boxes contain the full boxes and are a
+/// step tight, and, the watertight test's hits depending on no visiting
+/// order, every order's closest and any hits are the full-precision tree's
+/// bit for bit.
+fn quantized_agree<K: QuantLanes>(
+    what: &str,
+    tris: &[Triangle],
+    rays: &[Ray],
+    params: BuildParams,
+) {
+    let full = WideBlockBvh::<K, Watertight>::build(tris, params).unwrap();
+    let quant = WideBlockBvh::<K, Watertight, QuantNode<K>>::build(tris, params).unwrap();
+    assert_eq!(full.nodes.len(), quant.nodes.len(), "{what}: node count");
+    for (i, (f, q)) in full.nodes.iter().zip(&quant.nodes).enumerate() {
+        check_quantized(f, q).unwrap_or_else(|e| panic!("{what} {}-wide node {i}: {e}", K::LANES));
+    }
+    let loose = quant
+        .looseness
+        .expect("quantized nodes report their looseness");
+    assert!(loose < 1.0 / 255.0, "{what}: mean looseness {loose}");
+    assert_eq!(full.looseness, None);
+    fn each<K: QuantLanes, O: ChildOrder>(
+        what: &str,
+        full: &WideBlockBvh<K, Watertight>,
+        quant: &WideBlockBvh<K, Watertight, QuantNode<K>>,
+        rays: &[Ray],
+    ) {
+        let bits = |h: Option<volley::ray::Hit>| {
+            h.map(|h| (h.prim, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()))
+        };
+        for (i, r) in rays.iter().enumerate() {
+            let expect = full.closest_hit::<SignOrdered>(r);
+            assert_eq!(
+                bits(quant.closest_hit::<O>(r)),
+                bits(expect),
+                "{what} {}-wide quantized {}: ray {i} {r:?}",
+                K::LANES,
+                O::NAME
+            );
+            assert_eq!(
+                quant.any_hit::<O>(r),
+                expect.is_some(),
+                "{what}: any hit, ray {i}"
+            );
+        }
+    }
+    each::<K, SignOrdered>(what, &full, &quant, rays);
+    each::<K, DistanceOrdered>(what, &full, &quant, rays);
+    each::<K, LeftFirst>(what, &full, &quant, rays);
+    each::<K, ReversedSign>(what, &full, &quant, rays);
+}
+
+#[test]
+fn quantized_node_hits_are_the_full_precision_trees_bit_for_bit() {
+    let mut scenes: Vec<(String, Vec<Triangle>, Vec<Ray>)> = cases(StressSize::Small)
+        .into_iter()
+        .map(|c| (c.name, c.tris, c.rays.into_iter().step_by(2).collect()))
+        .collect();
+    let mut rays = random_rays(1500, 23);
+    rays.extend(axis_rays(600, 24));
+    rays.extend(invalid_rays());
+    scenes.push(("soup".into(), soup(3000, 8.0, 25), rays.clone()));
+    scenes.push(("tiny".into(), soup(3, 8.0, 26), rays.clone()));
+    scenes.push(("one".into(), soup(1, 8.0, 27), rays));
+    for (what, tris, rays) in &scenes {
+        for builder in Builder::ALL {
+            quantized_agree::<f32x8>(what, tris, rays, params(builder, 4));
+            quantized_agree::<f32x16>(what, tris, rays, params(builder, 4));
+        }
+    }
+    let empty =
+        WideBlockBvh::<f32x8, Watertight, QuantNode<f32x8>>::build(&[], BuildParams::default())
+            .unwrap();
+    assert!(empty.nodes.is_empty());
     assert_eq!(
         empty.closest_hit::<SignOrdered>(&random_rays(1, 1)[0]),
         None

@@ -26,7 +26,7 @@ use super::spec::{
     ListSpec, ObjectStructure, ObjectsSpec, Order, PrimKind, Test, WideSpec, WideTraversal,
 };
 use super::wide::{WideAccelerator, WideBlockAccelerator};
-use crate::bvh::wide::{BlockTest, WideLanes};
+use crate::bvh::wide::{BlockTest, NodeFormat, QuantLanes, QuantNode, WideLanes, WideNode};
 use crate::bvh::{
     BuildParams, Builder, ChildOrder, DistanceOrdered, LeftFirst, PacketOrder, ReversedSign,
     SignOrdered,
@@ -144,6 +144,8 @@ impl Registry {
         wide_blocks::<f32x4>(&mut r);
         wide_blocks::<f32x8>(&mut r);
         wide_blocks::<f32x16>(&mut r);
+        quantized_blocks::<f32x8>(&mut r);
+        quantized_blocks::<f32x16>(&mut r);
         grids::<Triangle, Watertight>(&mut r);
         grids::<Triangle, MollerTrumbore>(&mut r);
         grids::<Sphere, SphereIntersector>(&mut r);
@@ -328,6 +330,7 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                 && match w.traversal {
                     WideTraversal::Scalar => w.order == Order::Sign || w.arity == 8,
                     WideTraversal::Soa => w.order == Order::Sign || w.arity == 16,
+                    WideTraversal::SoaQuantized => w.order == Order::Sign,
                 }
         }
         AccelSpec::Grid(g) => {
@@ -753,7 +756,7 @@ fn wide_block<O: ChildOrder, K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
     let by_default = const { codegen::wide_blocks(O::ORDER, T::TEST) };
     let build: Option<Constructor> = if const { FULL_MATRIX || codegen::wide_blocks(O::ORDER, T::TEST) }
     {
-        Some(build_wide_blocks::<O, K, T>)
+        Some(build_wide_blocks::<O, K, T, WideNode<K>>)
     } else {
         None
     };
@@ -769,13 +772,44 @@ fn wide_block<O: ChildOrder, K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
     add(r, specs, by_default, build);
 }
 
-fn build_wide_blocks<O: ChildOrder, K: WideLanes, T: BlockTest>(
+/// Wide BVHs of 8 and 16 children with quantized child boxes and SoA
+/// triangle-block leaves, the watertight test (whose hits a looser box
+/// cannot change): the sign and the distance order by default, the others
+/// with `full-matrix`.
+fn quantized_blocks<K: QuantLanes>(r: &mut Vec<Entry>) {
+    quantized_block::<LeftFirst, K>(r);
+    quantized_block::<SignOrdered, K>(r);
+    quantized_block::<ReversedSign, K>(r);
+    quantized_block::<DistanceOrdered, K>(r);
+}
+
+fn quantized_block<O: ChildOrder, K: QuantLanes>(r: &mut Vec<Entry>) {
+    let by_default = const { codegen::wide_blocks(O::ORDER, Test::Watertight) };
+    let build: Option<Constructor> =
+        if const { FULL_MATRIX || codegen::wide_blocks(O::ORDER, Test::Watertight) } {
+            Some(build_wide_blocks::<O, K, Watertight, QuantNode<K>>)
+        } else {
+            None
+        };
+    let specs = Builder::ALL.into_iter().map(|builder| {
+        AccelSpec::Wide(WideSpec {
+            arity: K::LANES,
+            builder,
+            order: O::ORDER,
+            traversal: WideTraversal::SoaQuantized,
+            test: Test::Watertight,
+        })
+    });
+    add(r, specs, by_default, build);
+}
+
+fn build_wide_blocks<O: ChildOrder, K: WideLanes, T: BlockTest, N: NodeFormat<K>>(
     spec: &AccelSpec,
     scene: &Scene,
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
     let (params, tris) = wide_parts::<Triangle>(spec, scene, params)?;
-    Ok(Box::new(WideBlockAccelerator::<O, K, T>::build(
+    Ok(Box::new(WideBlockAccelerator::<O, K, T, N>::build(
         tris, params,
     )?))
 }

@@ -8,9 +8,10 @@
 //!   lanes), `packet{K}h{T}` (with hybrid threshold T) or
 //!   `packet{R}x{K}[p]` (large packets of R rays in registers of K lanes,
 //!   `p` for packed leaves);
-//! - `bvh{N}-{builder}-{order}-{scalar|soa}-{test}`, `N` 4, 8 or 16: a
-//!   wide BVH collapsed from the binary one ([`WideSpec`]), its leaves
-//!   tested one primitive at a time or as SoA triangle blocks; order `sign`
+//! - `bvh{N}-{builder}-{order}-{scalar|soa|soaq}-{test}`, `N` 4, 8 or 16:
+//!   a wide BVH collapsed from the binary one ([`WideSpec`]), its leaves
+//!   tested one primitive at a time or as SoA triangle blocks, `soaq` with
+//!   the nodes' boxes quantized to 8 bits a plane; order `sign`
 //!   is the octant order that generalizes the notes' sign order;
 //! - `grid-{insertion}-{layout}-{flat|nested}-{traversal}-{test}[-mbox]`: a
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
@@ -272,6 +273,9 @@ keywords! {
         /// The same, with leaves as SoA blocks of as many triangles as the
         /// node has children, one ray against a whole block.
         Soa = "soa",
+        /// The same, with the nodes' child boxes quantized to 8 bits a
+        /// plane ([`crate::bvh::wide::QuantNode`]).
+        SoaQuantized = "soaq",
     }
 }
 

@@ -5,7 +5,7 @@
 use super::Accelerator;
 use super::bvh::{scalar_ray_work, scalar_work};
 use super::spec::{AccelSpec, WideSpec, WideTraversal};
-use crate::bvh::wide::{BlockTest, WideBlockBvh, WideBvh, WideLanes};
+use crate::bvh::wide::{BlockTest, NodeFormat, WideBlockBvh, WideBvh, WideLanes, WideNode};
 use crate::bvh::{BuildParams, ChildOrder};
 use crate::geometry::{GeometryError, Intersector, Primitive, Triangle};
 use crate::packet::RayStream;
@@ -105,22 +105,32 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder, K: WideLanes> Accelerator
     }
 }
 
-/// A wide BVH with SoA triangle-block leaves tested with `T`, traced one
-/// ray at a time in child order `O`.
-pub struct WideBlockAccelerator<O: ChildOrder, K: WideLanes, T: BlockTest> {
-    pub bvh: WideBlockBvh<K, T>,
+/// A wide BVH with SoA triangle-block leaves tested with `T`, its nodes
+/// stored as `N` (full precision or quantized), traced one ray at a time in
+/// child order `O`.
+pub struct WideBlockAccelerator<
+    O: ChildOrder,
+    K: WideLanes,
+    T: BlockTest,
+    N: NodeFormat<K> = WideNode<K>,
+> {
+    pub bvh: WideBlockBvh<K, T, N>,
     name: String,
     _order: PhantomData<O>,
 }
 
-impl<O: ChildOrder, K: WideLanes, T: BlockTest> WideBlockAccelerator<O, K, T> {
+impl<O: ChildOrder, K: WideLanes, T: BlockTest, N: NodeFormat<K>> WideBlockAccelerator<O, K, T, N> {
     pub fn build(tris: &[Triangle], params: BuildParams) -> Result<Self, GeometryError> {
         let bvh = WideBlockBvh::build(tris, params)?;
         let name = AccelSpec::Wide(WideSpec {
             arity: K::LANES,
             builder: params.builder,
             order: O::ORDER,
-            traversal: WideTraversal::Soa,
+            traversal: if N::QUANTIZED {
+                WideTraversal::SoaQuantized
+            } else {
+                WideTraversal::Soa
+            },
             test: T::TEST,
         })
         .to_string();
@@ -132,7 +142,9 @@ impl<O: ChildOrder, K: WideLanes, T: BlockTest> WideBlockAccelerator<O, K, T> {
     }
 }
 
-impl<O: ChildOrder, K: WideLanes, T: BlockTest> Accelerator for WideBlockAccelerator<O, K, T> {
+impl<O: ChildOrder, K: WideLanes, T: BlockTest, N: NodeFormat<K>> Accelerator
+    for WideBlockAccelerator<O, K, T, N>
+{
     fn name(&self) -> &str {
         &self.name
     }
@@ -177,9 +189,16 @@ impl<O: ChildOrder, K: WideLanes, T: BlockTest> Accelerator for WideBlockAcceler
                 <K::BlockLanes as crate::simd::Lanes>::LANES.to_string(),
             ),
             ("block lane fill", format!("{:.1}%", 100.0 * blocks.fill())),
+            ("node bytes", size_of::<N>().to_string()),
             (
-                "node bytes",
-                size_of::<crate::bvh::wide::WideNode<K>>().to_string(),
+                "node boxes",
+                match self.bvh.looseness {
+                    Some(l) => format!(
+                        "quantized, 8 bits a plane, a plane {:.2}% of its node's extent outside the exact one on average",
+                        100.0 * l
+                    ),
+                    None => "full precision".into(),
+                },
             ),
             ("bytes", self.bvh.bytes().to_string()),
             ("build ms", format!("{:.1}", self.bvh.build_ms)),

@@ -9,7 +9,9 @@
 //!   whose leaves it keeps;
 //! - [`blocks`]: leaves as SoA blocks of triangles (as many as the node
 //!   has children, at most 8), one ray against a whole block
-//!   ([`WideBlockBvh`]).
+//!   ([`WideBlockBvh`]);
+//! - [`quantized`]: the node with its children's boxes in 8-bit steps,
+//!   half the bytes ([`QuantNode`]), a [`NodeFormat`] of the block BVH.
 //!
 //! The leaves are the binary tree's [`PrimLeaves`] (or the same triangles
 //! in blocks), so with the same primitive test the wide tree's closest hit
@@ -19,13 +21,16 @@
 pub mod blocks;
 pub mod collapse;
 pub mod node;
+pub mod quantized;
 
 pub use blocks::BlockTest;
 pub use node::{Handle, WideLanes, WideNode};
+pub use quantized::{QuantLanes, QuantNode};
 
 use super::leaf::PrimLeaves;
 use super::order::ChildOrder;
 use super::traverse::{TraversalCounters, traverse};
+use super::tree::NodeLayout;
 use super::{BuildParams, Bvh, BvhStats};
 use crate::aabb::Aabb;
 use crate::count::NoCount;
@@ -283,20 +288,76 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
     }
 }
 
+/// How a block BVH stores its nodes: the full-precision [`WideNode`] or
+/// the quantized [`QuantNode`], made from the full one after the collapse.
+pub trait NodeFormat<K: WideLanes>: NodeLayout + Copy + Send + Sync + 'static {
+    /// Whether the children's boxes are quantized (conservatively: a
+    /// decoded box contains the full one).
+    const QUANTIZED: bool;
+    /// The nodes in this format, in the same order.
+    fn from_full(nodes: &[WideNode<K>]) -> Vec<Self>;
+    /// [`NodeFormat::from_full`], reusing `nodes` where the format is theirs.
+    fn from_full_owned(nodes: Vec<WideNode<K>>) -> Vec<Self> {
+        Self::from_full(&nodes)
+    }
+    fn handle(&self, slot: usize) -> Handle;
+    /// The box a ray is tested against (empty for an empty slot).
+    fn slot_bounds(&self, slot: usize) -> Aabb;
+}
+
+impl<K: WideLanes> NodeFormat<K> for WideNode<K> {
+    const QUANTIZED: bool = false;
+    fn from_full(nodes: &[WideNode<K>]) -> Vec<Self> {
+        nodes.to_vec()
+    }
+    fn from_full_owned(nodes: Vec<WideNode<K>>) -> Vec<Self> {
+        nodes
+    }
+    fn handle(&self, slot: usize) -> Handle {
+        WideNode::handle(self, slot)
+    }
+    fn slot_bounds(&self, slot: usize) -> Aabb {
+        let b = WideNode::slot_bounds(self, slot);
+        if b.is_empty() { Aabb::EMPTY } else { b }
+    }
+}
+
+impl<K: QuantLanes> NodeFormat<K> for QuantNode<K> {
+    const QUANTIZED: bool = true;
+    fn from_full(nodes: &[WideNode<K>]) -> Vec<Self> {
+        nodes.iter().map(QuantNode::quantize).collect()
+    }
+    fn handle(&self, slot: usize) -> Handle {
+        QuantNode::handle(self, slot)
+    }
+    fn slot_bounds(&self, slot: usize) -> Aabb {
+        QuantNode::slot_bounds(self, slot)
+    }
+}
+
 /// A wide BVH whose leaves are SoA blocks of `K::BlockLanes` triangles,
-/// tested with `T` (watertight or Möller–Trumbore). The binary tree under
+/// tested with `T` (watertight or Möller–Trumbore), its nodes stored as
+/// `N` (full precision by default, or quantized). The binary tree under
 /// it is built for blocks ([`WideBlockBvh::binary_params`]): a leaf is one
 /// block, and the SAH counts block tests, not triangles.
-pub struct WideBlockBvh<K: WideLanes, T: blocks::BlockTest = crate::geometry::Watertight> {
-    pub nodes: Vec<WideNode<K>>,
+pub struct WideBlockBvh<
+    K: WideLanes,
+    T: blocks::BlockTest = crate::geometry::Watertight,
+    N: NodeFormat<K> = WideNode<K>,
+> {
+    pub nodes: Vec<N>,
     pub blocks: blocks::TriangleBlocks<K::BlockLanes, T>,
     pub binary: BvhStats,
     pub build_ms: f64,
-    /// The collapse and the blocks' making.
+    /// The collapse, the blocks' making and, for quantized nodes, the
+    /// quantization.
     pub collapse_ms: f64,
+    /// For quantized nodes, the mean gap between a decoded plane and the
+    /// plane it stands for, as a fraction of the node's extent.
+    pub looseness: Option<f64>,
 }
 
-impl<K: WideLanes, T: blocks::BlockTest> WideBlockBvh<K, T> {
+impl<K: WideLanes, T: blocks::BlockTest, N: NodeFormat<K>> WideBlockBvh<K, T, N> {
     /// The largest leaf: one block.
     pub const fn leaf_size() -> usize {
         <K::BlockLanes as Lanes>::LANES
@@ -324,19 +385,32 @@ impl<K: WideLanes, T: blocks::BlockTest> WideBlockBvh<K, T> {
     ) -> Result<Self, GeometryError> {
         let wide = WideBvh::<_, T, K>::build(tris, Self::binary_params(params))?;
         let start = Instant::now();
-        let mut nodes = wide.nodes;
-        let blocks = blocks::TriangleBlocks::from_leaves(&mut nodes, &wide.leaves).ok_or(
+        let mut full = wide.nodes;
+        let blocks = blocks::TriangleBlocks::from_leaves(&mut full, &wide.leaves).ok_or(
             GeometryError::TooManyForWide {
                 count: tris.len(),
                 limit: Handle::MAX_FIRST,
             },
         )?;
+        let (nodes, looseness) = if N::QUANTIZED {
+            let quantized = N::from_full(&full);
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            let looseness = mean_looseness(&full, &quantized);
+            (quantized, Some((ms, looseness)))
+        } else {
+            (N::from_full_owned(full), None)
+        };
+        let collapse_ms = match looseness {
+            Some((ms, _)) => ms,
+            None => start.elapsed().as_secs_f64() * 1e3,
+        };
         Ok(WideBlockBvh {
             nodes,
             blocks,
             binary: wide.binary,
             build_ms: wide.build_ms,
-            collapse_ms: wide.collapse_ms + start.elapsed().as_secs_f64() * 1e3,
+            collapse_ms: wide.collapse_ms + collapse_ms,
+            looseness: looseness.map(|(_, l)| l),
         })
     }
 
@@ -365,13 +439,41 @@ impl<K: WideLanes, T: blocks::BlockTest> WideBlockBvh<K, T> {
     }
 
     pub fn bounds(&self) -> Aabb {
-        root_bounds(&self.nodes)
+        self.nodes.first().map_or(Aabb::EMPTY, |n| {
+            (0..K::LANES).fold(Aabb::EMPTY, |b, s| b.union(&n.slot_bounds(s)))
+        })
     }
+}
+
+/// The mean gap between each decoded plane of `quantized` and the plane of
+/// `full` it stands for, as a fraction of its node's extent on that axis
+/// (axes of no extent left out).
+fn mean_looseness<K: WideLanes, N: NodeFormat<K>>(full: &[WideNode<K>], quantized: &[N]) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (f, q) in full.iter().zip(quantized) {
+        let node_box = f
+            .slots()
+            .fold(Aabb::EMPTY, |b, s| b.union(&f.slot_bounds(s)));
+        for s in f.slots() {
+            let (b, d) = (f.slot_bounds(s), q.slot_bounds(s));
+            for a in 0..3 {
+                let extent = f64::from(node_box.max[a]) - f64::from(node_box.min[a]);
+                if extent > 0.0 {
+                    sum += (f64::from(b.min[a]) - f64::from(d.min[a])) / extent;
+                    sum += (f64::from(d.max[a]) - f64::from(b.max[a])) / extent;
+                    n += 2;
+                }
+            }
+        }
+    }
+    sum / n.max(1) as f64
 }
 
 /// A wide block BVH as an object of a two-level scene, traversed in the
 /// octant order.
-impl<K: WideLanes, T: blocks::BlockTest> super::instance::Object for WideBlockBvh<K, T> {
+impl<K: WideLanes, T: blocks::BlockTest, N: NodeFormat<K>> super::instance::Object
+    for WideBlockBvh<K, T, N>
+{
     fn bounds(&self) -> Aabb {
         WideBlockBvh::bounds(self)
     }

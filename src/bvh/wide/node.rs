@@ -199,23 +199,78 @@ impl<K: WideLanes> WideNode<K> {
 
     /// The entry distances of all slots along `ray` within `(tmin, tmax]`
     /// and the mask of those it hits: per lane, the computation of
-    /// [`Aabb::intersect`], bit for bit (NaN plane distances, `0 · ∞`,
-    /// drop out of the max and min as there).
+    /// [`Aabb::intersect`], bit for bit.
     #[inline(always)]
     pub fn intersect(&self, ray: &Ray, tmax: f32) -> (K, u32) {
-        let s = ray.sign.map(usize::from);
-        let o = ray.origin;
-        let inv = ray.inv_dir;
-        let slab =
-            |a: usize, side: usize| (self.planes[side][a] - K::splat(o[a])) * K::splat(inv[a]);
-        // `x.fast_max(acc)` is `acc` where `x` is NaN, as `f32::max` drops it.
-        let near = slab(2, s[2])
-            .fast_max(slab(1, s[1]).fast_max(slab(0, s[0]).fast_max(K::splat(ray.tmin))));
-        let far = slab(2, 1 - s[2])
-            .fast_min(slab(1, 1 - s[1]).fast_min(slab(0, 1 - s[0]).fast_min(K::splat(tmax))))
-            * K::splat(FAR_SCALE);
-        (near, near.le(far).bits())
+        slab_test(|a, side| self.planes[side][a], ray, tmax)
     }
+}
+
+/// The Williams et al. 2005 slab test of `K::LANES` boxes against one ray,
+/// `plane(a, side)` giving the boxes' minima (`side` 0) or maxima (1) on
+/// axis `a`: the entry distances and the mask of the boxes hit within
+/// `(tmin, tmax]`. Each lane computes what [`Aabb::intersect`] computes,
+/// bit for bit (NaN plane distances, `0 · ∞`, drop out of the max and min
+/// as there).
+#[inline(always)]
+pub fn slab_test<K: Lanes>(plane: impl Fn(usize, usize) -> K, ray: &Ray, tmax: f32) -> (K, u32) {
+    let s = ray.sign.map(usize::from);
+    let o = ray.origin;
+    let inv = ray.inv_dir;
+    let slab = |a: usize, side: usize| (plane(a, side) - K::splat(o[a])) * K::splat(inv[a]);
+    // `x.fast_max(acc)` is `acc` where `x` is NaN, as `f32::max` drops it.
+    let near =
+        slab(2, s[2]).fast_max(slab(1, s[1]).fast_max(slab(0, s[0]).fast_max(K::splat(ray.tmin))));
+    let far = slab(2, 1 - s[2])
+        .fast_min(slab(1, 1 - s[1]).fast_min(slab(0, 1 - s[0]).fast_min(K::splat(tmax))))
+        * K::splat(FAR_SCALE);
+    (near, near.le(far).bits())
+}
+
+/// Enters the children a ray hits (`hits`, entry distances `near`) of a
+/// node whose slots hold `child` and whose octant ranks are `ranks`:
+/// returns the first in the order `O`, and pushes the others so that they
+/// pop in that order. Shared by every wide node format.
+#[inline(always)]
+pub fn enter_hit_children<O: ChildOrder, K: WideLanes>(
+    near: K,
+    mut hits: u32,
+    child: K::Ids,
+    ranks: K::Ranks,
+    stack: &mut K::Stack,
+) -> Option<u32> {
+    if hits == 0 {
+        return None;
+    }
+    let first = hits.trailing_zeros() as usize;
+    if hits & (hits - 1) == 0 {
+        return Some(K::ids_lane(child, first));
+    }
+    let mut keys = [(
+        ChildKey {
+            slot: 0,
+            octant_rank: 0,
+            t: 0.0,
+        },
+        0u32,
+    ); 16];
+    let mut n = 0;
+    while hits != 0 {
+        let slot = hits.trailing_zeros() as usize;
+        hits &= hits - 1;
+        let key = ChildKey {
+            slot: slot as u8,
+            octant_rank: ranks.rank(slot) as u8,
+            t: near.lane(slot),
+        };
+        keys[n] = (key, K::ids_lane(child, slot));
+        n += 1;
+    }
+    sort_children::<O>(&mut keys[..n]);
+    for &(key, child) in keys[1..n].iter().rev() {
+        stack.push(child, key.t);
+    }
+    Some(keys[0].1)
 }
 
 /// The octant of a ray's direction: its three sign bits.
@@ -254,40 +309,8 @@ impl<K: WideLanes> NodeLayout for WideNode<K> {
         stack: &mut Self::Stack,
     ) -> Option<u32> {
         let node = &nodes[handle as usize];
-        let (near, mut hits) = node.intersect(ray, tmax);
-        if hits == 0 {
-            return None;
-        }
-        let first = hits.trailing_zeros() as usize;
-        if hits & (hits - 1) == 0 {
-            return Some(K::ids_lane(node.child, first));
-        }
-        let ranks = node.ranks[octant(ray)];
-        let mut keys = [(
-            ChildKey {
-                slot: 0,
-                octant_rank: 0,
-                t: 0.0,
-            },
-            0u32,
-        ); 16];
-        let mut n = 0;
-        while hits != 0 {
-            let slot = hits.trailing_zeros() as usize;
-            hits &= hits - 1;
-            let key = ChildKey {
-                slot: slot as u8,
-                octant_rank: ranks.rank(slot) as u8,
-                t: near.lane(slot),
-            };
-            keys[n] = (key, K::ids_lane(node.child, slot));
-            n += 1;
-        }
-        sort_children::<O>(&mut keys[..n]);
-        for &(key, child) in keys[1..n].iter().rev() {
-            stack.push(child, key.t);
-        }
-        Some(keys[0].1)
+        let (near, hits) = node.intersect(ray, tmax);
+        enter_hit_children::<O, K>(near, hits, node.child, node.ranks[octant(ray)], stack)
     }
 
     #[inline(always)]
