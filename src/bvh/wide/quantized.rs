@@ -1,9 +1,10 @@
 //! The wide node with quantized child boxes: each child's planes as 8-bit
 //! offsets from the node's box, in steps of a power of two per axis, as in
 //! Ylitie, Karras and Laine 2017 ("Efficient incoherent ray traversal on
-//! GPUs through compressed wide BVHs", the CWBVH) and Embree's compressed
-//! BVH nodes (`QBVH`, Wald et al. 2014). An 8-wide node takes 128 bytes
-//! (two cache lines) instead of 256, a 16-wide one 256 instead of 512.
+//! GPUs through compressed wide BVHs", the CWBVH), after the
+//! reduced-precision boxes of Mahovsky 2005. An 8-wide node takes 128
+//! bytes (two cache lines) instead of 256, a 16-wide one 256 instead of
+//! 512.
 //!
 //! Layout (asserted at compile time):
 //!
