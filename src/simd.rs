@@ -578,6 +578,14 @@ impl<K: Lanes> Sub for V3<K> {
     }
 }
 
+impl<K: Lanes> std::ops::Add for V3<K> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        V3::new(self.x + o.x, self.y + o.y, self.z + o.z)
+    }
+}
+
 impl<K: Lanes> V3<K> {
     #[inline(always)]
     pub fn new(x: K, y: K, z: K) -> Self {

@@ -10,7 +10,7 @@ use volley::bvh::{
     BuildParams, Builder, Bvh, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered,
 };
 use volley::geometry::{
-    Intersector, MollerTrumbore, Sphere, SphereIntersector, Triangle, Watertight,
+    Intersector, MollerTrumbore, Plucker, Sphere, SphereIntersector, Triangle, Watertight,
 };
 use volley::protocol;
 use volley::ray::Ray;
@@ -65,6 +65,7 @@ fn check_triangle_scene(scene: &Scene) {
     );
     check_orders::<Watertight>(scene, &rays, &refs);
     check_orders::<MollerTrumbore>(scene, &rays, &refs);
+    check_orders::<Plucker>(scene, &rays, &refs);
     eprintln!(
         "{}: {} rays, {hits} reference hits, all orders agree",
         scene.name,

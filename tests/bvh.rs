@@ -12,7 +12,7 @@ use volley::bvh::{
     SignOrdered,
 };
 use volley::geometry::{
-    GeometryError, Intersector, MollerTrumbore, Primitive, Triangle, Watertight,
+    GeometryError, Intersector, MollerTrumbore, Plucker, Primitive, Triangle, Watertight,
 };
 use volley::ray::Ray;
 use volley::reference::Reference;
@@ -279,6 +279,7 @@ fn every_order_builder_and_test_agrees_with_the_reference_on_a_soup() {
         .collect();
     agreement_all_orders::<Watertight>(&tris, &rays, "soup");
     agreement_all_orders::<MollerTrumbore>(&tris, &rays, "soup");
+    agreement_all_orders::<Plucker>(&tris, &rays, "soup");
 }
 
 #[test]
@@ -294,6 +295,7 @@ fn every_order_agrees_on_a_flat_scene_with_rays_in_its_plane() {
     }
     agreement_all_orders::<Watertight>(&tris, &rays, "flat");
     agreement_all_orders::<MollerTrumbore>(&tris, &rays, "flat");
+    agreement_all_orders::<Plucker>(&tris, &rays, "flat");
 }
 
 #[test]

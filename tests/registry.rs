@@ -70,20 +70,21 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // The grammar's full matrix: 3 scalar (test, primitive) pairs × 4
     // orders × 2 builders; packets in 3 orders × 2 builders × (1 + 3 + 4
     // single-register names + 6 large ones); ray streams in 2 orders × 2
-    // builders × 2 lane widths × 3 tests; grids: 2 layouts × 2
-    // insertions × 2 nestings × (2 scalar + 11 packet names); wide BVHs in
-    // 3 arities × 4 orders × 2 builders × (3 tests + triangle blocks with
-    // 2 tests), and quantized nodes over triangle blocks in 2 arities × 4
-    // orders × 2 builders with the watertight test; kd-trees: 3 tests × (1 scalar + 3 packet names); 3 lists;
-    // scenes of objects: 2 tests × 8 choices (auto and seven structures) ×
-    // with and without the dielectric shortcut.
-    let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6) + 2 * 2 * 2 * 3;
-    let wide = 3 * 4 * 2 * (3 + 2) + 2 * 4 * 2;
+    // builders × 2 lane widths × 3 tests; the Plücker test's scalar BVH in
+    // 4 orders × 2 builders; grids: 2 layouts × 2 insertions × 2 nestings
+    // × (2 scalar + 11 packet names); wide BVHs in 3 arities × 4 orders ×
+    // 2 builders × (3 tests + triangle blocks with 3 tests), and quantized
+    // nodes over triangle blocks in 2 arities × 4 orders × 2 builders with
+    // the watertight test; kd-trees: 3 tests × (1 scalar + 3 packet
+    // names); 4 lists; scenes of objects: 2 tests × 8 choices (auto and
+    // seven structures) × with and without the dielectric shortcut.
+    let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6) + 2 * 2 * 2 * 3 + 4 * 2;
+    let wide = 3 * 4 * 2 * (3 + 3) + 2 * 4 * 2;
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
     let kd = 3 * (1 + 3);
     let objects = 2 * 8 * 2;
-    assert_eq!(volley.count(), bvh + wide + grid + kd + 3 + objects);
+    assert_eq!(volley.count(), bvh + wide + grid + kd + 4 + objects);
 }
 
 /// Every built entry over a small triangle or sphere scene: the
@@ -274,17 +275,19 @@ fn type_key(spec: &AccelSpec) -> String {
     }
 }
 
-/// The full matrix has 111 accelerator types of binary BVHs and grids, 68
-/// of wide BVHs (each its own monomorphized kernels; 8 with quantized
-/// nodes), 12 kd-trees (three tests, one ray or 4, 8, 16 lanes), 3 lists,
-/// 2 scenes of objects and 12 ray streams (2 orders, 3 tests, 8 or 16
-/// lanes); a default build compiles 43 of the 111, 25 of the 68 (the
-/// quantized ones in the sign and the distance order), 10 of the kd-trees (Möller–Trumbore only
-/// one ray at a time and at 8 lanes), the watertight scene of objects and
-/// 6 streams (the sign order with the watertight and the sphere test, the
-/// distance order with the watertight test).
+/// The full matrix has 115 accelerator types of binary BVHs and grids (4
+/// of them the Plücker test's), 80 of wide BVHs (each its own
+/// monomorphized kernels; 8 with quantized nodes, 12 with Plücker blocks),
+/// 12 kd-trees (three tests, one ray or 4, 8, 16 lanes), 4 lists, 2 scenes
+/// of objects and 12 ray streams (2 orders, 3 tests, 8 or 16 lanes); a
+/// default build compiles 44 of the 115, 28 of the 80 (the quantized ones
+/// in the sign and the distance order, the Plücker blocks in the sign
+/// order), 10 of the kd-trees (Möller–Trumbore only one ray at a time and
+/// at 8 lanes), the watertight scene of objects and 6 streams (the sign
+/// order with the watertight and the sphere test, the distance order with
+/// the watertight test).
 #[test]
-fn a_default_build_compiles_88_of_the_208_accelerator_types() {
+fn a_default_build_compiles_93_of_the_225_accelerator_types() {
     let volley: Vec<_> = registry()
         .entries()
         .iter()
@@ -296,13 +299,13 @@ fn a_default_build_compiles_88_of_the_208_accelerator_types() {
             .collect::<HashSet<_>>()
             .len()
     };
-    assert_eq!(types(false), 111 + 68 + 12 + 3 + 2 + 12);
+    assert_eq!(types(false), 115 + 80 + 12 + 4 + 2 + 12);
     assert_eq!(
         types(true),
         if FULL_MATRIX {
-            111 + 68 + 12 + 3 + 2 + 12
+            115 + 80 + 12 + 4 + 2 + 12
         } else {
-            43 + 25 + 10 + 3 + 1 + 6
+            44 + 28 + 10 + 4 + 1 + 6
         }
     );
 }

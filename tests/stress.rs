@@ -11,7 +11,9 @@
 
 mod common;
 
-use common::{SCALE_TOL, T_TOL, check_agreement, is_watertight, scale_from, watertight_bounds};
+use common::{
+    SCALE_TOL, T_TOL, check_agreement, is_watertight, scale_from, spec_of, watertight_bounds,
+};
 use glam::Vec3;
 use std::sync::OnceLock;
 use volley::accel::{AccelError, build_accelerator};
@@ -24,7 +26,7 @@ use volley::reference::{RefHit, Reference};
 use volley::stress::mesh::{IndexedMesh, MeshError};
 use volley::stress::{Expect, StressCase, StressScore, StressSize, cases, invalid, score};
 
-const ACCELS: [&str; 12] = [
+const ACCELS: [&str; 14] = [
     "bvh2-sah-sign-scalar-wt",
     "bvh2-sah-sign-scalar-mt",
     "bvh2-mid-dist-scalar-wt",
@@ -37,6 +39,8 @@ const ACCELS: [&str; 12] = [
     "bvh2-sah-sign-stream16384x8-wt",
     "bvh2-sah-dist-stream64x16h0-wt",
     "bvh8-sah-sign-soaq-wt",
+    "bvh2-sah-sign-scalar-pl",
+    "bvh8-sah-sign-soa-pl",
 ];
 
 struct Traced {
@@ -156,21 +160,42 @@ fn watertight_slivers_pick_the_reference_triangle() {
     }
 }
 
+/// The watertight test never leaks; Möller–Trumbore does. The Plücker
+/// test's edge values are exact negatives across a shared edge, so it can
+/// leak only near vertices (where its edges' values are rounded apart): at
+/// most a tenth of Möller–Trumbore's leaks over the same cases.
 #[test]
 fn watertight_never_leaks_and_moller_trumbore_does() {
-    let mut mt_leaks = 0;
+    let (mut mt_closed, mut mt_all) = (0, 0);
+    let mut pl: Vec<(&str, usize)> = Vec::new();
     for t in traced() {
         for (name, (_, s)) in ACCELS.iter().zip(&t.runs) {
+            let test = spec_of(name).test();
             if is_watertight(name) {
                 assert_eq!(s.leaks, 0, "{} {name}: {} leaks", t.case.name, s.leaks);
-            } else if t.case.name.starts_with("closed-") {
-                mt_leaks += s.leaks;
+            } else if test == Some(volley::accel::Test::Plucker) {
+                match pl.iter_mut().find(|(n, _)| n == name) {
+                    Some((_, l)) => *l += s.leaks,
+                    None => pl.push((name, s.leaks)),
+                }
+            } else if name.ends_with("scalar-mt") {
+                mt_all += s.leaks;
+                if t.case.name.starts_with("closed-") {
+                    mt_closed += s.leaks;
+                }
             }
         }
     }
     // The shared-vertex and shared-edge rays are hard enough to show the
     // difference the watertight test makes.
-    assert!(mt_leaks > 0, "Möller–Trumbore leaked on no closed mesh");
+    assert!(mt_closed > 0, "Möller–Trumbore leaked on no closed mesh");
+    assert!(!pl.is_empty());
+    for (name, leaks) in pl {
+        assert!(
+            10 * leaks <= mt_all,
+            "{name}: {leaks} leaks against Möller–Trumbore's {mt_all}"
+        );
+    }
 }
 
 #[test]

@@ -13,7 +13,8 @@ use volley::bvh::{
     BuildParams, Builder, Bvh, ChildOrder, DistanceOrdered, LeftFirst, ReversedSign, SignOrdered,
 };
 use volley::geometry::{
-    Intersector, MollerTrumbore, Primitive, Sphere, SphereIntersector, Triangle, Watertight,
+    Intersector, MollerTrumbore, Plucker, Primitive, Sphere, SphereIntersector, Triangle,
+    Watertight,
 };
 use volley::ray::Ray;
 use volley::stress::{StressSize, cases};
@@ -228,7 +229,8 @@ fn blocks_agree<K: WideLanes, T: BlockTest>(
             }
         }
     }
-    if T::TEST == volley::accel::spec::Test::Watertight {
+    use volley::accel::spec::Test;
+    if matches!(T::TEST, Test::Watertight | Test::Plucker) {
         each::<K, T, SignOrdered, SignOrdered>(what, &binary, &wide, rays);
         each::<K, T, DistanceOrdered, SignOrdered>(what, &binary, &wide, rays);
         each::<K, T, LeftFirst, SignOrdered>(what, &binary, &wide, rays);
@@ -257,6 +259,9 @@ fn triangle_block_hits_are_the_binary_trees_bit_for_bit() {
             blocks_agree::<f32x4, MollerTrumbore>(what, tris, rays, p);
             blocks_agree::<f32x8, MollerTrumbore>(what, tris, rays, p);
             blocks_agree::<f32x16, MollerTrumbore>(what, tris, rays, p);
+            blocks_agree::<f32x4, Plucker>(what, tris, rays, p);
+            blocks_agree::<f32x8, Plucker>(what, tris, rays, p);
+            blocks_agree::<f32x16, Plucker>(what, tris, rays, p);
         }
     }
     let empty = WideBlockBvh::<f32x8>::build(&[], BuildParams::default()).unwrap();

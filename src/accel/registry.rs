@@ -32,8 +32,8 @@ use crate::bvh::{
     SignOrdered,
 };
 use crate::geometry::{
-    GeometryError, MollerTrumbore, PacketIntersector, Primitive, Sphere, SphereIntersector,
-    Triangle, Watertight,
+    GeometryError, MollerTrumbore, PacketIntersector, Plucker, Primitive, Sphere,
+    SphereIntersector, Triangle, Watertight,
 };
 use crate::grid::{
     Bricked, CellLayout, GridAccelerator, GridLanes, GridPacketAccelerator, GridParams, Insertion,
@@ -144,6 +144,7 @@ impl Registry {
         wide_blocks::<f32x4>(&mut r);
         wide_blocks::<f32x8>(&mut r);
         wide_blocks::<f32x16>(&mut r);
+        plucker_bvh(&mut r);
         quantized_blocks::<f32x8>(&mut r);
         quantized_blocks::<f32x16>(&mut r);
         grids::<Triangle, Watertight>(&mut r);
@@ -155,6 +156,7 @@ impl Registry {
         list::<Triangle, Watertight>(&mut r);
         list::<Triangle, MollerTrumbore>(&mut r);
         list::<Sphere, SphereIntersector>(&mut r);
+        list::<Triangle, Plucker>(&mut r);
         objects::<Watertight>(&mut r);
         objects::<MollerTrumbore>(&mut r);
         #[cfg(feature = "compare")]
@@ -312,6 +314,7 @@ fn in_report_default(spec: &AccelSpec) -> bool {
         }) => {
             let sah_sign = builder == Builder::Sah && order == Order::Sign;
             match traversal {
+                _ if test == Test::Plucker => false,
                 BvhTraversal::Scalar => test != Test::MollerTrumbore || sah_sign,
                 _ if test == Test::MollerTrumbore => sah_sign && traversal == PACKET256X16,
                 _ if sah_sign => true,
@@ -326,7 +329,7 @@ fn in_report_default(spec: &AccelSpec) -> bool {
         }
         AccelSpec::Wide(w) => {
             w.builder == Builder::Sah
-                && w.test != Test::MollerTrumbore
+                && matches!(w.test, Test::Watertight | Test::Sphere)
                 && match w.traversal {
                     WideTraversal::Scalar => w.order == Order::Sign || w.arity == 8,
                     WideTraversal::Soa => w.order == Order::Sign || w.arity == 16,
@@ -383,9 +386,10 @@ fn in_report_default(spec: &AccelSpec) -> bool {
 mod codegen {
     use super::{Layout, Order, Test};
 
-    /// Every scalar BVH, but Möller–Trumbore in the sign order only.
+    /// Every scalar BVH, but Möller–Trumbore and Plücker in the sign order
+    /// only.
     pub const fn bvh_scalar(test: Test, order: Order) -> bool {
-        !matches!(test, Test::MollerTrumbore) || matches!(order, Order::Sign)
+        matches!(test, Test::Watertight | Test::Sphere) || matches!(order, Order::Sign)
     }
 
     /// Every packet shape in the sign order with the watertight and the
@@ -410,7 +414,7 @@ mod codegen {
         match test {
             Test::Watertight => matches!(order, Order::Sign | Order::Distance),
             Test::Sphere => matches!(order, Order::Sign),
-            Test::MollerTrumbore => false,
+            Test::MollerTrumbore | Test::Plucker => false,
         }
     }
 
@@ -420,9 +424,8 @@ mod codegen {
         !matches!(test, Test::MollerTrumbore) && (matches!(order, Order::Sign) || arity == 8)
     }
 
-    /// Triangle-block leaves in the sign and the distance order.
-    /// The sign and distance orders with the watertight test; the sign
-    /// order with Möller–Trumbore.
+    /// Triangle-block leaves: the sign and distance orders with the
+    /// watertight test; the sign order with Möller–Trumbore and Plücker.
     pub const fn wide_blocks(order: Order, test: Test) -> bool {
         match test {
             Test::Watertight => matches!(order, Order::Sign | Order::Distance),
@@ -437,7 +440,7 @@ mod codegen {
             && match test {
                 Test::Watertight => true,
                 Test::Sphere => rays == 64,
-                Test::MollerTrumbore => false,
+                Test::MollerTrumbore | Test::Plucker => false,
             }
     }
 }
@@ -738,11 +741,13 @@ fn wide_order<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: Wide
     add(r, specs, by_default, build);
 }
 
-/// Wide BVHs with SoA triangle-block leaves, the watertight test: the sign
-/// and the distance order by default, the others with `full-matrix`.
+/// Wide BVHs with SoA triangle-block leaves: the watertight test in the
+/// sign and the distance order by default, Möller–Trumbore and Plücker in
+/// the sign order, the others with `full-matrix`.
 fn wide_blocks<K: WideLanes>(r: &mut Vec<Entry>) {
     wide_blocks_tested::<K, Watertight>(r);
     wide_blocks_tested::<K, MollerTrumbore>(r);
+    wide_blocks_tested::<K, Plucker>(r);
 }
 
 fn wide_blocks_tested<K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
@@ -770,6 +775,15 @@ fn wide_block<O: ChildOrder, K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
         })
     });
     add(r, specs, by_default, build);
+}
+
+/// The Plücker test's one-ray binary BVH in every order (the sign order by
+/// default); its triangle blocks are registered with the other tests'.
+fn plucker_bvh(r: &mut Vec<Entry>) {
+    bvh_scalar::<Triangle, Plucker, LeftFirst>(r);
+    bvh_scalar::<Triangle, Plucker, SignOrdered>(r);
+    bvh_scalar::<Triangle, Plucker, ReversedSign>(r);
+    bvh_scalar::<Triangle, Plucker, DistanceOrdered>(r);
 }
 
 /// Wide BVHs of 8 and 16 children with quantized child boxes and SoA

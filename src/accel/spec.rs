@@ -81,6 +81,8 @@ keywords! {
         Watertight = "wt",
         /// Möller and Trumbore 1997.
         MollerTrumbore = "mt",
+        /// The Plücker-coordinate test ([`crate::geometry::Plucker`]).
+        Plucker = "pl",
         Sphere = "sphere",
     }
 }
@@ -175,7 +177,7 @@ impl Test {
     /// The primitive kind the test is for.
     pub const fn prim(self) -> PrimKind {
         match self {
-            Test::Watertight | Test::MollerTrumbore => PrimKind::Triangle,
+            Test::Watertight | Test::MollerTrumbore | Test::Plucker => PrimKind::Triangle,
             Test::Sphere => PrimKind::Sphere,
         }
     }
@@ -185,7 +187,7 @@ impl PrimKind {
     /// The tests for this kind, the default first.
     pub const fn tests(self) -> &'static [Test] {
         match self {
-            PrimKind::Triangle => &[Test::Watertight, Test::MollerTrumbore],
+            PrimKind::Triangle => &[Test::Watertight, Test::MollerTrumbore, Test::Plucker],
             PrimKind::Sphere => &[Test::Sphere],
         }
     }

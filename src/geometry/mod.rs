@@ -5,9 +5,12 @@
 //! triangle-only scene compiles to triangle-only code: the leaf loop calls one
 //! statically known function and never branches on a runtime kind.
 
+mod plucker;
 mod sphere;
 mod triangle;
 
+pub use plucker::Plucker;
+pub(crate) use plucker::plucker_lanes;
 pub use sphere::{Sphere, SphereIntersector};
 pub use triangle::{MollerTrumbore, Triangle, Watertight, WatertightLanes};
 pub(crate) use triangle::{moller_trumbore_lanes, watertight_lanes};

@@ -499,7 +499,7 @@ pub(crate) fn watertight_lanes<K: Lanes>(
 /// `t` in it passes the box test of every node holding the triangle, with
 /// `tmax = t`.
 #[inline(always)]
-fn box_interval<K: Lanes>(rel: &[V3<K>; 3], inv: &V3<K>) -> (K, K) {
+pub(crate) fn box_interval<K: Lanes>(rel: &[V3<K>; 3], inv: &V3<K>) -> (K, K) {
     let inf = K::splat(f32::INFINITY);
     let (mut near, mut far) = (-inf, inf);
     for axis in 0..3 {

@@ -12,8 +12,8 @@
 use super::node::{Handle, WideLanes, WideNode};
 use crate::bvh::leaf::{LeafTest, PrimLeaves};
 use crate::geometry::{
-    Intersector, LaneHit, MollerTrumbore, Triangle, Watertight, WatertightLanes,
-    moller_trumbore_lanes, watertight_lanes,
+    Intersector, LaneHit, MollerTrumbore, PacketIntersector, Plucker, Triangle, Watertight,
+    WatertightLanes, moller_trumbore_lanes, plucker_lanes, watertight_lanes,
 };
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask, V3};
@@ -117,6 +117,40 @@ impl BlockTest for MollerTrumbore {
     ) -> LaneHit<K> {
         moller_trumbore_lanes(block.v, origin, dir, tmin, tmax, || {
             !K::mask_from_bits(block.live)
+        })
+    }
+}
+
+/// The ray's origin, direction and reciprocal direction in every lane.
+#[derive(Clone, Copy)]
+pub struct PluckerBlockRay<K: Lanes> {
+    origin: V3<K>,
+    dir: V3<K>,
+    inv: V3<K>,
+}
+
+impl BlockTest for Plucker {
+    type BlockRay<K: Lanes> = PluckerBlockRay<K>;
+
+    #[inline(always)]
+    fn block_ray<K: Lanes>(ray: &Ray) -> PluckerBlockRay<K> {
+        let (origin, dir) = (V3::splat(ray.origin), V3::splat(ray.dir));
+        PluckerBlockRay {
+            inv: <Plucker as PacketIntersector<Triangle>>::prepare_lanes(&origin, &dir),
+            origin,
+            dir,
+        }
+    }
+
+    #[inline(always)]
+    fn test_block<K: Lanes>(
+        ray: &PluckerBlockRay<K>,
+        block: &Block<K>,
+        tmin: K,
+        tmax: K,
+    ) -> LaneHit<K> {
+        plucker_lanes(&ray.inv, block.v, &ray.origin, &ray.dir, tmin, tmax, || {
+            (block.normal, !K::mask_from_bits(block.live))
         })
     }
 }
