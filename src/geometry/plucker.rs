@@ -1,8 +1,7 @@
 //! The Plücker-coordinate ray–triangle test, double-sided: each edge's
 //! side of the ray is the sign of the permuted inner product of the ray's
 //! and the edge's Plücker coordinates (Shoemake 1998, "Plücker coordinate
-//! tutorial"; Amanatides and Choi 1997), the test of Embree's robust
-//! triangle kernels.
+//! tutorial"), the test of Embree's robust triangle kernels.
 //!
 //! With the vertices taken relative to the ray's origin, the ray's moment
 //! is zero and the product of the ray with the edge from `p` to `q` is
