@@ -23,7 +23,6 @@ use crate::aabb::FAR_SCALE;
 use crate::accel::spec::Test;
 use crate::ray::Ray;
 use crate::simd::{Lanes, Mask, V3};
-use glam::Vec3;
 
 /// The Plücker test, double-sided.
 #[derive(Clone, Copy, Debug, Default)]
@@ -166,10 +165,7 @@ impl PacketIntersector<Triangle> for Plucker {
         tmax: K,
     ) -> LaneHit<K> {
         let v = [tri.v0, tri.v1, tri.v2].map(V3::<K>::splat);
-        plucker_lanes(inv, v, o, d, tmin, tmax, || match tri.plane_normal() {
-            Some(n) => (V3::splat(n), K::mask_splat(false)),
-            None => (V3::splat(Vec3::NAN), K::mask_splat(true)),
-        })
+        plucker_lanes(inv, v, o, d, tmin, tmax, || tri.plane_lanes())
     }
 }
 
@@ -177,6 +173,7 @@ impl PacketIntersector<Triangle> for Plucker {
 mod tests {
     use super::*;
     use crate::scene::Pcg32;
+    use glam::Vec3;
     use wide::{f32x8, f32x16};
 
     fn point(rng: &mut Pcg32, scale: f32) -> Vec3 {

@@ -81,6 +81,16 @@ impl Triangle {
         Some((n * scale).as_vec3())
     }
 
+    /// The plane normal in every lane, and whether the triangle has zero
+    /// area (then the normal is NaN), as the lane tests ask for it.
+    #[inline]
+    pub(crate) fn plane_lanes<K: Lanes>(&self) -> (V3<K>, K::Mask) {
+        match self.plane_normal() {
+            Some(n) => (V3::splat(n), K::mask_splat(false)),
+            None => (V3::splat(Vec3::NAN), K::mask_splat(true)),
+        }
+    }
+
     #[inline]
     fn normal_f64(&self) -> glam::DVec3 {
         let a = self.v0.as_dvec3();
@@ -377,10 +387,7 @@ impl PacketIntersector<Triangle> for Watertight {
         tmax: K,
     ) -> LaneHit<K> {
         let v = [tri.v0, tri.v1, tri.v2].map(V3::<K>::splat);
-        watertight_lanes(w, v, o, d, tmin, tmax, || match tri.plane_normal() {
-            Some(n) => (V3::splat(n), K::mask_splat(false)),
-            None => (V3::splat(Vec3::NAN), K::mask_splat(true)),
-        })
+        watertight_lanes(w, v, o, d, tmin, tmax, || tri.plane_lanes())
     }
 }
 

@@ -18,7 +18,7 @@
 use crate::aabb::{Aabb, FAR_SCALE};
 use crate::bvh::build::MAX_DEPTH;
 use crate::bvh::order::{ChildKey, ChildOrder, sort_children};
-use crate::bvh::tree::{NodeLayout, NodeStack};
+use crate::bvh::tree::NodeStack;
 use crate::ray::Ray;
 use crate::simd::{Lanes, Mask};
 use std::ops::Range;
@@ -279,42 +279,51 @@ pub fn octant(ray: &Ray) -> usize {
     (ray.sign[0] | ray.sign[1] << 1 | ray.sign[2] << 2) as usize
 }
 
-/// The wide node as a traversal layout: handles name nodes and leaves, the
-/// root is node 0, and the hit children are ranked by the order `O` from
-/// their slot, their precomputed rank for the ray's octant and their entry
-/// distance.
-impl<K: WideLanes> NodeLayout for WideNode<K> {
-    const ARITY: usize = K::LANES;
-    type Stack = K::Stack;
+/// A wide node format as a traversal layout: handles name nodes and
+/// leaves, the root is node 0 (its children tested when it is entered), and
+/// the hit children are ranked by the order `O` from their slot, their
+/// precomputed rank for the ray's octant and their entry distance. The
+/// format gives `intersect`, `child` and `ranks`; every wide format shares
+/// the rest.
+macro_rules! wide_node_layout {
+    ($node:ident, $lanes:ident) => {
+        impl<K: $lanes> $crate::bvh::tree::NodeLayout for $node<K> {
+            const ARITY: usize = K::LANES;
+            type Stack = K::Stack;
 
-    const ROOT_BOXES: u64 = 0;
+            const ROOT_BOXES: u64 = 0;
 
-    #[inline(always)]
-    fn root(nodes: &[Self], _: &Ray) -> Option<u32> {
-        // The root's children are tested when it is entered.
-        (!nodes.is_empty()).then_some(0)
-    }
+            #[inline(always)]
+            fn root(nodes: &[Self], _: &$crate::ray::Ray) -> Option<u32> {
+                (!nodes.is_empty()).then_some(0)
+            }
 
-    #[inline(always)]
-    fn leaf(_: &[Self], handle: u32) -> Option<Range<usize>> {
-        Handle(handle).leaf_range()
-    }
+            #[inline(always)]
+            fn leaf(_: &[Self], handle: u32) -> Option<std::ops::Range<usize>> {
+                $crate::bvh::wide::Handle(handle).leaf_range()
+            }
 
-    #[inline(always)]
-    fn enter<O: ChildOrder>(
-        nodes: &[Self],
-        handle: u32,
-        ray: &Ray,
-        tmax: f32,
-        stack: &mut Self::Stack,
-    ) -> Option<u32> {
-        let node = &nodes[handle as usize];
-        let (near, hits) = node.intersect(ray, tmax);
-        enter_hit_children::<O, K>(near, hits, node.child, node.ranks[octant(ray)], stack)
-    }
+            #[inline(always)]
+            fn enter<O: $crate::bvh::order::ChildOrder>(
+                nodes: &[Self],
+                handle: u32,
+                ray: &$crate::ray::Ray,
+                tmax: f32,
+                stack: &mut Self::Stack,
+            ) -> Option<u32> {
+                use $crate::bvh::wide::node::{enter_hit_children, octant};
+                let node = &nodes[handle as usize];
+                let (near, hits) = node.intersect(ray, tmax);
+                enter_hit_children::<O, K>(near, hits, node.child, node.ranks[octant(ray)], stack)
+            }
 
-    #[inline(always)]
-    fn pop(stack: &mut Self::Stack) -> Option<(u32, f32)> {
-        stack.pop()
-    }
+            #[inline(always)]
+            fn pop(stack: &mut Self::Stack) -> Option<(u32, f32)> {
+                $crate::bvh::wide::node::WideStack::pop(stack)
+            }
+        }
+    };
 }
+pub(crate) use wide_node_layout;
+
+wide_node_layout!(WideNode, WideLanes);

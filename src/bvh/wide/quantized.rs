@@ -30,13 +30,10 @@
 //! hold its hit, and finds the same closest hit, bit for bit, with the
 //! watertight test (tested against the full-precision tree).
 
-use super::node::{Handle, WideLanes, WideNode, WideStack, enter_hit_children, octant, slab_test};
+use super::node::{Handle, WideLanes, WideNode, slab_test, wide_node_layout};
 use crate::aabb::Aabb;
-use crate::bvh::order::ChildOrder;
-use crate::bvh::tree::NodeLayout;
 use crate::ray::Ray;
 use glam::Vec3;
-use std::ops::Range;
 use wide::{f32x8, f32x16, i16x8, i32x8, u8x16};
 
 /// The steps of a plane: the largest is `u8::MAX`.
@@ -64,7 +61,7 @@ pub trait QuantLanes: WideLanes {
 fn widen(b: &[u8; 8]) -> i32x8 {
     let mut x = [0u8; 16];
     x[..8].copy_from_slice(b);
-    i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::new(x)))
+    i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::from(x)))
 }
 
 impl QuantLanes for f32x8 {
@@ -92,9 +89,9 @@ impl QuantLanes for f32x16 {
             f32x8::from_i32x8(widen(bytes)).to_array()
         };
         let (lo, hi) = (half(0), half(1));
-        f32x16::new(std::array::from_fn(
-            |i| if i < 8 { lo[i] } else { hi[i - 8] },
-        ))
+        f32x16::from(std::array::from_fn::<f32, 16, _>(|i| {
+            if i < 8 { lo[i] } else { hi[i - 8] }
+        }))
     }
     #[inline(always)]
     fn decode(b: &[u8; 16], step: f32x16, origin: f32x16) -> f32x16 {
@@ -274,42 +271,9 @@ impl<K: QuantLanes> QuantNode<K> {
     }
 }
 
-/// The quantized node as a traversal layout: as [`WideNode`]'s, on the
-/// decoded boxes.
-impl<K: QuantLanes> NodeLayout for QuantNode<K> {
-    const ARITY: usize = K::LANES;
-    type Stack = K::Stack;
-
-    const ROOT_BOXES: u64 = 0;
-
-    #[inline(always)]
-    fn root(nodes: &[Self], _: &Ray) -> Option<u32> {
-        (!nodes.is_empty()).then_some(0)
-    }
-
-    #[inline(always)]
-    fn leaf(_: &[Self], handle: u32) -> Option<Range<usize>> {
-        Handle(handle).leaf_range()
-    }
-
-    #[inline(always)]
-    fn enter<O: ChildOrder>(
-        nodes: &[Self],
-        handle: u32,
-        ray: &Ray,
-        tmax: f32,
-        stack: &mut Self::Stack,
-    ) -> Option<u32> {
-        let node = &nodes[handle as usize];
-        let (near, hits) = node.intersect(ray, tmax);
-        enter_hit_children::<O, K>(near, hits, node.child, node.ranks[octant(ray)], stack)
-    }
-
-    #[inline(always)]
-    fn pop(stack: &mut Self::Stack) -> Option<(u32, f32)> {
-        WideStack::pop(stack)
-    }
-}
+// The quantized node as a traversal layout: as the full node's, on the
+// decoded boxes.
+wide_node_layout!(QuantNode, QuantLanes);
 
 /// What a quantized node may differ in from the full-precision node it
 /// came from, checked: the same handles and ranks, every occupied slot's
