@@ -76,6 +76,29 @@ impl Aabb {
         }
     }
 
+    /// The box both boxes hold; [`Aabb::EMPTY`] when they do not overlap
+    /// (touching faces overlap in a flat box).
+    #[inline]
+    pub fn intersection(&self, o: &Aabb) -> Aabb {
+        let b = Aabb {
+            min: self.min.max(o.min),
+            max: self.max.min(o.max),
+        };
+        if b.is_empty() { Aabb::EMPTY } else { b }
+    }
+
+    /// This box cut by the plane `x[axis] = pos`: the part at or below the
+    /// plane and the part at or above it, each [`Aabb::EMPTY`] where the
+    /// box does not reach that side.
+    #[inline]
+    pub fn cut(&self, axis: usize, pos: f32) -> (Aabb, Aabb) {
+        let (mut below, mut above) = (*self, *self);
+        below.max[axis] = below.max[axis].min(pos);
+        above.min[axis] = above.min[axis].max(pos);
+        let empty_if = |b: Aabb| if b.is_empty() { Aabb::EMPTY } else { b };
+        (empty_if(below), empty_if(above))
+    }
+
     #[inline]
     pub fn is_empty(&self) -> bool {
         self.min.x > self.max.x || self.min.y > self.max.y || self.min.z > self.max.z

@@ -67,19 +67,19 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
         }
         assert_eq!(e.is_built(), FULL_MATRIX || e.set != Set::Full, "{name}");
     }
-    // The grammar's full matrix: 3 scalar (test, primitive) pairs × 4
-    // orders × 2 builders; packets in 3 orders × 2 builders × (1 + 3 + 4
-    // single-register names + 6 large ones); ray streams in 2 orders × 2
-    // builders × 2 lane widths × 3 tests; the Plücker test's scalar BVH in
-    // 4 orders × 2 builders; grids: 2 layouts × 2 insertions × 2 nestings
-    // × (2 scalar + 11 packet names); wide BVHs in 3 arities × 4 orders ×
-    // 2 builders × (3 tests + triangle blocks with 3 tests), and quantized
-    // nodes over triangle blocks in 2 arities × 4 orders × 2 builders with
-    // the watertight test; kd-trees: 3 tests × (1 scalar + 3 packet
+    // The grammar's full matrix, with 3 builders (midpoint, SAH, SBVH): 3
+    // scalar (test, primitive) pairs × 4 orders × 3 builders; packets in 3
+    // orders × 3 builders × (1 + 3 + 4 single-register names + 6 large
+    // ones); ray streams in 2 orders × 3 builders × 2 lane widths × 3
+    // tests; the Plücker test's scalar BVH in 4 orders × 3 builders;
+    // grids: 2 layouts × 2 insertions × 2 nestings × (2 scalar + 11 packet
+    // names); wide BVHs in 3 arities × 4 orders × 3 builders × (3 tests +
+    // triangle blocks with 3 tests), and quantized nodes over triangle
+    // blocks in 2 arities × 4 orders × 3 builders with the watertight test; kd-trees: 3 tests × (1 scalar + 3 packet
     // names); 4 lists; scenes of objects: 2 tests × 8 choices (auto and
     // seven structures) × with and without the dielectric shortcut.
-    let bvh = 3 * 4 * 2 + 3 * 3 * 2 * (8 + 6) + 2 * 2 * 2 * 3 + 4 * 2;
-    let wide = 3 * 4 * 2 * (3 + 3) + 2 * 4 * 2;
+    let bvh = 3 * 4 * 3 + 3 * 3 * 3 * (8 + 6) + 2 * 3 * 2 * 3 + 4 * 3;
+    let wide = 3 * 4 * 3 * (3 + 3) + 2 * 4 * 3;
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
     let kd = 3 * (1 + 3);

@@ -26,7 +26,7 @@ use volley::reference::{RefHit, Reference};
 use volley::stress::mesh::{IndexedMesh, MeshError};
 use volley::stress::{Expect, StressCase, StressScore, StressSize, cases, invalid, score};
 
-const ACCELS: [&str; 14] = [
+const ACCELS: [&str; 15] = [
     "bvh2-sah-sign-scalar-wt",
     "bvh2-sah-sign-scalar-mt",
     "bvh2-mid-dist-scalar-wt",
@@ -41,6 +41,7 @@ const ACCELS: [&str; 14] = [
     "bvh8-sah-sign-soaq-wt",
     "bvh2-sah-sign-scalar-pl",
     "bvh8-sah-sign-soa-pl",
+    "bvh8-sbvh-sign-soa-wt",
 ];
 
 struct Traced {

@@ -239,6 +239,7 @@ fn bvh_stat_rows<P: Primitive, I: Intersector<P>>(bvh: &Bvh<P, I>) -> Vec<(&'sta
     vec![
         ("builder", s.builder.to_string()),
         ("primitives", s.primitives.to_string()),
+        ("references", s.references.to_string()),
         ("nodes", s.nodes.to_string()),
         ("leaves", s.leaves.to_string()),
         ("max depth", s.max_depth.to_string()),

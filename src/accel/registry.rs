@@ -315,6 +315,11 @@ fn in_report_default(spec: &AccelSpec) -> bool {
             let sah_sign = builder == Builder::Sah && order == Order::Sign;
             match traversal {
                 _ if test == Test::Plucker => false,
+                _ if builder == Builder::Sbvh => {
+                    traversal == BvhTraversal::Scalar
+                        && order == Order::Sign
+                        && test == Test::Watertight
+                }
                 BvhTraversal::Scalar => test != Test::MollerTrumbore || sah_sign,
                 _ if test == Test::MollerTrumbore => sah_sign && traversal == PACKET256X16,
                 _ if sah_sign => true,
@@ -323,6 +328,7 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                         && match builder {
                             Builder::Sah => order != Order::Distance,
                             Builder::Midpoint => order == Order::Sign,
+                            Builder::Sbvh => false,
                         }
                 }
             }

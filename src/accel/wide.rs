@@ -76,6 +76,7 @@ impl<P: Primitive, I: Intersector<P>, O: ChildOrder, K: WideLanes> Accelerator
         vec![
             ("builder", b.builder.to_string()),
             ("primitives", b.primitives.to_string()),
+            ("references", b.references.to_string()),
             ("arity", s.arity.to_string()),
             ("nodes", s.nodes.to_string()),
             ("binary nodes", b.nodes.to_string()),
@@ -177,6 +178,7 @@ impl<O: ChildOrder, K: WideLanes, T: BlockTest, N: NodeFormat<K>> Accelerator
         vec![
             ("builder", b.builder.to_string()),
             ("primitives", b.primitives.to_string()),
+            ("references", b.references.to_string()),
             ("arity", K::LANES.to_string()),
             ("nodes", self.bvh.nodes.len().to_string()),
             ("binary nodes", b.nodes.to_string()),

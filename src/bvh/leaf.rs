@@ -40,6 +40,9 @@ pub struct PrimLeaves<P: Primitive, I: Intersector<P>> {
     pub prims: Vec<P>,
     /// `ids[i]` is the input index of `prims[i]`.
     pub ids: Vec<u32>,
+    /// The number of input primitives: `prims.len()`, or fewer where
+    /// spatial splits put a primitive in several leaves.
+    pub inputs: usize,
     _intersector: PhantomData<I>,
 }
 
@@ -49,6 +52,7 @@ impl<P: Primitive, I: Intersector<P>> PrimLeaves<P, I> {
         PrimLeaves {
             prims: order.iter().map(|&i| prims[i as usize]).collect(),
             ids: order,
+            inputs: prims.len(),
             _intersector: PhantomData,
         }
     }

@@ -51,6 +51,9 @@ pub struct Bvh<P: Primitive, I: Intersector<P>> {
 pub struct BvhStats {
     pub builder: &'static str,
     pub primitives: usize,
+    /// Leaf entries: `primitives`, or more where spatial splits put a
+    /// primitive in several leaves.
+    pub references: usize,
     pub nodes: usize,
     pub leaves: usize,
     pub max_depth: usize,
@@ -71,7 +74,7 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
     pub fn build(prims: &[P], params: BuildParams) -> Result<Self, GeometryError> {
         validate_all(prims)?;
         let start = Instant::now();
-        let tree = build::build_over_boxes(prims.iter().map(|p| p.bounds()), &params);
+        let tree = build::build_over_prims(prims, &params);
         let leaves = PrimLeaves::new(prims, tree.order);
         let build_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(Bvh {
@@ -118,7 +121,8 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
         }
         BvhStats {
             builder: self.params.builder.name(),
-            primitives: self.leaves.len(),
+            primitives: self.leaves.inputs,
+            references: self.leaves.len(),
             nodes: self.nodes.len(),
             leaves,
             max_depth,
@@ -143,8 +147,13 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
     /// - leaves are non-empty and tile the primitive array: every primitive
     ///   is in exactly one leaf, and the leaves' ids are a permutation;
     /// - the depth is below [`MAX_DEPTH`].
+    ///
+    /// A builder that splits primitives ([`Builder::splits_primitives`])
+    /// puts every primitive in at least one leaf and in no leaf twice, and
+    /// a leaf's box (its parts' union) lies within its primitives' union.
     pub fn check_invariants(&self) -> Result<(), String> {
         let n = self.leaves.len();
+        let splits = self.params.builder.splits_primitives();
         if n == 0 {
             return if self.nodes.is_empty() {
                 Ok(())
@@ -152,14 +161,21 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
                 Err("empty BVH has nodes".into())
             };
         }
-        let mut seen_ids = vec![false; n];
+        let inputs = self.leaves.inputs;
+        if inputs > n || (inputs < n && !splits) {
+            return Err(format!("{n} leaf entries for {inputs} primitives"));
+        }
+        let mut seen_ids = vec![false; inputs];
         for &id in &self.leaves.ids {
             let slot = seen_ids
                 .get_mut(id as usize)
                 .ok_or(format!("prim id {id} out of range"))?;
-            if std::mem::replace(slot, true) {
+            if std::mem::replace(slot, true) && !splits {
                 return Err(format!("prim id {id} appears twice"));
             }
+        }
+        if let Some(id) = seen_ids.iter().position(|&seen| !seen) {
+            return Err(format!("prim id {id} is in no leaf"));
         }
         // Walk in preorder; the next expected node index and primitive start
         // must match exactly, which proves depth-first order and tiling.
@@ -187,12 +203,18 @@ impl<P: Primitive, I: Intersector<P>> Bvh<P, I> {
                         "leaf {i} holds [{first}, +{count}) where {next_prim} expected"
                     ));
                 }
+                let ids = &self.leaves.ids[first..first + count];
+                if splits && (1..count).any(|k| ids[k..].contains(&ids[k - 1])) {
+                    return Err(format!("leaf {i} holds a primitive twice"));
+                }
                 let union = self.leaves.prims[first..first + count]
                     .iter()
                     .fold(Aabb::EMPTY, |u, p| u.union(&p.bounds()));
-                if union != b {
+                if (splits && (b.is_empty() || !union.contains_box(&b))) || (!splits && union != b)
+                {
                     return Err(format!(
-                        "leaf {i} box {b:?} is not its primitives' union {union:?}"
+                        "leaf {i} box {b:?} is not its primitives' union {union:?}{}",
+                        if splits { " or within it" } else { "" }
                     ));
                 }
                 next_prim += count;

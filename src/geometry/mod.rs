@@ -62,6 +62,18 @@ pub trait Primitive: Copy + Send + Sync + 'static {
     /// coordinates, bad radii). `index` is the primitive's input index, named
     /// in the error. Degenerate triangles are accepted: they never hit.
     fn validate(&self, index: usize) -> Result<(), GeometryError>;
+
+    /// The boxes of the primitive's parts inside `clip` on either side of
+    /// the plane `x[axis] = pos`, for the spatial-split builder: each box
+    /// holds every point of the primitive that lies in `clip` on its side
+    /// (the plane counts as both), or is [`Aabb::EMPTY`] where there is
+    /// none. By default `clip` itself cut by the plane, which is
+    /// conservative for any primitive; triangles clip their edges
+    /// ([`Triangle::split_bounds`]).
+    #[inline]
+    fn split_bounds(&self, clip: &Aabb, axis: usize, pos: f32) -> (Aabb, Aabb) {
+        clip.cut(axis, pos)
+    }
 }
 
 /// The intersection of one ray with one primitive, before the primitive id is known.

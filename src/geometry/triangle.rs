@@ -109,6 +109,35 @@ impl Primitive for Triangle {
         )
     }
 
+    /// The triangle clipped at the plane (Stich, Friedrich and Dietrich
+    /// 2009, "Spatial splits in bounding volume hierarchies"): each side's
+    /// box holds the vertices on that side and the points where edges cross
+    /// the plane, intersected with `clip`. A crossing point is widened by a
+    /// bound on its rounding off the plane (on the plane it is `pos`
+    /// exactly), so the boxes hold the exact clipped triangle whatever the
+    /// rounding.
+    fn split_bounds(&self, clip: &Aabb, axis: usize, pos: f32) -> (Aabb, Aabb) {
+        let v = self.vertices();
+        let (mut below, mut above) = (Aabb::EMPTY, Aabb::EMPTY);
+        for i in 0..3 {
+            let (a, b) = (v[i], v[(i + 1) % 3]);
+            if a[axis] <= pos {
+                below.grow(a);
+            }
+            if a[axis] >= pos {
+                above.grow(a);
+            }
+            if (a[axis] < pos && b[axis] > pos) || (a[axis] > pos && b[axis] < pos) {
+                let crossing = edge_crossing(a, b, axis, pos);
+                below = below.union(&crossing);
+                above = above.union(&crossing);
+            }
+        }
+        let (below, _) = below.intersection(clip).cut(axis, pos);
+        let (_, above) = above.intersection(clip).cut(axis, pos);
+        (below, above)
+    }
+
     fn validate(&self, index: usize) -> Result<(), GeometryError> {
         if self.v0.is_finite() && self.v1.is_finite() && self.v2.is_finite() {
             Ok(())
@@ -116,6 +145,28 @@ impl Primitive for Triangle {
             Err(GeometryError::NonFinite { index })
         }
     }
+}
+
+/// A box holding the point where the edge from `a` to `b` (on strictly
+/// opposite sides of the plane `x[axis] = pos`) crosses it: `pos` on the
+/// axis, and on the others the crossing `a + (b − a) s` widened by a bound
+/// on its rounding, kept within the edge's own extent.
+///
+/// The bound: `s = (pos − a) / (b − a)` on the axis and the products and
+/// sums after it leave each coordinate within `γ(5) (|a| + |b|)` of the
+/// exact crossing (Higham's `γ(n) = nu / (1 − nu)`, `u = 2⁻²⁴`), and the
+/// widening's own rounding adds at most `u (|a| + |b|)`; eight units of
+/// roundoff, `4 ε` with `ε = 2⁻²³`, cover both. The smallest normal added
+/// covers the absolute rounding of subnormal results.
+#[inline]
+fn edge_crossing(a: Vec3, b: Vec3, axis: usize, pos: f32) -> Aabb {
+    let s = (pos - a[axis]) / (b[axis] - a[axis]);
+    let p = a + (b - a) * s;
+    let slack = (a.abs() + b.abs()) * (4.0 * f32::EPSILON) + f32::MIN_POSITIVE;
+    let mut crossing = Aabb::new((p - slack).max(a.min(b)), (p + slack).min(a.max(b)));
+    crossing.min[axis] = pos;
+    crossing.max[axis] = pos;
+    crossing
 }
 
 /// Möller–Trumbore, double-sided.
@@ -700,5 +751,116 @@ mod tests {
         let bad = Triangle::new(Vec3::new(0.0, f32::INFINITY, 0.0), Vec3::X, Vec3::Y);
         assert_eq!(bad.validate(7), Err(GeometryError::NonFinite { index: 7 }));
         assert_eq!(tri().validate(0), Ok(()));
+    }
+
+    /// Points of `t` from a barycentric lattice of 16 steps, corners and
+    /// edges included, exact in f64 (the steps are powers of two).
+    fn lattice(t: &Triangle) -> Vec<glam::DVec3> {
+        let [a, b, c] = t.vertices().map(|v| v.as_dvec3());
+        let mut points = Vec::new();
+        for i in 0..=16 {
+            for j in 0..=16 - i {
+                let (u, v) = (i as f64 / 16.0, j as f64 / 16.0);
+                points.push(a + (b - a) * u + (c - a) * v);
+            }
+        }
+        points
+    }
+
+    fn holds(b: &Aabb, p: glam::DVec3) -> bool {
+        b.min.as_dvec3().cmple(p).all() && b.max.as_dvec3().cmpge(p).all()
+    }
+
+    #[test]
+    fn a_cut_triangle_gives_each_side_its_part_box() {
+        let t = Triangle::new(
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 2.0, 1.0),
+        );
+        let (below, above) = t.split_bounds(&t.bounds(), 0, 1.0);
+        // Left of x = 1: the vertices at x = 0 and the crossings (1, 0, 0)
+        // and (1, 1, 0.5); right: the vertex at x = 2 and the crossings.
+        assert_eq!(below.min, Vec3::ZERO);
+        assert_eq!((below.max.x, below.max.y, below.max.z), (1.0, 2.0, 1.0));
+        assert_eq!(above.min.x, 1.0);
+        assert_eq!(above.max.x, 2.0);
+        // The crossing (1, 1, 0.5), widened by its rounding bound.
+        assert!(above.max.y >= 1.0 && above.max.y <= 1.0 + 1e-5, "{above:?}");
+        assert!(above.max.z >= 0.5 && above.max.z <= 0.5 + 1e-5, "{above:?}");
+        assert_eq!((above.min.y, above.min.z), (0.0, 0.0));
+        // A plane past the triangle leaves one side empty; a vertex on the
+        // plane is on both sides.
+        assert_eq!(t.split_bounds(&t.bounds(), 0, 3.0).1, Aabb::EMPTY);
+        let (b, a) = t.split_bounds(&t.bounds(), 0, 2.0);
+        assert_eq!(b, t.bounds());
+        assert_eq!(
+            a,
+            Aabb::new(Vec3::new(2.0, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0))
+        );
+    }
+
+    /// The property the spatial-split builder needs: every point of the
+    /// triangle inside the clip box lies in the box of its side, and each
+    /// side's box lies within the clip box on that side, for random
+    /// triangles (slivers and far offsets among them), clip boxes and planes.
+    #[test]
+    fn split_bounds_hold_every_clipped_point() {
+        let mut rng = crate::scene::Pcg32::new(41, 3);
+        for case in 0..3000 {
+            let (offset, scale) = match case % 3 {
+                0 => (0.0, 1.0),
+                1 => (1.0e5, 1.0),
+                _ => (-3.0, 1.0e-3),
+            };
+            let mut v = || {
+                Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 * scale
+                    + Vec3::splat(offset)
+            };
+            let mut t = Triangle::new(v(), v(), v());
+            if case % 7 == 0 {
+                t.v2 = t.v0 + (t.v1 - t.v0) * 0.5 + Vec3::splat(1e-4 * scale);
+            }
+            let b = t.bounds();
+            let (c0, c1) = (v(), v());
+            let clip = Aabb::new(c0.min(c1), c0.max(c1)).union(&Aabb::from_point(b.center()));
+            let clip = clip.intersection(&b);
+            let axis = case % 3;
+            let pos = b.min[axis] + (b.max[axis] - b.min[axis]) * rng.next_f32();
+            let (below, above) = t.split_bounds(&clip, axis, pos);
+            for (side, part) in [(0, below), (1, above)] {
+                assert!(
+                    clip.contains_box(&part),
+                    "case {case}: {part:?} outside {clip:?}"
+                );
+                let wrong = if side == 0 {
+                    part.max[axis] > pos
+                } else {
+                    part.min[axis] < pos
+                };
+                assert!(
+                    part.is_empty() || !wrong,
+                    "case {case}: side {side} crosses the plane"
+                );
+            }
+            for p in lattice(&t) {
+                if !holds(&clip, p) {
+                    continue;
+                }
+                let pos = pos as f64;
+                if p[axis] <= pos {
+                    assert!(
+                        holds(&below, p),
+                        "case {case}: {p:?} not below in {below:?}"
+                    );
+                }
+                if p[axis] >= pos {
+                    assert!(
+                        holds(&above, p),
+                        "case {case}: {p:?} not above in {above:?}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -12,9 +12,11 @@
 pub(crate) mod midpoint;
 mod prim_ref;
 pub(crate) mod sah;
+pub(crate) mod spatial;
 
 use super::node::{MAX_LEAF_COUNT, Node};
 use crate::aabb::Aabb;
+use crate::geometry::Primitive;
 use prim_ref::{PrimRef, bounds_of};
 
 /// The deepest a built tree can be (root at depth 0). Traversal stacks have
@@ -31,17 +33,27 @@ pub enum Builder {
     /// Binned surface-area heuristic (Wald 2007, "On fast construction of
     /// SAH-based bounding volume hierarchies").
     Sah,
+    /// The binned SAH with spatial splits (Stich, Friedrich and Dietrich
+    /// 2009, "Spatial splits in bounding volume hierarchies"): a primitive
+    /// may be referenced by more than one leaf, each with its part's box.
+    Sbvh,
 }
 
 impl Builder {
-    pub const ALL: [Builder; 2] = [Builder::Midpoint, Builder::Sah];
+    pub const ALL: [Builder; 3] = [Builder::Midpoint, Builder::Sah, Builder::Sbvh];
 
-    /// Stable short name used in accelerator names (`mid`, `sah`).
+    /// Stable short name used in accelerator names (`mid`, `sah`, `sbvh`).
     pub fn name(self) -> &'static str {
         match self {
             Builder::Midpoint => "mid",
             Builder::Sah => "sah",
+            Builder::Sbvh => "sbvh",
         }
+    }
+
+    /// Whether the builder may put one primitive in more than one leaf.
+    pub fn splits_primitives(self) -> bool {
+        self == Builder::Sbvh
     }
 
     pub fn from_name(s: &str) -> Option<Builder> {
@@ -154,15 +166,40 @@ pub(crate) enum Decision {
 }
 
 /// A binary tree over `boxes` (one per item), by `params.builder`: the
-/// nodes and the item order its leaves index.
+/// nodes and the item order its leaves index. Spatial splits cut an item's
+/// box, as they would any primitive's ([`Primitive::split_bounds`]).
 pub(crate) fn build_over_boxes(
     boxes: impl Iterator<Item = Aabb>,
     params: &BuildParams,
 ) -> BuiltTree {
-    let refs: Vec<PrimRef> = boxes
+    build_refs(refs_of(boxes), params, |_, clip: &Aabb, axis, pos| {
+        clip.cut(axis, pos)
+    })
+}
+
+/// A binary tree over `prims`, by `params.builder`: the nodes and the
+/// primitive order its leaves index (with repeats where spatial splits put
+/// a primitive in several leaves).
+pub(crate) fn build_over_prims<P: Primitive>(prims: &[P], params: &BuildParams) -> BuiltTree {
+    build_refs(
+        refs_of(prims.iter().map(P::bounds)),
+        params,
+        |id, clip: &Aabb, axis, pos| prims[id as usize].split_bounds(clip, axis, pos),
+    )
+}
+
+fn refs_of(boxes: impl Iterator<Item = Aabb>) -> Vec<PrimRef> {
+    boxes
         .enumerate()
         .map(|(i, b)| PrimRef::new(&b, i as u32))
-        .collect();
+        .collect()
+}
+
+fn build_refs(
+    refs: Vec<PrimRef>,
+    params: &BuildParams,
+    split: impl spatial::SplitPrimitive,
+) -> BuiltTree {
     match params.builder {
         Builder::Midpoint => build_tree(refs, params, midpoint::decide),
         Builder::Sah => {
@@ -171,6 +208,7 @@ pub(crate) fn build_over_boxes(
                 sah::decide(&mut bins, range, params)
             })
         }
+        Builder::Sbvh => spatial::build_spatial(refs, params, split),
     }
 }
 

@@ -34,6 +34,12 @@ impl PrimRef {
         self.lower.w.to_bits()
     }
 
+    /// The box.
+    #[inline]
+    pub fn bounds(&self) -> Aabb {
+        Aabb::new(self.lower.truncate(), self.upper.truncate())
+    }
+
     /// The box's centre, `(min + max) * 0.5` lane by lane, so it has the
     /// same bits as [`Aabb::center`]. The fourth lane is meaningless.
     #[inline]
@@ -60,6 +66,12 @@ impl Bounds4 {
     pub fn grow_box(&mut self, r: &PrimRef) {
         self.lower = self.lower.min(r.lower);
         self.upper = self.upper.max(r.upper);
+    }
+
+    #[inline]
+    pub fn grow_aabb(&mut self, b: &Aabb) {
+        self.lower = self.lower.min(b.min.extend(0.0));
+        self.upper = self.upper.max(b.max.extend(0.0));
     }
 
     #[inline]

@@ -67,7 +67,7 @@ impl Bins {
     }
 
     /// Empties the bins that [`Bins::fill`] filled.
-    fn empty(&mut self) {
+    pub(super) fn empty(&mut self) {
         for axis in 0..3 {
             for &i in &self.filled[axis][..self.filled_len[axis]] {
                 self.boxes[axis][i] = Bounds4::EMPTY;
@@ -126,43 +126,103 @@ impl Bins {
     }
 }
 
+/// The cheapest binned object split of a range, found by
+/// [`Bins::object_split`]: its cost `A_L B(N_L) + A_R B(N_R)` (not yet
+/// divided by the range's area), its axis and bin boundary, and the
+/// binning it was found with.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ObjectSplit {
+    pub cost: f32,
+    pub axis: usize,
+    boundary: usize,
+    lo: Vec4,
+    scale: Vec4,
+    bins: usize,
+}
+
+impl Bins {
+    /// Bins `refs` (whose centres lie in `centers`) on every axis with
+    /// centroid extent and finds the cheapest boundary; `None` when the
+    /// centres coincide. The bins stay filled, for [`Bins::side_bounds`],
+    /// until [`Bins::empty`].
+    pub(super) fn object_split(
+        &mut self,
+        refs: &[PrimRef],
+        centers: &Aabb,
+        params: &BuildParams,
+    ) -> Option<ObjectSplit> {
+        let bins = params.sah_bins.clamp(2, MAX_BINS);
+        let extent = centers.extent();
+        // An axis without extent puts every centre in bin 0 and is not swept.
+        let binned = [0, 1, 2].map(|axis| extent[axis] > 0.0);
+        let scale = Vec4::new(
+            axis_scale(bins, extent.x),
+            axis_scale(bins, extent.y),
+            axis_scale(bins, extent.z),
+            0.0,
+        );
+        let lo = centers.min.extend(0.0);
+        self.fill(refs, lo, scale, bins);
+        let (cost, axis, boundary) = self.cheapest(binned, params)?;
+        Some(ObjectSplit {
+            cost,
+            axis,
+            boundary,
+            lo,
+            scale,
+            bins,
+        })
+    }
+
+    /// The boxes of the two sides of `split`, from its filled bins.
+    pub(super) fn side_bounds(&self, split: &ObjectSplit) -> [Aabb; 2] {
+        [
+            self.union(split.axis, 0..split.boundary),
+            self.union(split.axis, split.boundary..split.bins),
+        ]
+    }
+}
+
+/// Partitions `refs` by `split`'s bin boundary, in place, and returns the
+/// number on the left and each side's centroid box. The swap is
+/// unconditional (with itself for the right side) so that the loop does not
+/// branch on the side.
+pub(super) fn partition(refs: &mut [PrimRef], split: &ObjectSplit) -> (usize, [Aabb; 2]) {
+    let mut centers = [Bounds4::EMPTY; 2];
+    let mut mid = 0;
+    for i in 0..refs.len() {
+        let c = refs[i].center();
+        let bin = bin_indices((c - split.lo) * split.scale, split.bins)[split.axis] as usize;
+        let left = bin < split.boundary;
+        refs.swap(i, if left { mid } else { i });
+        mid += left as usize;
+        centers[!left as usize].grow_point(c);
+    }
+    (mid, centers.map(|c| c.aabb()))
+}
+
 pub(crate) fn decide(b: &mut Bins, range: &mut Range, params: &BuildParams) -> Decision {
     let count = range.refs.len();
     if count <= 1 {
         return Decision::Leaf;
     }
-    let bins = params.sah_bins.clamp(2, MAX_BINS);
-    let cb = range.centers;
-    let extent = cb.extent();
-    // An axis without extent puts every centre in bin 0 and is not swept.
-    let binned = [0, 1, 2].map(|axis| extent[axis] > 0.0);
-    let scale = Vec4::new(
-        axis_scale(bins, extent.x),
-        axis_scale(bins, extent.y),
-        axis_scale(bins, extent.z),
-        0.0,
-    );
-    let lo = cb.min.extend(0.0);
-    b.fill(range.refs, lo, scale, bins);
-    let decision = split_or_leaf(b, range, params, (lo, scale, bins), binned);
+    let split = b.object_split(range.refs, &range.centers, params);
+    let decision = split_or_leaf(b, range, params, split);
     b.empty();
     decision
 }
 
-/// With `b` filled for `range`: a leaf, or the split at the cheapest
-/// boundary, partitioned in place.
+/// With `b` filled for `range` and its cheapest object split: a leaf, or
+/// the split, partitioned in place.
 fn split_or_leaf(
-    b: &mut Bins,
+    b: &Bins,
     range: &mut Range,
     params: &BuildParams,
-    (lo, scale, bins): (Vec4, Vec4, usize),
-    binned: [bool; 3],
+    split: Option<ObjectSplit>,
 ) -> Decision {
     let count = range.refs.len();
     let max_leaf = params.max_leaf_size.max(1);
-    let parent_area = range.bounds.half_area();
-    let leaf_cost = params.leaf_tests(count);
-    let Some((cost, axis, boundary)) = b.cheapest(binned, params) else {
+    let Some(split) = split else {
         // Identical centroids: no binned split exists.
         return if count <= max_leaf {
             Decision::Leaf
@@ -170,42 +230,34 @@ fn split_or_leaf(
             median_split(range.refs, &range.centers)
         };
     };
-    let split_cost = if parent_area > 0.0 {
-        params.traversal_cost + cost / parent_area
-    } else {
-        // Zero-area node (all primitives in a point or a line): any split
-        // is as good as another; prefer the leaf when allowed.
-        f32::INFINITY
-    };
-    if count <= max_leaf && leaf_cost <= split_cost {
+    if count <= max_leaf
+        && params.leaf_tests(count) <= split_cost(split.cost, &range.bounds, params)
+    {
         return Decision::Leaf;
     }
-    // Partition by bin index, in place, gathering each side's centroid box;
-    // each side's box is the union of its bins. The swap is unconditional
-    // (with itself for the right side) so that the loop does not branch on
-    // the side.
-    let mut centers = [Bounds4::EMPTY; 2];
-    let mut mid = 0;
-    for i in 0..count {
-        let c = range.refs[i].center();
-        let left = (bin_indices((c - lo) * scale, bins)[axis] as usize) < boundary;
-        range.refs.swap(i, if left { mid } else { i });
-        mid += left as usize;
-        centers[!left as usize].grow_point(c);
-    }
+    // Each side's box is the union of its bins.
+    let (mid, centers) = partition(range.refs, &split);
+    let bounds = b.side_bounds(&split);
     Decision::Split {
         mid,
-        axis,
-        sides: Some([
-            Side {
-                bounds: b.union(axis, 0..boundary),
-                centers: centers[0].aabb(),
-            },
-            Side {
-                bounds: b.union(axis, boundary..bins),
-                centers: centers[1].aabb(),
-            },
-        ]),
+        axis: split.axis,
+        sides: Some([0, 1].map(|i| Side {
+            bounds: bounds[i],
+            centers: centers[i],
+        })),
+    }
+}
+
+/// The SAH cost of a split of cost `cost` (`A_L B(N_L) + A_R B(N_R)`) in a
+/// range of box `bounds`, in the units of a leaf's tests. A zero-area range
+/// (all primitives in a point or a line) has no better or worse split:
+/// infinity, so a leaf is preferred where allowed.
+pub(super) fn split_cost(cost: f32, bounds: &Aabb, params: &BuildParams) -> f32 {
+    let parent_area = bounds.half_area();
+    if parent_area > 0.0 {
+        params.traversal_cost + cost / parent_area
+    } else {
+        f32::INFINITY
     }
 }
 

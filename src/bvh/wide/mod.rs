@@ -187,13 +187,17 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
     ///   in slot order, each after the whole subtree of the one before),
     ///   every node reached once;
     /// - boxes are tight: a slot's box is the union of its node's slots or
-    ///   of its leaf's primitives; empty slots have the inverted box;
+    ///   of its leaf's primitives (within that union for a builder that
+    ///   splits primitives); empty slots have the inverted box;
     /// - leaves are non-empty, hold at most 16 primitives and tile the
     ///   primitive array;
     /// - occupied slots come first, and every octant's ranks order them:
     ///   a permutation of `0..occupied`.
     pub fn check_invariants(&self) -> Result<(), String> {
         let n = self.leaves.len();
+        // A spatial split's leaf box is its parts' union, within its
+        // primitives' union.
+        let splits = self.params.builder.splits_primitives();
         if self.nodes.is_empty() {
             return if n == 0 {
                 Ok(())
@@ -238,12 +242,14 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
             for s in 0..occupied {
                 let b = node.slot_bounds(s);
                 let h = node.handle(s);
+                let mut split_leaf = false;
                 let union = match h.leaf_range() {
                     Some(r) => {
                         if r.end > n {
                             return Err(format!("node {i} slot {s}: leaf {r:?} past {n}"));
                         }
                         ranges.push(r.clone());
+                        split_leaf = splits;
                         self.leaves.prims[r]
                             .iter()
                             .fold(Aabb::EMPTY, |u, p| u.union(&p.bounds()))
@@ -260,7 +266,9 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
                             .fold(Aabb::EMPTY, |u, t| u.union(&child.slot_bounds(t)))
                     }
                 };
-                if union != b {
+                if (split_leaf && (b.is_empty() || !union.contains_box(&b)))
+                    || (!split_leaf && union != b)
+                {
                     return Err(format!(
                         "node {i} slot {s}: box {b:?} is not its contents' union {union:?}"
                     ));
