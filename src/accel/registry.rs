@@ -757,26 +757,33 @@ fn wide_blocks<K: WideLanes>(r: &mut Vec<Entry>) {
 }
 
 fn wide_blocks_tested<K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
-    wide_block::<LeftFirst, K, T>(r);
-    wide_block::<SignOrdered, K, T>(r);
-    wide_block::<ReversedSign, K, T>(r);
-    wide_block::<DistanceOrdered, K, T>(r);
+    wide_block::<LeftFirst, K, T, WideNode<K>>(r);
+    wide_block::<SignOrdered, K, T, WideNode<K>>(r);
+    wide_block::<ReversedSign, K, T, WideNode<K>>(r);
+    wide_block::<DistanceOrdered, K, T, WideNode<K>>(r);
 }
 
-fn wide_block<O: ChildOrder, K: WideLanes, T: BlockTest>(r: &mut Vec<Entry>) {
+/// Triangle-block trees of node format `N` (full precision or quantized,
+/// its traversal keyword `soa` or `soaq`) in order `O`, over every builder.
+fn wide_block<O: ChildOrder, K: WideLanes, T: BlockTest, N: NodeFormat<K>>(r: &mut Vec<Entry>) {
     let by_default = const { codegen::wide_blocks(O::ORDER, T::TEST) };
     let build: Option<Constructor> = if const { FULL_MATRIX || codegen::wide_blocks(O::ORDER, T::TEST) }
     {
-        Some(build_wide_blocks::<O, K, T, WideNode<K>>)
+        Some(build_wide_blocks::<O, K, T, N>)
     } else {
         None
+    };
+    let traversal = if N::QUANTIZED {
+        WideTraversal::SoaQuantized
+    } else {
+        WideTraversal::Soa
     };
     let specs = Builder::ALL.into_iter().map(|builder| {
         AccelSpec::Wide(WideSpec {
             arity: K::LANES,
             builder,
             order: O::ORDER,
-            traversal: WideTraversal::Soa,
+            traversal,
             test: T::TEST,
         })
     });
@@ -797,30 +804,10 @@ fn plucker_bvh(r: &mut Vec<Entry>) {
 /// cannot change): the sign and the distance order by default, the others
 /// with `full-matrix`.
 fn quantized_blocks<K: QuantLanes>(r: &mut Vec<Entry>) {
-    quantized_block::<LeftFirst, K>(r);
-    quantized_block::<SignOrdered, K>(r);
-    quantized_block::<ReversedSign, K>(r);
-    quantized_block::<DistanceOrdered, K>(r);
-}
-
-fn quantized_block<O: ChildOrder, K: QuantLanes>(r: &mut Vec<Entry>) {
-    let by_default = const { codegen::wide_blocks(O::ORDER, Test::Watertight) };
-    let build: Option<Constructor> =
-        if const { FULL_MATRIX || codegen::wide_blocks(O::ORDER, Test::Watertight) } {
-            Some(build_wide_blocks::<O, K, Watertight, QuantNode<K>>)
-        } else {
-            None
-        };
-    let specs = Builder::ALL.into_iter().map(|builder| {
-        AccelSpec::Wide(WideSpec {
-            arity: K::LANES,
-            builder,
-            order: O::ORDER,
-            traversal: WideTraversal::SoaQuantized,
-            test: Test::Watertight,
-        })
-    });
-    add(r, specs, by_default, build);
+    wide_block::<LeftFirst, K, Watertight, QuantNode<K>>(r);
+    wide_block::<SignOrdered, K, Watertight, QuantNode<K>>(r);
+    wide_block::<ReversedSign, K, Watertight, QuantNode<K>>(r);
+    wide_block::<DistanceOrdered, K, Watertight, QuantNode<K>>(r);
 }
 
 fn build_wide_blocks<O: ChildOrder, K: WideLanes, T: BlockTest, N: NodeFormat<K>>(

@@ -151,6 +151,14 @@ pub(crate) struct Side {
     pub centers: Aabb,
 }
 
+impl Side {
+    /// The box and the centroid box of `refs`.
+    fn of(refs: &[PrimRef]) -> Side {
+        let (bounds, centers) = bounds_of(refs);
+        Side { bounds, centers }
+    }
+}
+
 /// What a builder decides for one range.
 pub(crate) enum Decision {
     Leaf,
@@ -218,6 +226,14 @@ pub(crate) struct BuiltTree {
     pub order: Vec<u32>,
 }
 
+impl BuiltTree {
+    /// The tree over no primitives: no nodes.
+    const EMPTY: BuiltTree = BuiltTree {
+        nodes: Vec::new(),
+        order: Vec::new(),
+    };
+}
+
 /// Splits a range in half by count along the largest centroid axis. Used
 /// when centroids coincide, when a builder cannot separate a range, and near
 /// [`MAX_DEPTH`]. Always gives two non-empty halves for `len >= 2`.
@@ -243,120 +259,160 @@ fn median_depth(count: usize, max_leaf: usize) -> usize {
     levels
 }
 
-/// A range waiting on the build stack.
-struct Pending {
-    start: usize,
-    end: usize,
-    depth: usize,
-    /// The midpoint builder's cycling axis.
-    axis: usize,
-    /// The parent whose right-child index is this node's.
-    parent: Option<usize>,
-    side: Side,
+/// What a builder makes of one range for [`emit_depth_first`]: a leaf of
+/// `count` primitives from `first` in leaf order, or two child ranges
+/// (left, right) with their boxes, split along `axis`.
+pub(crate) enum Step<R> {
+    Leaf {
+        first: usize,
+        count: usize,
+    },
+    Split {
+        axis: usize,
+        children: [(R, Side); 2],
+    },
 }
 
-/// Builds the tree with `decide` choosing each split. Depth-first order is
-/// produced by an explicit stack (no recursion, so any input size is safe):
-/// the left child is always taken next, so it lands right after its parent,
-/// and the parent's right index is patched when the right child is emitted.
-pub(crate) fn build_tree(
-    mut refs: Vec<PrimRef>,
-    params: &BuildParams,
-    mut decide: impl FnMut(&mut Range, &BuildParams) -> Decision,
-) -> BuiltTree {
-    let n = refs.len();
+/// A range waiting on the build stack.
+struct Pending<R> {
+    range: R,
+    side: Side,
+    depth: usize,
+    /// The parent whose right-child index is this node's.
+    parent: Option<usize>,
+}
+
+/// Emits the nodes of a tree in depth-first order, `step` deciding each
+/// range (given its box and depth), from `root` of box `side` over `n`
+/// primitives. An explicit stack (no recursion, so any input size is safe)
+/// takes the left child next, so it lands right after its parent, and the
+/// parent's right index is patched when the right child is emitted.
+fn emit_depth_first<R>(
+    n: usize,
+    root: R,
+    side: Side,
+    mut step: impl FnMut(R, &Side, usize) -> Step<R>,
+) -> Vec<Node> {
     let mut nodes: Vec<Node> = Vec::with_capacity((2 * n).saturating_sub(1).max(1));
-    if n == 0 {
-        return BuiltTree {
-            nodes,
-            order: Vec::new(),
-        };
-    }
-    let max_leaf = params.max_leaf_size.max(1);
-    let (bounds, centers) = bounds_of(&refs);
     let mut stack = vec![Pending {
-        start: 0,
-        end: n,
+        range: root,
+        side,
         depth: 0,
-        axis: 0,
         parent: None,
-        side: Side { bounds, centers },
     }];
     while let Some(p) = stack.pop() {
         let me = nodes.len();
         if let Some(parent) = p.parent {
             nodes[parent].index = me as u32;
         }
-        let (start, end) = (p.start, p.end);
-        let range_refs = &mut refs[start..end];
-        let Side { bounds, centers } = p.side;
-        let count = end - start;
-        // Guard the depth: if the builder's splits might not finish within
-        // MAX_DEPTH, finish this subtree with balanced median splits.
-        let near_limit = p.depth + median_depth(count, max_leaf) + 1 >= MAX_DEPTH;
-        let mut decision = if count == 1 {
-            Decision::Leaf
-        } else if near_limit {
-            if count <= max_leaf {
-                Decision::Leaf
-            } else {
-                median_split(range_refs, &centers)
-            }
-        } else {
-            let mut range = Range {
-                refs: range_refs,
-                bounds,
-                centers,
-                axis: p.axis,
-            };
-            decide(&mut range, params)
-        };
-        if let Decision::Split { mid, .. } = decision
-            && (mid == 0 || mid >= count)
-        {
-            // A builder must never produce an empty child; fall back rather
-            // than build an empty node.
-            debug_assert!(false, "builder produced an empty side");
-            decision = median_split(&mut refs[start..end], &centers);
-        }
-        match decision {
-            Decision::Split { mid, axis, sides } => {
-                let [left, right] = sides.unwrap_or_else(|| {
-                    let side = |r: &[PrimRef]| {
-                        let (bounds, centers) = bounds_of(r);
-                        Side { bounds, centers }
-                    };
-                    [
-                        side(&refs[start..start + mid]),
-                        side(&refs[start + mid..end]),
-                    ]
-                });
+        let bounds = p.side.bounds;
+        match step(p.range, &p.side, p.depth) {
+            Step::Split {
+                axis,
+                children: [(left, left_side), (right, right_side)],
+            } => {
                 nodes.push(Node::inner(bounds, u32::MAX, axis));
-                let next_axis = (axis + 1) % 3;
                 // Right pushed first so the left child is emitted next.
                 stack.push(Pending {
-                    start: start + mid,
-                    end,
+                    range: right,
+                    side: right_side,
                     depth: p.depth + 1,
-                    axis: next_axis,
                     parent: Some(me),
-                    side: right,
                 });
                 stack.push(Pending {
-                    start,
-                    end: start + mid,
+                    range: left,
+                    side: left_side,
                     depth: p.depth + 1,
-                    axis: next_axis,
                     parent: None,
-                    side: left,
                 });
             }
-            Decision::Leaf => {
+            Step::Leaf { first, count } => {
                 debug_assert!(count as u32 <= MAX_LEAF_COUNT);
-                nodes.push(Node::leaf(bounds, start as u32, count as u32));
+                nodes.push(Node::leaf(bounds, first as u32, count as u32));
             }
         }
     }
+    nodes
+}
+
+/// Whether a subtree of `count` primitives at `depth` might not finish
+/// within [`MAX_DEPTH`] by the builder's splits, so that balanced median
+/// splits must finish it.
+fn near_depth_limit(depth: usize, count: usize, max_leaf: usize) -> bool {
+    depth + median_depth(count, max_leaf) + 1 >= MAX_DEPTH
+}
+
+/// Builds the tree with `decide` choosing each split of a range of the
+/// references, partitioned in place, in depth-first order
+/// ([`emit_depth_first`]).
+pub(crate) fn build_tree(
+    mut refs: Vec<PrimRef>,
+    params: &BuildParams,
+    mut decide: impl FnMut(&mut Range, &BuildParams) -> Decision,
+) -> BuiltTree {
+    let n = refs.len();
+    if n == 0 {
+        return BuiltTree::EMPTY;
+    }
+    let max_leaf = params.max_leaf_size.max(1);
+    // A range: its start, end and the midpoint builder's cycling axis.
+    let nodes = emit_depth_first(
+        n,
+        (0, n, 0),
+        Side::of(&refs),
+        |(start, end, axis), side, depth| {
+            let range_refs = &mut refs[start..end];
+            let Side { bounds, centers } = *side;
+            let count = end - start;
+            let mut decision = if count == 1 {
+                Decision::Leaf
+            } else if near_depth_limit(depth, count, max_leaf) {
+                if count <= max_leaf {
+                    Decision::Leaf
+                } else {
+                    median_split(range_refs, &centers)
+                }
+            } else {
+                let mut range = Range {
+                    refs: range_refs,
+                    bounds,
+                    centers,
+                    axis,
+                };
+                decide(&mut range, params)
+            };
+            if let Decision::Split { mid, .. } = decision
+                && (mid == 0 || mid >= count)
+            {
+                // A builder must never produce an empty child; fall back rather
+                // than build an empty node.
+                debug_assert!(false, "builder produced an empty side");
+                decision = median_split(&mut refs[start..end], &centers);
+            }
+            match decision {
+                Decision::Split { mid, axis, sides } => {
+                    let [left, right] = sides.unwrap_or_else(|| {
+                        [
+                            Side::of(&refs[start..start + mid]),
+                            Side::of(&refs[start + mid..end]),
+                        ]
+                    });
+                    let next_axis = (axis + 1) % 3;
+                    Step::Split {
+                        axis,
+                        children: [
+                            ((start, start + mid, next_axis), left),
+                            ((start + mid, end, next_axis), right),
+                        ],
+                    }
+                }
+                Decision::Leaf => Step::Leaf {
+                    first: start,
+                    count,
+                },
+            }
+        },
+    );
     BuiltTree {
         nodes,
         order: refs.iter().map(PrimRef::id).collect(),

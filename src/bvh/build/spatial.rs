@@ -22,18 +22,19 @@
 //!
 //! [`Primitive::split_bounds`]: crate::geometry::Primitive::split_bounds
 
-use super::prim_ref::{Bounds4, PrimRef, bounds_of};
+use super::prim_ref::{Bounds4, PrimRef};
 use super::sah::{self, Bins, ObjectSplit, split_cost};
-use super::{BuildParams, BuiltTree, MAX_DEPTH, Side, median_depth, median_split};
+use super::{BuildParams, BuiltTree, Side, Step, emit_depth_first, median_split, near_depth_limit};
 use crate::aabb::Aabb;
-use crate::bvh::node::{MAX_LEAF_COUNT, Node};
 
 /// Slabs per axis of the spatial split's binning.
 pub const SPATIAL_BINS: usize = 16;
 
 /// A spatial split is tried where the object split's sides overlap by more
-/// than this fraction of the root's half area (the paper's α).
-pub const OVERLAP_THRESHOLD: f32 = 1e-5;
+/// than this fraction of the root's half area (the paper's α, which it
+/// sets to 10⁻⁵; a larger α tries fewer spatial splits, and α = 1 none).
+/// The choice here is measured in papers.md ("Spatial splits").
+pub const OVERLAP_THRESHOLD: f32 = 1e-3;
 
 /// References a build may add by spatial splits, as a fraction of the
 /// primitives.
@@ -45,15 +46,6 @@ pub const SPLIT_BUDGET: f32 = 1.0;
 /// [`Primitive::split_bounds`]: crate::geometry::Primitive::split_bounds
 pub(crate) trait SplitPrimitive: Fn(u32, &Aabb, usize, f32) -> (Aabb, Aabb) {}
 impl<F: Fn(u32, &Aabb, usize, f32) -> (Aabb, Aabb)> SplitPrimitive for F {}
-
-/// A range waiting on the build stack, owning its references.
-struct Pending {
-    refs: Vec<PrimRef>,
-    depth: usize,
-    /// The parent whose right-child index is this node's.
-    parent: Option<usize>,
-    side: Side,
-}
 
 /// Builds the split BVH over `refs`, the primitives' boxes with their ids,
 /// chopping primitives with `split`.
@@ -73,72 +65,46 @@ fn build_with_threshold(
     alpha: f32,
 ) -> BuiltTree {
     let n = refs.len();
-    let mut nodes: Vec<Node> = Vec::with_capacity((2 * n).saturating_sub(1).max(1));
-    let mut order: Vec<u32> = Vec::with_capacity(n);
     if n == 0 {
-        return BuiltTree { nodes, order };
+        return BuiltTree::EMPTY;
     }
     let max_leaf = params.max_leaf_size.max(1);
-    let (bounds, centers) = bounds_of(&refs);
+    let root = Side::of(&refs);
     let mut builder = SpatialBuilder {
         bins: Bins::new(),
         slabs: Slabs::new(),
         params,
-        min_overlap: alpha * bounds.half_area(),
+        min_overlap: alpha * root.bounds.half_area(),
         budget: (n as f32 * SPLIT_BUDGET) as usize,
         split,
     };
-    let mut stack = vec![Pending {
-        refs,
-        depth: 0,
-        parent: None,
-        side: Side { bounds, centers },
-    }];
-    while let Some(p) = stack.pop() {
-        let me = nodes.len();
-        if let Some(parent) = p.parent {
-            nodes[parent].index = me as u32;
-        }
-        let Side { bounds, centers } = p.side;
-        let refs = p.refs;
+    let mut order: Vec<u32> = Vec::with_capacity(n);
+    let nodes = emit_depth_first(n, refs, root, |refs, side, depth| {
         let count = refs.len();
         // The depth guard of `build_tree`: near MAX_DEPTH, median splits.
-        let near_limit = p.depth + median_depth(count, max_leaf) + 1 >= MAX_DEPTH;
+        let near_limit = near_depth_limit(depth, count, max_leaf);
         let children = if count == 1 || (near_limit && count <= max_leaf) {
             Err(refs)
         } else if near_limit {
-            Ok(median_children(refs, &centers))
+            Ok(median_children(refs, &side.centers))
         } else {
-            builder.decide(refs, &bounds, &centers)
+            builder.decide(refs, &side.bounds, &side.centers)
         };
         match children {
             Ok((axis, left, right)) => {
-                nodes.push(Node::inner(bounds, u32::MAX, axis));
-                let side = |r: &[PrimRef]| {
-                    let (bounds, centers) = bounds_of(r);
-                    Side { bounds, centers }
-                };
-                let (left_side, right_side) = (side(&left), side(&right));
-                stack.push(Pending {
-                    refs: right,
-                    depth: p.depth + 1,
-                    parent: Some(me),
-                    side: right_side,
-                });
-                stack.push(Pending {
-                    refs: left,
-                    depth: p.depth + 1,
-                    parent: None,
-                    side: left_side,
-                });
+                let (left_side, right_side) = (Side::of(&left), Side::of(&right));
+                Step::Split {
+                    axis,
+                    children: [(left, left_side), (right, right_side)],
+                }
             }
             Err(refs) => {
-                debug_assert!(count as u32 <= MAX_LEAF_COUNT);
-                nodes.push(Node::leaf(bounds, order.len() as u32, count as u32));
+                let first = order.len();
                 order.extend(refs.iter().map(PrimRef::id));
+                Step::Leaf { first, count }
             }
         }
-    }
+    });
     BuiltTree { nodes, order }
 }
 
