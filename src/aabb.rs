@@ -87,6 +87,20 @@ impl Aabb {
         if b.is_empty() { Aabb::EMPTY } else { b }
     }
 
+    /// This box cut by the increasing `planes` on `axis` into consecutive
+    /// slabs: `part(k, box)` for each slab `k` in `0..=planes.len()`, slab
+    /// `k` between `planes[k - 1]` and `planes[k]` (this box's own faces at
+    /// the ends).
+    pub fn cut_slabs(&self, axis: usize, planes: &[f32], mut part: impl FnMut(usize, Aabb)) {
+        let mut rest = *self;
+        for (k, &pos) in planes.iter().enumerate() {
+            let (below, above) = rest.cut(axis, pos);
+            part(k, below);
+            rest = above;
+        }
+        part(planes.len(), rest);
+    }
+
     /// This box cut by the plane `x[axis] = pos`: the part at or below the
     /// plane and the part at or above it, each [`Aabb::EMPTY`] where the
     /// box does not reach that side.

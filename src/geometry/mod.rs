@@ -74,6 +74,17 @@ pub trait Primitive: Copy + Send + Sync + 'static {
     fn split_bounds(&self, clip: &Aabb, axis: usize, pos: f32) -> (Aabb, Aabb) {
         clip.cut(axis, pos)
     }
+
+    /// The boxes of the primitive's parts inside `clip` in the slabs that
+    /// the increasing `planes` on `axis` cut: `part(k, box)` for slab `k`
+    /// in `0..=planes.len()`, between `planes[k - 1]` and `planes[k]`
+    /// (`clip`'s faces at the ends), each box as [`Primitive::split_bounds`]
+    /// bounds a side. By default the slabs of `clip` itself; triangles
+    /// clip each slab once ([`Triangle::slab_bounds`]).
+    #[inline]
+    fn slab_bounds(&self, clip: &Aabb, axis: usize, planes: &[f32], part: impl FnMut(usize, Aabb)) {
+        clip.cut_slabs(axis, planes, part)
+    }
 }
 
 /// The intersection of one ray with one primitive, before the primitive id is known.

@@ -138,6 +138,61 @@ impl Primitive for Triangle {
         (below, above)
     }
 
+    /// The triangle clipped to each slab in one pass: the part in a slab
+    /// is the polygon of the vertices inside it and the points where edges
+    /// cross its two planes, so each plane's crossings (at most two, with
+    /// the vertices sorted along the axis) are computed once for the slabs
+    /// on both sides. Crossings are widened as [`Triangle::split_bounds`]
+    /// widens them.
+    fn slab_bounds(
+        &self,
+        clip: &Aabb,
+        axis: usize,
+        planes: &[f32],
+        mut part: impl FnMut(usize, Aabb),
+    ) {
+        // The vertices sorted along the axis, by three compare-exchanges.
+        let [mut a, mut b, mut c] = self.vertices();
+        if a[axis] > b[axis] {
+            (a, b) = (b, a);
+        }
+        if b[axis] > c[axis] {
+            (b, c) = (c, b);
+        }
+        if a[axis] > b[axis] {
+            (a, b) = (b, a);
+        }
+        // The cross-section at x: crossings strictly inside edges; vertices
+        // on the plane are counted with the slabs.
+        let section = |x: f32| {
+            let mut s = Aabb::EMPTY;
+            for (p, q) in [(a, c), (a, b), (b, c)] {
+                if p[axis] < x && x < q[axis] {
+                    s = s.union(&edge_crossing(p, q, axis, x));
+                }
+            }
+            s
+        };
+        let (mut lo, mut below) = (f32::NEG_INFINITY, Aabb::EMPTY);
+        for k in 0..=planes.len() {
+            let hi = planes.get(k).copied().unwrap_or(f32::INFINITY);
+            let above = if k < planes.len() {
+                section(hi)
+            } else {
+                Aabb::EMPTY
+            };
+            let mut polygon = below.union(&above);
+            for p in [a, b, c] {
+                if lo <= p[axis] && p[axis] <= hi {
+                    polygon.grow(p);
+                }
+            }
+            let (_, in_slab) = polygon.intersection(clip).cut(axis, lo);
+            part(k, in_slab.cut(axis, hi).0);
+            (lo, below) = (hi, above);
+        }
+    }
+
     fn validate(&self, index: usize) -> Result<(), GeometryError> {
         if self.v0.is_finite() && self.v1.is_finite() && self.v2.is_finite() {
             Ok(())
@@ -859,6 +914,63 @@ mod tests {
                         holds(&above, p),
                         "case {case}: {p:?} not above in {above:?}"
                     );
+                }
+            }
+        }
+    }
+
+    /// The one-pass slab parts hold every clipped point of their slab and
+    /// stay within the clip box and the slab, for random triangles, clip
+    /// boxes and 1 to 15 planes.
+    #[test]
+    fn slab_bounds_hold_every_point_of_their_slab() {
+        let mut rng = crate::scene::Pcg32::new(43, 5);
+        for case in 0..2000 {
+            let (offset, scale) = [(0.0, 1.0), (1.0e5, 1.0), (-3.0, 1.0e-3)][case % 3];
+            let mut v = || {
+                Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 * scale
+                    + Vec3::splat(offset)
+            };
+            let t = Triangle::new(v(), v(), v());
+            let b = t.bounds();
+            let (c0, c1) = (v(), v());
+            let clip = Aabb::new(c0.min(c1), c0.max(c1))
+                .union(&Aabb::from_point(b.center()))
+                .intersection(&b);
+            let axis = (case / 3) % 3;
+            let count = 1 + case % 15;
+            let (lo, extent) = (clip.min[axis], clip.max[axis] - clip.min[axis]);
+            let planes: Vec<f32> = (1..=count)
+                .map(|k| lo + extent * k as f32 / (count + 1) as f32)
+                .collect();
+            let mut parts = vec![None; count + 1];
+            t.slab_bounds(&clip, axis, &planes, |k, part| {
+                assert!(
+                    parts[k].replace(part).is_none(),
+                    "case {case}: slab {k} twice"
+                );
+            });
+            let parts: Vec<Aabb> = parts.into_iter().map(|p| p.unwrap()).collect();
+            for (k, part) in parts.iter().enumerate() {
+                let slab_lo = if k == 0 {
+                    f32::NEG_INFINITY
+                } else {
+                    planes[k - 1]
+                };
+                let slab_hi = planes.get(k).copied().unwrap_or(f32::INFINITY);
+                assert!(
+                    clip.contains_box(part),
+                    "case {case}: slab {k} outside the clip"
+                );
+                assert!(
+                    part.is_empty() || (part.min[axis] >= slab_lo && part.max[axis] <= slab_hi),
+                    "case {case}: slab {k} leaves its slab"
+                );
+                for p in lattice(&t) {
+                    let x = p[axis];
+                    if holds(&clip, p) && slab_lo as f64 <= x && x <= slab_hi as f64 {
+                        assert!(holds(part, p), "case {case}: {p:?} not in slab {k}");
+                    }
                 }
             }
         }

@@ -180,9 +180,7 @@ pub(crate) fn build_over_boxes(
     boxes: impl Iterator<Item = Aabb>,
     params: &BuildParams,
 ) -> BuiltTree {
-    build_refs(refs_of(boxes), params, |_, clip: &Aabb, axis, pos| {
-        clip.cut(axis, pos)
-    })
+    build_refs(refs_of(boxes), params, spatial::Boxes)
 }
 
 /// A binary tree over `prims`, by `params.builder`: the nodes and the
@@ -192,7 +190,7 @@ pub(crate) fn build_over_prims<P: Primitive>(prims: &[P], params: &BuildParams) 
     build_refs(
         refs_of(prims.iter().map(P::bounds)),
         params,
-        |id, clip: &Aabb, axis, pos| prims[id as usize].split_bounds(clip, axis, pos),
+        spatial::Prims(prims),
     )
 }
 

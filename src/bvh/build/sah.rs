@@ -275,7 +275,7 @@ fn axis_scale(bins: usize, extent: f32) -> f32 {
 /// low end (`q >= 0`, truncated, at most the last bin), four lanes in one
 /// conversion; the fourth is meaningless.
 #[inline]
-fn bin_indices(q: Vec4, bins: usize) -> [i32; 4] {
+pub(super) fn bin_indices(q: Vec4, bins: usize) -> [i32; 4] {
     f32x4::from(q.to_array())
         .trunc_int()
         .min(i32x4::splat(bins as i32 - 1))

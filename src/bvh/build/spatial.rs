@@ -26,6 +26,8 @@ use super::prim_ref::{Bounds4, PrimRef};
 use super::sah::{self, Bins, ObjectSplit, split_cost};
 use super::{BuildParams, BuiltTree, Side, Step, emit_depth_first, median_split, near_depth_limit};
 use crate::aabb::Aabb;
+use crate::geometry::Primitive;
+use glam::Vec3;
 
 /// Slabs per axis of the spatial split's binning.
 pub const SPATIAL_BINS: usize = 16;
@@ -40,12 +42,69 @@ pub const OVERLAP_THRESHOLD: f32 = 1e-3;
 /// primitives.
 pub const SPLIT_BUDGET: f32 = 1.0;
 
-/// The part boxes of primitive `id` inside a box on either side of a plane
-/// (`split(id, clip, axis, pos)`, as [`Primitive::split_bounds`]).
+/// How the builder cuts primitive `id`: the part boxes inside `clip` on
+/// either side of a plane, and in consecutive slabs, as
+/// [`Primitive::split_bounds`] and [`Primitive::slab_bounds`] give them.
 ///
 /// [`Primitive::split_bounds`]: crate::geometry::Primitive::split_bounds
-pub(crate) trait SplitPrimitive: Fn(u32, &Aabb, usize, f32) -> (Aabb, Aabb) {}
-impl<F: Fn(u32, &Aabb, usize, f32) -> (Aabb, Aabb)> SplitPrimitive for F {}
+/// [`Primitive::slab_bounds`]: crate::geometry::Primitive::slab_bounds
+pub(crate) trait SplitPrimitive {
+    fn split(&self, id: u32, clip: &Aabb, axis: usize, pos: f32) -> (Aabb, Aabb);
+    fn slabs(
+        &self,
+        id: u32,
+        clip: &Aabb,
+        axis: usize,
+        planes: &[f32],
+        part: impl FnMut(usize, Aabb),
+    );
+}
+
+/// Primitives cut as they say ([`Primitive::split_bounds`]).
+///
+/// [`Primitive::split_bounds`]: crate::geometry::Primitive::split_bounds
+pub(crate) struct Prims<'a, P>(pub &'a [P]);
+
+impl<P: Primitive> SplitPrimitive for Prims<'_, P> {
+    #[inline]
+    fn split(&self, id: u32, clip: &Aabb, axis: usize, pos: f32) -> (Aabb, Aabb) {
+        self.0[id as usize].split_bounds(clip, axis, pos)
+    }
+
+    #[inline]
+    fn slabs(
+        &self,
+        id: u32,
+        clip: &Aabb,
+        axis: usize,
+        planes: &[f32],
+        part: impl FnMut(usize, Aabb),
+    ) {
+        self.0[id as usize].slab_bounds(clip, axis, planes, part)
+    }
+}
+
+/// Items known only by their boxes, cut as boxes.
+pub(crate) struct Boxes;
+
+impl SplitPrimitive for Boxes {
+    #[inline]
+    fn split(&self, _: u32, clip: &Aabb, axis: usize, pos: f32) -> (Aabb, Aabb) {
+        clip.cut(axis, pos)
+    }
+
+    #[inline]
+    fn slabs(
+        &self,
+        _: u32,
+        clip: &Aabb,
+        axis: usize,
+        planes: &[f32],
+        part: impl FnMut(usize, Aabb),
+    ) {
+        clip.cut_slabs(axis, planes, part)
+    }
+}
 
 /// Builds the split BVH over `refs`, the primitives' boxes with their ids,
 /// chopping primitives with `split`.
@@ -195,7 +254,7 @@ impl<S: SplitPrimitive> SpatialBuilder<'_, S> {
                     right_box = whole_right;
                     nl -= 1.0;
                 } else {
-                    let (below, above) = (self.split)(r.id(), &b, axis, pos);
+                    let (below, above) = self.split.split(r.id(), &b, axis, pos);
                     if !below.is_empty() {
                         left.push(PrimRef::new(&below, r.id()));
                     }
@@ -283,31 +342,42 @@ impl Slabs {
         split: &impl SplitPrimitive,
     ) -> Option<SpatialSplit> {
         let mut best: Option<SpatialSplit> = None;
-        for axis in 0..3 {
-            let (lo, extent) = (bounds.min[axis], bounds.max[axis] - bounds.min[axis]);
-            if !(extent > 0.0) {
-                continue;
-            }
-            let width = extent / SPATIAL_BINS as f32;
-            let scale = SPATIAL_BINS as f32 / extent;
-            let slab_of = |x: f32| (((x - lo) * scale) as usize).min(SPATIAL_BINS - 1);
-            let plane = |k: usize| lo + k as f32 * width;
-            self.boxes[axis] = [Bounds4::EMPTY; SPATIAL_BINS];
-            self.entries[axis] = [0; SPATIAL_BINS];
-            self.exits[axis] = [0; SPATIAL_BINS];
-            for r in refs {
-                let b = r.bounds();
-                let (first, last) = (slab_of(b.min[axis]), slab_of(b.max[axis]));
+        let extent = bounds.max - bounds.min;
+        let axes = [0, 1, 2].map(|axis| extent[axis] > 0.0);
+        let scale = Vec3::select(
+            extent.cmpgt(Vec3::ZERO),
+            SPATIAL_BINS as f32 / extent,
+            Vec3::ZERO,
+        );
+        let width = extent / SPATIAL_BINS as f32;
+        let lo = bounds.min.extend(0.0);
+        let scale4 = scale.extend(0.0);
+        // Per axis, the slab boundaries: plane k is the low face of slab k.
+        let planes: [[f32; SPATIAL_BINS + 1]; 3] = std::array::from_fn(|axis| {
+            std::array::from_fn(|k| bounds.min[axis] + k as f32 * width[axis])
+        });
+        self.boxes = [[Bounds4::EMPTY; SPATIAL_BINS]; 3];
+        self.entries = [[0; SPATIAL_BINS]; 3];
+        self.exits = [[0; SPATIAL_BINS]; 3];
+        for r in refs {
+            let b = r.bounds();
+            let first = sah::bin_indices((b.min.extend(0.0) - lo) * scale4, SPATIAL_BINS);
+            let last = sah::bin_indices((b.max.extend(0.0) - lo) * scale4, SPATIAL_BINS);
+            for axis in (0..3).filter(|&a| axes[a]) {
+                let (first, last) = (first[axis].max(0) as usize, last[axis].max(0) as usize);
                 self.entries[axis][first] += 1;
                 self.exits[axis][last] += 1;
-                let mut rest = b;
-                for k in first..last {
-                    let (part, above) = split(r.id(), &rest, axis, plane(k + 1));
-                    self.boxes[axis][k].grow_aabb(&part);
-                    rest = above;
+                if first == last {
+                    self.boxes[axis][first].grow_aabb(&b);
+                    continue;
                 }
-                self.boxes[axis][last].grow_aabb(&rest);
+                let boxes = &mut self.boxes[axis][first..=last];
+                let cuts = &planes[axis][first + 1..=last];
+                split.slabs(r.id(), &b, axis, cuts, |k, part| boxes[k].grow_aabb(&part));
             }
+        }
+        for axis in (0..3).filter(|&a| axes[a]) {
+            let plane = |k: usize| planes[axis][k];
             // From the right: the box and exits of slabs k.. (k >= 1).
             let (boxes, entries, exits) =
                 (&self.boxes[axis], &self.entries[axis], &self.exits[axis]);
@@ -463,9 +533,7 @@ mod tests {
                 .enumerate()
                 .map(|(i, t)| PrimRef::new(&t.bounds(), i as u32))
                 .collect();
-            let split =
-                |id: u32, clip: &Aabb, axis, pos| tris[id as usize].split_bounds(clip, axis, pos);
-            let tree = build_with_threshold(refs, &p, split, f32::INFINITY);
+            let tree = build_with_threshold(refs, &p, Prims(&tris), f32::INFINITY);
             let sah = build_over_prims(
                 &tris,
                 &BuildParams {
