@@ -7,7 +7,7 @@
 //! Where its two sides' boxes overlap by more than [`OVERLAP_THRESHOLD`] of
 //! the root's surface area, a spatial split is tried too: the range's box is
 //! cut into [`SPATIAL_BINS`] equal slabs per axis, each reference is chopped
-//! into the slabs it spans by [`Primitive::split_bounds`] (a triangle is
+//! into the slabs it spans by [`Primitive::slab_bounds`] (a triangle is
 //! clipped, so each part's box is as tight as the part), and a sweep costs
 //! every slab boundary with the references entering on its left and leaving
 //! on its right. The cheaper of the two splits wins. When a spatial split is
@@ -20,7 +20,11 @@
 //! order, a primitive in as many leaves as it has parts; a leaf's box is
 //! its parts' union, within the union of its primitives' boxes.
 //!
+//! A spatial split's partition cuts each straddling reference at the plane
+//! by [`Primitive::split_bounds`].
+//!
 //! [`Primitive::split_bounds`]: crate::geometry::Primitive::split_bounds
+//! [`Primitive::slab_bounds`]: crate::geometry::Primitive::slab_bounds
 
 use super::prim_ref::{Bounds4, PrimRef};
 use super::sah::{self, Bins, ObjectSplit, split_cost};
@@ -60,9 +64,11 @@ pub(crate) trait SplitPrimitive {
     );
 }
 
-/// Primitives cut as they say ([`Primitive::split_bounds`]).
+/// Primitives cut as they say ([`Primitive::split_bounds`],
+/// [`Primitive::slab_bounds`]).
 ///
 /// [`Primitive::split_bounds`]: crate::geometry::Primitive::split_bounds
+/// [`Primitive::slab_bounds`]: crate::geometry::Primitive::slab_bounds
 pub(crate) struct Prims<'a, P>(pub &'a [P]);
 
 impl<P: Primitive> SplitPrimitive for Prims<'_, P> {
@@ -223,8 +229,8 @@ impl<S: SplitPrimitive> SpatialBuilder<'_, S> {
     }
 
     /// The spatial split's two sides, straddling references split or kept
-    /// whole on the side where that costs less (Stich et al. 2009, §4.4,
-    /// with the plain reference counts the paper uses); `None` if a side
+    /// whole on the side where that costs less (Stich et al. 2009's
+    /// reference unsplitting, with plain reference counts); `None` if a side
     /// would be empty or hold every reference.
     fn partition_spatial(&mut self, refs: &[PrimRef], s: &SpatialSplit) -> Option<Children> {
         let (axis, pos) = (s.axis, s.pos);
