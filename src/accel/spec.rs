@@ -118,6 +118,9 @@ keywords! {
         /// The same with 16 children per node whatever the ISA, over blocks
         /// of 8 (on AVX-512 builds, the `wide` tree itself).
         Wide16 = "wide16",
+        /// The `wide` tree over the split BVH (spatial splits, Stich et al.
+        /// 2009): a triangle may sit in several leaves.
+        Sbvh = "sbvh",
         /// The SAH kd-tree with 8-byte nodes, one primitive at a time.
         Kd = "kd",
         /// A uniform grid with exact insertion, bricked.

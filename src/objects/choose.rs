@@ -23,7 +23,9 @@
 //!
 //! A candidate is left out, and `stats` says so, where it cannot differ
 //! from another: a nested grid where no cell of the flat grid holds more
-//! than [`GridParams::max_cell_objects`] triangles is the flat grid.
+//! than [`GridParams::max_cell_objects`] triangles is the flat grid, and a
+//! split BVH in which no spatial split paid (every triangle in one leaf) is
+//! the wide tree.
 //!
 //! With more than one object, the same choice is made for the whole scene
 //! as one object, and compared with keeping the objects apart, estimated as
@@ -48,9 +50,10 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 /// The candidates, in the order ties are broken.
-pub const CANDIDATES: [ObjectStructure; 7] = [
+pub const CANDIDATES: [ObjectStructure; 8] = [
     ObjectStructure::Wide,
     ObjectStructure::Wide16,
+    ObjectStructure::Sbvh,
     ObjectStructure::Bvh2,
     ObjectStructure::Kd,
     ObjectStructure::Grid,
@@ -141,7 +144,10 @@ impl CostModel {
         );
         match structure {
             ObjectStructure::Bvh2 => nodes * self.bvh2_node + prims * self.bvh2_prim,
-            ObjectStructure::Wide => nodes * self.wide_node + prims * self.wide_prim,
+            // The split BVH's wide tree runs the wide tree's kernel.
+            ObjectStructure::Wide | ObjectStructure::Sbvh => {
+                nodes * self.wide_node + prims * self.wide_prim
+            }
             ObjectStructure::Wide16 => nodes * self.wide16_node + prims * self.wide16_prim,
             ObjectStructure::Kd => nodes * self.kd_node + prims * self.kd_prim,
             ObjectStructure::Grid | ObjectStructure::Nested | ObjectStructure::Adaptive => {
@@ -543,6 +549,23 @@ fn check_spans(spans: &[ObjectSpan], primitives: usize) -> Result<(), ObjectsErr
     Ok(())
 }
 
+/// Why a split-BVH candidate is the wide tree, where it is: no spatial
+/// split paid, so every triangle is in one leaf and the trees are the same.
+fn split_nothing<I: BlockTest>(object: &SceneObject<I>) -> Option<String> {
+    match &object.accel {
+        ObjectAccel::Wide(w)
+            if object.accel.structure() == ObjectStructure::Sbvh
+                && w.binary.references == w.binary.primitives =>
+        {
+            Some(format!(
+                "no spatial split paid (every one of the {} triangles is in one leaf), so it is the wide tree",
+                w.binary.primitives
+            ))
+        }
+        _ => None,
+    }
+}
+
 /// A candidate's figures, with its structure where it was built.
 type Estimated<I> = (Candidate, Option<SceneObject<I>>);
 
@@ -638,7 +661,13 @@ fn choose<I: BlockTest>(
         .map(|(s, job)| match job {
             Err(why) => Ok((Candidate::left_out(s, why), None)),
             Ok(Some(object)) => Ok(estimate(s, object)),
-            Ok(None) => Ok(estimate(s, build(s)?)),
+            Ok(None) => {
+                let object = build(s)?;
+                match split_nothing(&object) {
+                    Some(why) if forced.is_none() => Ok((Candidate::left_out(s, why), None)),
+                    _ => Ok(estimate(s, object)),
+                }
+            }
         })
         .collect();
     let mut built = built.into_iter().collect::<Result<Vec<_>, _>>()?;

@@ -28,7 +28,7 @@ use crate::aabb::Aabb;
 use crate::accel::spec::ObjectStructure;
 use crate::bvh::instance::Object;
 use crate::bvh::wide::{BlockTest, WideLanes};
-use crate::bvh::{BuildParams, Bvh, SignOrdered, TraversalCounters, WideBlockBvh};
+use crate::bvh::{BuildParams, Builder, Bvh, SignOrdered, TraversalCounters, WideBlockBvh};
 use crate::geometry::{GeometryError, Triangle};
 use crate::grid::{Bricked, Grid, GridCounters, GridParams, Insertion};
 use crate::kd::{KdParams, KdTree};
@@ -95,6 +95,13 @@ impl<I: BlockTest> ObjectAccel<I> {
             ObjectStructure::Bvh2 => ObjectAccel::Bvh2(Bvh::build(tris, params)?),
             ObjectStructure::Wide => ObjectAccel::Wide(WideBlockBvh::build(tris, params)?),
             ObjectStructure::Wide16 => ObjectAccel::Wide16(WideBlockBvh::build(tris, params)?),
+            ObjectStructure::Sbvh => ObjectAccel::Wide(WideBlockBvh::build(
+                tris,
+                BuildParams {
+                    builder: Builder::Sbvh,
+                    ..params
+                },
+            )?),
             ObjectStructure::Kd => ObjectAccel::Kd(KdTree::build(tris, KdParams::default())?),
             ObjectStructure::Grid | ObjectStructure::Nested => {
                 let nested = structure == ObjectStructure::Nested;
@@ -112,6 +119,9 @@ impl<I: BlockTest> ObjectAccel<I> {
     pub fn structure(&self) -> ObjectStructure {
         match self {
             ObjectAccel::Bvh2(_) => ObjectStructure::Bvh2,
+            ObjectAccel::Wide(w) if w.binary.builder == Builder::Sbvh.name() => {
+                ObjectStructure::Sbvh
+            }
             ObjectAccel::Wide(_) => ObjectStructure::Wide,
             ObjectAccel::Wide16(_) => ObjectStructure::Wide16,
             ObjectAccel::Kd(_) => ObjectStructure::Kd,
