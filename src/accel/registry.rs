@@ -285,7 +285,8 @@ pub fn build_spec(
 
 /// Whether a spec is in the report's default set, chosen to answer the
 /// project's questions in well under a minute on the default scene:
-/// - every scalar builder and child order with the watertight test, and the
+/// - the midpoint and SAH builders in every child order with the
+///   watertight test, the split BVH in the sign order, and the
 ///   Möller–Trumbore variant of the sign-ordered SAH BVH (the two tests on
 ///   one tree);
 /// - packets on the sign-ordered SAH BVH at every width and shape, the
