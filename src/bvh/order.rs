@@ -40,6 +40,10 @@ pub trait ChildOrder: Copy + Send + Sync + Default + 'static {
     /// `true` when child `a` is visited before child `b` (a strict order on
     /// the children of one node: never both ways).
     fn before(a: ChildKey, b: ChildKey) -> bool;
+    /// `true` when the order is the octant rank alone, ascending: the
+    /// order of [`SignOrdered`], which needs no sort where a node's ranks
+    /// are distinct.
+    const BY_OCTANT_RANK: bool = false;
 }
 
 /// Always the lower slot (the left child) first: a static order.
@@ -71,6 +75,7 @@ impl ChildOrder for LeftFirst {
 
 impl ChildOrder for SignOrdered {
     const ORDER: Order = Order::Sign;
+    const BY_OCTANT_RANK: bool = true;
     #[inline(always)]
     fn before(a: ChildKey, b: ChildKey) -> bool {
         a.octant_rank < b.octant_rank

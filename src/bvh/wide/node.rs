@@ -246,6 +246,9 @@ pub fn enter_hit_children<O: ChildOrder, K: WideLanes>(
     if hits & (hits - 1) == 0 {
         return Some(K::ids_lane(child, first));
     }
+    if O::BY_OCTANT_RANK {
+        return enter_by_rank::<K>(near, hits, child, ranks, stack);
+    }
     let mut keys = [(
         ChildKey {
             slot: 0,
@@ -271,6 +274,42 @@ pub fn enter_hit_children<O: ChildOrder, K: WideLanes>(
         stack.push(child, key.t);
     }
     Some(keys[0].1)
+}
+
+/// [`enter_hit_children`] for the octant-rank order
+/// ([`crate::bvh::SignOrdered`]), `hits` holding at least two children:
+/// each hit child is filed under its rank, so the hit ranks read in order
+/// from a bit mask and no sort runs. A node's ranks for an octant are a
+/// permutation of its occupied slots (`WideBvh::check_invariants` holds
+/// the collapse to it), and an empty slot is never hit.
+#[inline(always)]
+fn enter_by_rank<K: WideLanes>(
+    near: K,
+    mut hits: u32,
+    child: K::Ids,
+    ranks: K::Ranks,
+    stack: &mut K::Stack,
+) -> Option<u32> {
+    let mut by_rank = 0u32;
+    let mut slot_of = [0u8; 16];
+    while hits != 0 {
+        let slot = hits.trailing_zeros() as usize;
+        hits &= hits - 1;
+        let rank = ranks.rank(slot);
+        debug_assert!(by_rank & 1 << rank == 0, "two children of one rank");
+        by_rank |= 1 << rank;
+        slot_of[rank] = slot as u8;
+    }
+    let first = slot_of[by_rank.trailing_zeros() as usize] as usize;
+    by_rank &= by_rank - 1;
+    // The last in order is pushed first, so that they pop in order.
+    while by_rank != 0 {
+        let rank = 31 - by_rank.leading_zeros() as usize;
+        by_rank ^= 1 << rank;
+        let slot = slot_of[rank] as usize;
+        stack.push(K::ids_lane(child, slot), near.lane(slot));
+    }
+    Some(K::ids_lane(child, first))
 }
 
 /// The octant of a ray's direction: its three sign bits.
@@ -327,3 +366,47 @@ macro_rules! wide_node_layout {
 pub(crate) use wide_node_layout;
 
 wide_node_layout!(WideNode, WideLanes);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::SignOrdered;
+    use wide::{f32x8, u32x8};
+
+    /// Without a sort, the sign order's path enters the hit child of the
+    /// lowest rank and stacks the others to pop in rank order, each with
+    /// its entry distance, for random rank permutations and hit masks.
+    #[test]
+    fn the_rank_path_enters_and_stacks_children_in_rank_order() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for _ in 0..5000 {
+            let occupied = 2 + (next() % 7) as usize;
+            let mut rank_of: Vec<usize> = (0..occupied).collect();
+            for i in (1..occupied).rev() {
+                rank_of.swap(i, (next() % (i as u64 + 1)) as usize);
+            }
+            let ranks = (0..occupied).fold(0u32, |w, s| w.with(s, rank_of[s]));
+            let hits = next() as u32 & ((1 << occupied) - 1);
+            let near = f32x8::from(std::array::from_fn::<f32, 8, _>(|i| i as f32 * 0.5));
+            let child = u32x8::from(std::array::from_fn::<u32, 8, _>(|i| 100 + i as u32));
+            let mut stack = <f32x8 as WideLanes>::Stack::default();
+            let first =
+                enter_hit_children::<SignOrdered, f32x8>(near, hits, child, ranks, &mut stack);
+            let mut got: Vec<u32> = first.into_iter().collect();
+            while let Some((c, t)) = WideStack::pop(&mut stack) {
+                assert_eq!(t, (c - 100) as f32 * 0.5, "child {c}'s entry distance");
+                got.push(c);
+            }
+            let mut want: Vec<usize> = (0..occupied).filter(|s| hits >> s & 1 == 1).collect();
+            want.sort_by_key(|&s| rank_of[s]);
+            let want: Vec<u32> = want.iter().map(|&s| 100 + s as u32).collect();
+            assert_eq!(got, want, "ranks {rank_of:?}, hits {hits:#b}");
+        }
+    }
+}
