@@ -13,7 +13,7 @@ pub use plucker::Plucker;
 pub(crate) use plucker::plucker_lanes;
 pub use sphere::{Sphere, SphereIntersector};
 pub use triangle::{MollerTrumbore, Triangle, Watertight, WatertightLanes};
-pub(crate) use triangle::{moller_trumbore_lanes, watertight_lanes};
+pub(crate) use triangle::{moller_trumbore_edge_lanes, watertight_lanes};
 
 use crate::aabb::Aabb;
 use crate::accel::spec::{PrimKind, Test};

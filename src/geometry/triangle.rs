@@ -278,15 +278,34 @@ pub(crate) fn moller_trumbore_lanes<K: Lanes>(
     tmax: K,
     degenerate: impl FnOnce() -> K::Mask,
 ) -> LaneHit<K> {
+    moller_trumbore_edge_lanes(
+        [v[0], v[1] - v[0], v[2] - v[0]],
+        o,
+        d,
+        tmin,
+        tmax,
+        degenerate,
+    )
+}
+
+/// [`moller_trumbore_lanes`] from a vertex and the two edges from it,
+/// `[v0, v1 - v0, v2 - v0]`, as a triangle block precomputes them: the
+/// same operations after the edges' subtractions, so the same bits.
+#[inline(always)]
+pub(crate) fn moller_trumbore_edge_lanes<K: Lanes>(
+    [v0, e1, e2]: [V3<K>; 3],
+    o: &V3<K>,
+    d: &V3<K>,
+    tmin: K,
+    tmax: K,
+    degenerate: impl FnOnce() -> K::Mask,
+) -> LaneHit<K> {
     let miss = LaneHit {
         mask: K::mask_splat(false),
         t: tmax,
         u: tmin,
         v: tmin,
     };
-    let v0 = v[0];
-    let e1 = v[1] - v[0];
-    let e2 = v[2] - v[0];
     let p = d.cross(e2);
     let det = e1.dot(p);
     // Exactly parallel (or degenerate) only: a fixed epsilon here would

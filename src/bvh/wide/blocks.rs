@@ -13,20 +13,23 @@ use super::node::{Handle, WideLanes, WideNode};
 use crate::bvh::leaf::{LeafTest, PrimLeaves};
 use crate::geometry::{
     Intersector, LaneHit, MollerTrumbore, PacketIntersector, Plucker, Triangle, Watertight,
-    WatertightLanes, moller_trumbore_lanes, plucker_lanes, watertight_lanes,
+    WatertightLanes, moller_trumbore_edge_lanes, plucker_lanes, watertight_lanes,
 };
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask, V3};
+use glam::Vec3;
 use std::marker::PhantomData;
 use std::ops::Range;
 
-/// `K::LANES` triangles: their vertices and plane normals
-/// ([`Triangle::plane_normal`], from which the test takes `t`) per lane,
-/// their input ids, and the lanes that can be hit (not padding, not
-/// degenerate). Aligned to a cache line, so a block touches no more lines
+/// `K::LANES` triangles: per lane the three vertex columns of the block's
+/// test ([`BlockTest::columns`]: the vertices, or a vertex and two edges)
+/// and the plane normal ([`Triangle::plane_normal`], from which the
+/// watertight test takes `t`), their input ids, and the lanes that can be
+/// hit (not padding, not degenerate). Aligned to a cache line, so a block touches no more lines
 /// than its size needs (a 4-lane block pads from 224 to 256 bytes).
 #[repr(C, align(64))]
 pub struct Block<K: Lanes> {
+    /// The test's three columns of each lane's triangle.
     pub v: [V3<K>; 3],
     pub normal: V3<K>,
     pub ids: K::Ids,
@@ -49,6 +52,13 @@ const _: () = assert!(std::mem::size_of::<Block<wide::f32x16>>() == 14 * 64);
 pub trait BlockTest: Intersector<Triangle> + 'static {
     /// The ray's constants in every lane.
     type BlockRay<K: Lanes>: Copy;
+    /// What a block stores of a triangle of vertices `v` in its three
+    /// columns: what the test reads, computed once at build. The vertices
+    /// themselves unless the test says otherwise.
+    #[inline(always)]
+    fn columns(v: [Vec3; 3]) -> [Vec3; 3] {
+        v
+    }
     fn block_ray<K: Lanes>(ray: &Ray) -> Self::BlockRay<K>;
     fn test_block<K: Lanes>(
         ray: &Self::BlockRay<K>,
@@ -103,6 +113,14 @@ impl BlockTest for MollerTrumbore {
     /// Origin and direction.
     type BlockRay<K: Lanes> = (V3<K>, V3<K>);
 
+    /// The first vertex and the edges from it to the others, `v1 - v0`
+    /// and `v2 - v0`, rounded as the one-triangle test rounds them, so no
+    /// block test subtracts them again.
+    #[inline(always)]
+    fn columns([v0, v1, v2]: [Vec3; 3]) -> [Vec3; 3] {
+        [v0, v1 - v0, v2 - v0]
+    }
+
     #[inline(always)]
     fn block_ray<K: Lanes>(ray: &Ray) -> (V3<K>, V3<K>) {
         (V3::splat(ray.origin), V3::splat(ray.dir))
@@ -115,7 +133,7 @@ impl BlockTest for MollerTrumbore {
         tmin: K,
         tmax: K,
     ) -> LaneHit<K> {
-        moller_trumbore_lanes(block.v, origin, dir, tmin, tmax, || {
+        moller_trumbore_edge_lanes(block.v, origin, dir, tmin, tmax, || {
             !K::mask_from_bits(block.live)
         })
     }
@@ -214,7 +232,7 @@ impl<K: Lanes, T: BlockTest> TriangleBlocks<K, T> {
     /// other lanes padding.
     fn block(prims: &[Triangle], ids: &[u32], items: Range<usize>) -> Block<K> {
         let (prims, ids) = (&prims[items.clone()], &ids[items]);
-        // Per lane: the vertices as 9 coordinates, then the plane normal;
+        // Per lane: the test's columns as 9 coordinates, then the plane normal;
         // padding lanes NaN. A lane is live unless its triangle has zero
         // area (no plane normal).
         let mut live = 0;
@@ -223,7 +241,7 @@ impl<K: Lanes, T: BlockTest> TriangleBlocks<K, T> {
                 let normal = t.plane_normal();
                 live |= (normal.is_some() as u32) << lane;
                 let n = normal.unwrap_or(glam::Vec3::NAN);
-                let [a, b, c] = t.vertices();
+                let [a, b, c] = T::columns(t.vertices());
                 [a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z, n.x, n.y, n.z]
             }
             None => [f32::NAN; 12],
