@@ -553,15 +553,10 @@ fn check_spans(spans: &[ObjectSpan], primitives: usize) -> Result<(), ObjectsErr
 /// split paid, so every triangle is in one leaf and the trees are the same.
 fn split_nothing<I: BlockTest>(object: &SceneObject<I>) -> Option<String> {
     match &object.accel {
-        ObjectAccel::Wide(w)
-            if object.accel.structure() == ObjectStructure::Sbvh
-                && w.binary.references == w.binary.primitives =>
-        {
-            Some(format!(
-                "no spatial split paid (every one of the {} triangles is in one leaf), so it is the wide tree",
-                w.binary.primitives
-            ))
-        }
+        ObjectAccel::Sbvh(w) if w.binary.references == w.binary.primitives => Some(format!(
+            "no spatial split paid (every one of the {} triangles is in one leaf), so it is the wide tree",
+            w.binary.primitives
+        )),
         _ => None,
     }
 }

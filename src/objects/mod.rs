@@ -46,6 +46,8 @@ pub type ObjectLanes = wide::f32x8;
 pub enum ObjectAccel<I: BlockTest> {
     Bvh2(Bvh<Triangle, I>),
     Wide(WideBlockBvh<ObjectLanes, I>),
+    /// The wide tree over the split BVH's binary tree (spatial splits).
+    Sbvh(WideBlockBvh<ObjectLanes, I>),
     /// 16 children per node, blocks of 8.
     Wide16(WideBlockBvh<wide::f32x16, I>),
     Kd(KdTree<Triangle, I>),
@@ -95,7 +97,7 @@ impl<I: BlockTest> ObjectAccel<I> {
             ObjectStructure::Bvh2 => ObjectAccel::Bvh2(Bvh::build(tris, params)?),
             ObjectStructure::Wide => ObjectAccel::Wide(WideBlockBvh::build(tris, params)?),
             ObjectStructure::Wide16 => ObjectAccel::Wide16(WideBlockBvh::build(tris, params)?),
-            ObjectStructure::Sbvh => ObjectAccel::Wide(WideBlockBvh::build(
+            ObjectStructure::Sbvh => ObjectAccel::Sbvh(WideBlockBvh::build(
                 tris,
                 BuildParams {
                     builder: Builder::Sbvh,
@@ -119,10 +121,8 @@ impl<I: BlockTest> ObjectAccel<I> {
     pub fn structure(&self) -> ObjectStructure {
         match self {
             ObjectAccel::Bvh2(_) => ObjectStructure::Bvh2,
-            ObjectAccel::Wide(w) if w.binary.builder == Builder::Sbvh.name() => {
-                ObjectStructure::Sbvh
-            }
             ObjectAccel::Wide(_) => ObjectStructure::Wide,
+            ObjectAccel::Sbvh(_) => ObjectStructure::Sbvh,
             ObjectAccel::Wide16(_) => ObjectStructure::Wide16,
             ObjectAccel::Kd(_) => ObjectStructure::Kd,
             ObjectAccel::Grid(g) if g.params.is_two_level() => ObjectStructure::Adaptive,
@@ -134,7 +134,7 @@ impl<I: BlockTest> ObjectAccel<I> {
     pub fn bytes(&self) -> usize {
         match self {
             ObjectAccel::Bvh2(b) => b.bytes(),
-            ObjectAccel::Wide(w) => w.bytes(),
+            ObjectAccel::Wide(w) | ObjectAccel::Sbvh(w) => w.bytes(),
             ObjectAccel::Wide16(w) => w.bytes(),
             ObjectAccel::Kd(k) => k.bytes(),
             ObjectAccel::Grid(g) => g.bytes(),
@@ -146,7 +146,7 @@ impl<I: BlockTest> ObjectAccel<I> {
     pub fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
         match self {
             ObjectAccel::Bvh2(b) => b.trace::<ANY>(ray),
-            ObjectAccel::Wide(w) => w.trace::<ANY>(ray),
+            ObjectAccel::Wide(w) | ObjectAccel::Sbvh(w) => w.trace::<ANY>(ray),
             ObjectAccel::Wide16(w) => w.trace::<ANY>(ray),
             ObjectAccel::Kd(k) => k.trace::<ANY>(ray),
             ObjectAccel::Grid(g) => g.trace::<ANY>(ray),
@@ -189,7 +189,7 @@ impl<I: BlockTest> ObjectAccel<I> {
                 let h = b.closest_hit_counted::<SignOrdered>(ray, &mut c);
                 (h, tree_work(c))
             }
-            ObjectAccel::Wide(w) => wide_counted(w, ray),
+            ObjectAccel::Wide(w) | ObjectAccel::Sbvh(w) => wide_counted(w, ray),
             ObjectAccel::Wide16(w) => wide_counted(w, ray),
             ObjectAccel::Kd(k) => {
                 let mut c = TraversalCounters::default();
@@ -290,7 +290,9 @@ impl<I: BlockTest> SceneObject<I> {
         }
         match &self.accel {
             ObjectAccel::Bvh2(b) => each(b, self.first_id, rays, hits, first),
-            ObjectAccel::Wide(w) => each(w, self.first_id, rays, hits, first),
+            ObjectAccel::Wide(w) | ObjectAccel::Sbvh(w) => {
+                each(w, self.first_id, rays, hits, first)
+            }
             ObjectAccel::Wide16(w) => each(w, self.first_id, rays, hits, first),
             ObjectAccel::Kd(k) => each(k, self.first_id, rays, hits, first),
             ObjectAccel::Grid(g) => each(g, self.first_id, rays, hits, first),
