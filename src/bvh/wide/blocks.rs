@@ -25,8 +25,9 @@ use std::ops::Range;
 /// test ([`BlockTest::columns`]: the vertices, or a vertex and two edges)
 /// and the plane normal ([`Triangle::plane_normal`], from which the
 /// watertight test takes `t`), their input ids, and the lanes that can be
-/// hit (not padding, not degenerate). Aligned to a cache line, so a block touches no more lines
-/// than its size needs (a 4-lane block pads from 224 to 256 bytes).
+/// hit (not padding, not degenerate). Aligned to a cache line, so a block
+/// touches no more lines than its size needs (a 4-lane block pads from 224
+/// to 256 bytes).
 #[repr(C, align(64))]
 pub struct Block<K: Lanes> {
     /// The test's three columns of each lane's triangle.
