@@ -241,3 +241,139 @@ fn one_level_hits_name_no_instance() {
         .expect("the ray hits the sphere");
     assert_eq!(h.instance, NO_INSTANCE);
 }
+
+/// Every ray's two-level packet hit against its scalar hit, bits and all,
+/// and its packet occlusion against its scalar any-hit, for packets of one
+/// and of several registers, from a ray list and as image tiles.
+fn check_packets_against_scalar(label: &str, scene: &TwoLevel<Mesh>, rays: &[Ray]) {
+    use volley::packet::{RaySoA, RayStream};
+    use wide::{f32x4, f32x8, f32x16};
+    let bits = |h: &Option<Hit>| {
+        h.map(|h| {
+            (
+                h.instance,
+                h.prim,
+                h.t.to_bits(),
+                h.u.to_bits(),
+                h.v.to_bits(),
+            )
+        })
+    };
+    let want: Vec<_> = rays
+        .iter()
+        .map(|r| scene.closest_hit::<SignOrdered>(r))
+        .collect();
+    let any: Vec<bool> = rays
+        .iter()
+        .map(|r| scene.any_hit::<SignOrdered>(r))
+        .collect();
+    let soa = RaySoA::new(rays, None);
+    let streams = [RayStream::of_rays(rays), RayStream::new(rays, &soa)];
+    let width = Some(rays.len() / 40).filter(|w| rays.len().is_multiple_of(*w));
+    type Tracer = fn(&TwoLevel<Mesh>, &RayStream, &mut [Option<Hit>], Option<usize>);
+    type Occluder = fn(&TwoLevel<Mesh>, &RayStream, &mut [bool], Option<usize>);
+    let shapes: [(&str, Tracer, Occluder); 4] = [
+        (
+            "8x1",
+            |s, r, h, w| s.trace_packets::<f32x8, 1>(r, h, w),
+            |s, r, o, w| s.occluded_packets::<f32x8, 1>(r, o, w),
+        ),
+        (
+            "4x4",
+            |s, r, h, w| s.trace_packets::<f32x4, 4>(r, h, w),
+            |s, r, o, w| s.occluded_packets::<f32x4, 4>(r, o, w),
+        ),
+        (
+            "8x8",
+            |s, r, h, w| s.trace_packets::<f32x8, 8>(r, h, w),
+            |s, r, o, w| s.occluded_packets::<f32x8, 8>(r, o, w),
+        ),
+        (
+            "16x16",
+            |s, r, h, w| s.trace_packets::<f32x16, 16>(r, h, w),
+            |s, r, o, w| s.occluded_packets::<f32x16, 16>(r, o, w),
+        ),
+    ];
+    for (shape, trace, occluded) in shapes {
+        for (s, stream) in streams.iter().enumerate() {
+            for image_width in [None, width] {
+                let mut got = vec![None; rays.len()];
+                trace(scene, stream, &mut got, image_width);
+                let mut occ = vec![false; rays.len()];
+                occluded(scene, stream, &mut occ, image_width);
+                for i in 0..rays.len() {
+                    assert_eq!(
+                        bits(&got[i]),
+                        bits(&want[i]),
+                        "{label}, packets {shape}, stream {s}, width {image_width:?}: ray {i}"
+                    );
+                    assert_eq!(
+                        occ[i], any[i],
+                        "{label}, packets {shape}, stream {s}, width {image_width:?}: ray {i} occlusion"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn packets_through_two_level_scenes_hit_exactly_the_scalar_hits() {
+    let meshes = meshes();
+    let mut rng = Rng::new(23);
+    // Transformed instances of both objects, some overlapping, and exact
+    // duplicates of two of them (ties go to the lower instance).
+    let mut instances: Vec<Instance> = (0..30)
+        .map(|k| {
+            let m = Affine3A::from_scale_rotation_translation(
+                Vec3::splat(rng.range(0.3, 2.0)),
+                Quat::from_axis_angle(rng.unit_vector(), rng.range(0.0, std::f32::consts::TAU)),
+                rng.vec3(-8.0, 8.0),
+            );
+            Instance {
+                object: k % 2,
+                to_world: Some(m),
+            }
+        })
+        .collect();
+    instances.push(instances[3]);
+    instances.push(instances[4]);
+    // Identity instances beside them: the lanes taken as they are.
+    instances.push(Instance {
+        object: 0,
+        to_world: None,
+    });
+    instances.push(Instance {
+        object: 1,
+        to_world: None,
+    });
+    let scene = TwoLevel::build(built(&meshes), &instances, BuildParams::default()).unwrap();
+    let (tris, _) = flatten(&meshes, &instances);
+    let b = tris.iter().fold(volley::aabb::Aabb::EMPTY, |b, t| {
+        b.union(&volley::geometry::Primitive::bounds(t))
+    });
+    // Lines from outside (moved to the instances' boxes before rounding),
+    // rays from inside in every direction, short rays, axis-parallel rays
+    // with ±0 components, and rays the defined result "no hit" answers.
+    let mut rays = rays_through(&tris, 1200, 24);
+    rays.extend(inside_rays(&b, 1200, 25));
+    for (k, r) in rays.iter_mut().enumerate().filter(|(k, _)| k % 7 == 3) {
+        *r = Ray::new(r.origin, r.dir, 0.0, 2.0 + (k % 5) as f32);
+    }
+    for r in axis_rays(360, 26) {
+        let size = b.max - b.min;
+        rays.push(Ray::infinite(b.min + r.origin * size, r.dir));
+    }
+    rays.extend(invalid_rays());
+    rays.truncate(2760);
+    let hits = rays
+        .iter()
+        .filter(|r| scene.closest_hit::<SignOrdered>(r).is_some())
+        .count();
+    assert!(hits > rays.len() / 4, "the rays hit the scene ({hits})");
+    check_packets_against_scalar("transformed", &scene, &rays);
+
+    // An empty scene: every packet misses.
+    let empty = TwoLevel::build(built(&meshes), &[], BuildParams::default()).unwrap();
+    check_packets_against_scalar("empty", &empty, &rays);
+}

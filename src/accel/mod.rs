@@ -20,7 +20,7 @@ pub mod spec;
 mod wide;
 
 pub use bvh::{BvhAccelerator, BvhPacketAccelerator, BvhStreamAccelerator};
-pub use objects::{Decision, ObjectsAccelerator};
+pub use objects::{Decision, ObjectsAccelerator, Packets};
 pub use registry::{
     AccelError, Entry, Registry, Set, build_accelerator, build_spec, names_for, parse_accelerator,
     registry, takes_instances,

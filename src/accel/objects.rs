@@ -1,10 +1,11 @@
 //! A scene of objects as an accelerator ([`ObjectsAccelerator`]): a
 //! top-level BVH over the scene's objects, each under the structure chosen
-//! for it ([`crate::objects`]), traced one ray at a time.
+//! for it ([`crate::objects`]), traced one ray at a time or in packets
+//! ([`crate::bvh::instance::PacketObject`]).
 
 use super::Accelerator;
 use super::spec::{AccelSpec, ObjectStructure, ObjectsSpec};
-use crate::bvh::instance::{Instance, Object};
+use crate::bvh::instance::{Instance, Object, PacketObject, TwoLevel};
 use crate::bvh::wide::BlockTest;
 use crate::bvh::{BuildParams, SignOrdered};
 use crate::geometry::Triangle;
@@ -13,6 +14,7 @@ use crate::objects::{ObjectChoice, ObjectsBuild, Partition, SceneObject};
 use crate::packet::RayStream;
 use crate::ray::{Hit, NO_INSTANCE, Ray};
 use crate::scene::ObjectSpan;
+use crate::simd::Lanes;
 use crate::work::{Figure, RayWork, WorkBasis, WorkSummary};
 
 /// A two-level scene over a scene's objects, its hits the scene's (ids in
@@ -24,7 +26,29 @@ pub struct ObjectsAccelerator<I: BlockTest> {
     pub shortcut: bool,
     /// Whether the scene is instanced: hits keep their instance.
     instanced: bool,
+    /// The packet kernels, for a name that traces packets.
+    packets: Option<Packets<I>>,
     name: String,
+}
+
+/// The two-level scene's packet kernels at one packet shape, chosen when
+/// the accelerator is built: a batch makes one call through them.
+pub struct Packets<I: BlockTest> {
+    /// Rays per packet and lanes per register.
+    pub shape: (usize, usize),
+    pub trace: fn(&TwoLevel<SceneObject<I>>, &RayStream, &mut [Option<Hit>], Option<usize>),
+    pub occluded: fn(&TwoLevel<SceneObject<I>>, &RayStream, &mut [bool], Option<usize>),
+}
+
+impl<I: BlockTest> Packets<I> {
+    /// The kernels for packets of `R` registers of `K`.
+    pub fn of<K: Lanes, const R: usize>() -> Self {
+        Packets {
+            shape: (R * K::LANES, K::LANES),
+            trace: |s, rays, hits, w| s.trace_packets::<K, R>(rays, hits, w),
+            occluded: |s, rays, occluded, w| s.occluded_packets::<K, R>(rays, occluded, w),
+        }
+    }
 }
 
 /// One line of what was chosen for an object, and why: for `volley stats`.
@@ -42,13 +66,22 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
     ///
     /// `instances` places the objects of an instanced scene (empty: each
     /// object once, where it lies); its hits then name their instance.
+    ///
+    /// `packets` are the kernels of the shape `spec` names, if it names
+    /// packets.
     pub fn build(
         tris: &[Triangle],
         spans: &[ObjectSpan],
         instances: &[Instance],
         spec: ObjectsSpec,
+        packets: Option<Packets<I>>,
         params: BuildParams,
     ) -> Result<Self, ObjectsError> {
+        assert_eq!(
+            spec.packets,
+            packets.as_ref().map(|p| p.shape),
+            "the packet kernels of the named shape"
+        );
         let build = build_objects::<I>(
             tris,
             spans,
@@ -64,6 +97,7 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
         .to_string();
         Ok(ObjectsAccelerator {
             instanced: !instances.is_empty(),
+            packets,
             build,
             shortcut: spec.shortcut,
             name,
@@ -116,6 +150,57 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
             None => {
                 let (_, top, steps, prims) = self.build.scene.closest_hit_work::<SignOrdered>(ray);
                 (top.nodes + steps, prims)
+            }
+        }
+    }
+
+    /// Closest hits of `stream` by the packet kernels `p`. Rays that start
+    /// inside a proven dielectric take the shortcut, and the others are
+    /// traced in packets: as the stream holds them (image tiles for an
+    /// image) when no ray took it, else gathered into a list of their own.
+    fn trace_packets(
+        &self,
+        p: &Packets<I>,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut [Option<Hit>],
+    ) {
+        assert_eq!(stream.len(), hits.len(), "one hit per ray");
+        if self.shortcut && !self.build.shortcuts.is_empty() {
+            let (mut rest, mut at) = (Vec::new(), Vec::new());
+            for (k, r) in stream.rays.iter().enumerate() {
+                match self.shortcut_hit(r) {
+                    Some(h) => hits[k] = Some(h),
+                    None => {
+                        rest.push(*r);
+                        at.push(k);
+                    }
+                }
+            }
+            if rest.len() < stream.len() {
+                let mut traced = vec![None; rest.len()];
+                (p.trace)(
+                    &self.build.scene,
+                    &RayStream::of_rays(&rest),
+                    &mut traced,
+                    None,
+                );
+                for (k, h) in at.into_iter().zip(traced) {
+                    hits[k] = h;
+                }
+                self.name_hits(hits);
+                return;
+            }
+        }
+        (p.trace)(&self.build.scene, stream, hits, image_width);
+        self.name_hits(hits);
+    }
+
+    /// Two-level hits as the scene names them ([`ObjectsAccelerator::scene_hit`]).
+    fn name_hits(&self, hits: &mut [Option<Hit>]) {
+        if !self.instanced {
+            for h in hits.iter_mut().flatten() {
+                *h = self.scene_hit(*h);
             }
         }
     }
@@ -212,6 +297,9 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     }
 
     fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        if let Some(p) = &self.packets {
+            return self.trace_packets(p, &RayStream::of_rays(rays), None, hits);
+        }
         let shortcuts = self.shortcut && !self.build.shortcuts.is_empty();
         match self.single() {
             // One structure: its kernel, matched once per batch.
@@ -220,6 +308,44 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
             None => {
                 for (r, h) in rays.iter().zip(hits.iter_mut()) {
                     *h = self.closest_hit(r);
+                }
+            }
+        }
+    }
+
+    fn trace_image(&self, rays: &[Ray], width: usize, hits: &mut [Option<Hit>]) {
+        match &self.packets {
+            Some(p) => self.trace_packets(p, &RayStream::of_rays(rays), Some(width), hits),
+            None => self.trace(rays, hits),
+        }
+    }
+
+    fn trace_stream(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        hits: &mut [Option<Hit>],
+    ) {
+        match (&self.packets, image_width) {
+            (Some(p), _) => self.trace_packets(p, stream, image_width, hits),
+            (None, Some(w)) => self.trace_image(stream.rays, w, hits),
+            (None, None) => self.trace(stream.rays, hits),
+        }
+    }
+
+    /// Packets trace any-hit packets through every object: a ray inside a
+    /// proven dielectric meets its exit, or nothing, either way.
+    fn occluded_stream(
+        &self,
+        stream: &RayStream,
+        image_width: Option<usize>,
+        occluded: &mut [bool],
+    ) {
+        match &self.packets {
+            Some(p) => (p.occluded)(&self.build.scene, stream, occluded, image_width),
+            None => {
+                for (o, r) in occluded.iter_mut().zip(stream.rays) {
+                    *o = self.any_hit(r);
                 }
             }
         }
@@ -236,7 +362,12 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
 
     /// Steps are nodes: the top level's, the objects' tree nodes, and a
     /// grid object's cells.
+    /// Packet names do not count their work: the scalar path's counts
+    /// would not be what the packets did.
     fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<RayWork> {
+        if self.packets.is_some() {
+            return None;
+        }
         let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
         for (k, r) in stream.rays.iter().enumerate() {
             let (steps, prims) = self.ray_work(r);
@@ -247,6 +378,9 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     }
 
     fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
+        if self.packets.is_some() {
+            return WorkSummary::default();
+        }
         let (steps, prims) = stream
             .rays
             .iter()
@@ -318,6 +452,19 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
             ("instances", b.scene.instances().to_string()),
             ("top nodes", b.scene.nodes.len().to_string()),
             ("top wide nodes", b.scene.wide.len().to_string()),
+            (
+                "traversal",
+                match &self.packets {
+                    None => "one ray at a time".to_string(),
+                    Some(p) => format!(
+                        "packets of {} rays in registers of {}; {} of {} structures trace packets, the others each lane alone",
+                        p.shape.0,
+                        p.shape.1,
+                        objects.iter().filter(|o| o.traces_packets()).count(),
+                        objects.len()
+                    ),
+                },
+            ),
         ];
         rows.push((
             "dielectric shortcuts",

@@ -20,7 +20,7 @@
 
 use super::Accelerator;
 use super::bvh::{BvhAccelerator, BvhPacketAccelerator, BvhStreamAccelerator};
-use super::objects::ObjectsAccelerator;
+use super::objects::{ObjectsAccelerator, Packets};
 use super::spec::{
     AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, KdSpec, KdTraversal, Layout,
     ListSpec, ObjectStructure, ObjectsSpec, Order, PrimKind, Test, WideSpec, WideTraversal,
@@ -963,20 +963,31 @@ fn build_grid_packet<
 }
 
 /// Two-level scenes over the scene's objects: `auto` and each forced
-/// structure; Möller–Trumbore with the full matrix only.
+/// structure, one ray at a time and in packets of 64 rays in registers of
+/// 8 and 256 rays in registers of 8 and 16; Möller–Trumbore with the full
+/// matrix only.
 fn objects<I: BlockTest>(r: &mut Vec<Entry>) {
+    objects_traced::<I>(r, None, build_objects::<I>);
+    objects_traced::<I>(r, Some((64, 8)), build_objects_packets::<I, f32x8, 8>);
+    objects_traced::<I>(r, Some((256, 8)), build_objects_packets::<I, f32x8, 32>);
+    objects_traced::<I>(r, Some((256, 16)), build_objects_packets::<I, f32x16, 16>);
+}
+
+/// The objects names traced as `packets` says, built by `build`.
+fn objects_traced<I: BlockTest>(
+    r: &mut Vec<Entry>,
+    packets: Option<(usize, usize)>,
+    build: Constructor,
+) {
     let by_default = I::TEST == Test::Watertight;
-    let build: Option<Constructor> = if FULL_MATRIX || by_default {
-        Some(build_objects::<I>)
-    } else {
-        None
-    };
+    let build = (FULL_MATRIX || by_default).then_some(build);
     let forced = std::iter::once(None).chain(ObjectStructure::ALL.iter().copied().map(Some));
     let specs = forced.flat_map(|forced| {
         [true, false].map(|shortcut| {
             AccelSpec::Objects(ObjectsSpec {
                 forced,
                 shortcut,
+                packets,
                 test: I::TEST,
             })
         })
@@ -989,16 +1000,33 @@ fn build_objects<I: BlockTest>(
     scene: &Scene,
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
+    build_objects_with::<I>(spec, scene, params, None)
+}
+
+fn build_objects_packets<I: BlockTest, K: Lanes, const R: usize>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    build_objects_with::<I>(spec, scene, params, Some(Packets::of::<K, R>()))
+}
+
+fn build_objects_with<I: BlockTest>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+    packets: Option<Packets<I>>,
+) -> Result<Box<dyn Accelerator>, AccelError> {
     let AccelSpec::Objects(s) = *spec else {
         return Err(mismatch(spec));
     };
     let tris = prims::<Triangle>(spec, scene)?;
-    let built =
-        ObjectsAccelerator::<I>::build(tris, &scene.object_spans(), &scene.instances, s, params)
-            .map_err(|e| AccelError::Objects {
-                name: spec.to_string(),
-                reason: e.to_string(),
-            })?;
+    let spans = scene.object_spans();
+    let built = ObjectsAccelerator::<I>::build(tris, &spans, &scene.instances, s, packets, params)
+        .map_err(|e| AccelError::Objects {
+            name: spec.to_string(),
+            reason: e.to_string(),
+        })?;
     Ok(Box::new(built))
 }
 

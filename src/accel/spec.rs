@@ -20,10 +20,11 @@
 //!   one ray at a time or in packets of K lanes ([`KdSpec`],
 //!   [`crate::kd`]);
 //! - `list-scalar-{test}`: every primitive against every ray ([`ListSpec`]);
-//! - `objects-{auto|bvh2|wide|wide16|kd|grid|nested|adaptive}[-full]-{test}`: a two-level
-//!   scene over the scene's objects, each object's structure chosen from
-//!   measured figures or forced, `full` for no dielectric shortcut
-//!   ([`ObjectsSpec`], [`crate::objects`]);
+//! - `objects-{auto|bvh2|wide|wide16|kd|grid|nested|adaptive}[-full][-packet{R}x{K}]-{test}`:
+//!   a two-level scene over the scene's objects, each object's structure
+//!   chosen from measured figures or forced, `full` for no dielectric
+//!   shortcut, `packet{R}x{K}` traced in packets of R rays in registers of
+//!   K lanes ([`ObjectsSpec`], [`crate::objects`]);
 //! - `obvhs-{bvh2|cwbvh}-{preset}` and `embree-{quality}[-robust]-{call}`:
 //!   the comparison rows.
 //!
@@ -324,7 +325,7 @@ pub struct ListSpec {
 }
 
 /// A two-level scene over the scene's objects:
-/// `objects-{auto|structure}[-full]-{test}`. `auto` chooses each object's
+/// `objects-{auto|structure}[-full][-packet{R}x{K}]-{test}`. `auto` chooses each object's
 /// structure, and whether to keep the objects apart at all, from figures
 /// measured at build time; a structure name forces it for every object.
 /// Rays that start inside a proven dielectric are traced against it alone
@@ -335,6 +336,10 @@ pub struct ObjectsSpec {
     pub forced: Option<ObjectStructure>,
     /// The dielectric shortcut.
     pub shortcut: bool,
+    /// `None`: one ray at a time; `Some((rays, lanes))`: packets of `rays`
+    /// rays in registers of `lanes`, through the top level and into each
+    /// object ([`crate::bvh::instance::PacketObject`]).
+    pub packets: Option<(usize, usize)>,
     pub test: Test,
 }
 
@@ -535,6 +540,14 @@ fn shape(s: &str) -> Option<(usize, usize)> {
     }
 }
 
+/// `packet{R}x{K}` of an objects name: `R` rays, a whole number of
+/// registers of `K` lanes.
+fn objects_packets(s: &str) -> Option<(usize, usize)> {
+    let (rays, lanes) = s.strip_prefix("packet")?.split_once('x')?;
+    let (rays, lanes): (usize, usize) = (number(rays)?, number(lanes)?);
+    (lanes > 0 && rays > 0 && rays.is_multiple_of(lanes)).then_some((rays, lanes))
+}
+
 impl BvhTraversal {
     fn parse(s: &str) -> Option<Self> {
         if s == "scalar" {
@@ -729,12 +742,15 @@ fn parse_name(name: &str, kind: Option<PrimKind>) -> Option<AccelSpec> {
         }
         "objects" => {
             let (body, test) = split_test(rest, kind)?;
-            let (choice, shortcut) = match body {
-                [choice] => (choice, true),
-                [choice, "full"] => (choice, false),
+            let (choice, shortcut, packets) = match body {
+                [choice] => (choice, true, None),
+                [choice, "full"] => (choice, false, None),
+                [choice, p] => (choice, true, Some(objects_packets(p)?)),
+                [choice, "full", p] => (choice, false, Some(objects_packets(p)?)),
                 _ => return None,
             };
             AccelSpec::Objects(ObjectsSpec {
+                packets,
                 forced: match *choice {
                     "auto" => None,
                     s => Some(ObjectStructure::from_name(s)?),
@@ -803,13 +819,18 @@ impl fmt::Display for AccelSpec {
                 KdTraversal::Packet { lanes } => write!(f, "kd-sah-packet{lanes}-{}", s.test),
             },
             AccelSpec::List(s) => write!(f, "list-scalar-{}", s.test),
-            AccelSpec::Objects(s) => write!(
-                f,
-                "objects-{}{}-{}",
-                s.forced.map_or("auto", |k| k.name()),
-                if s.shortcut { "" } else { "-full" },
-                s.test
-            ),
+            AccelSpec::Objects(s) => {
+                write!(
+                    f,
+                    "objects-{}{}",
+                    s.forced.map_or("auto", |k| k.name()),
+                    if s.shortcut { "" } else { "-full" },
+                )?;
+                if let Some((rays, lanes)) = s.packets {
+                    write!(f, "-packet{rays}x{lanes}")?;
+                }
+                write!(f, "-{}", s.test)
+            }
             AccelSpec::Obvhs(s) => write!(f, "obvhs-{}-{}", s.tree, s.preset),
             AccelSpec::Embree(s) => write!(
                 f,

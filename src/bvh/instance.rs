@@ -32,6 +32,10 @@ use glam::{Affine3A, DAffine3, DVec3, Vec3};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+mod packet;
+pub use packet::PacketObject;
+pub(crate) use packet::lane_by_lane;
+
 /// The lanes of the top level's wide nodes: 16 children where the build
 /// has AVX-512, else 8.
 #[cfg(target_feature = "avx512f")]

@@ -335,7 +335,7 @@ impl TreePacketCount for PacketCounters {
 /// chunk's reciprocals are the same IEEE divisions as [`Ray::new`]'s, so
 /// they are taken as they are, bit for bit.
 #[inline]
-fn lane_ray<K: Lanes>(c: &RayChunk<K>, i: usize) -> Ray {
+pub(crate) fn lane_ray<K: Lanes>(c: &RayChunk<K>, i: usize) -> Ray {
     let lane = |v: &V3<K>| Vec3::new(v.x.lane(i), v.y.lane(i), v.z.lane(i));
     Ray::with_reciprocal(
         lane(&c.origin),
@@ -569,7 +569,7 @@ const PACK_LANES_PER_TEST: usize = 8;
 /// place (a packet's chunks are reused from packet to packet), and returns
 /// its whole-packet data.
 #[inline(always)]
-fn load_packet<K: Lanes, const R: usize>(
+pub(crate) fn load_packet<K: Lanes, const R: usize>(
     chunks: &mut [RayChunk<K>; R],
     rays: &RayStream,
     positions: &[u32],

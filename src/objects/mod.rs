@@ -26,13 +26,16 @@ pub use choose::{Candidate, CostModel, ObjectChoice, ObjectsBuild, Partition};
 
 use crate::aabb::Aabb;
 use crate::accel::spec::ObjectStructure;
-use crate::bvh::instance::Object;
+use crate::bvh::instance::{Object, PacketObject, lane_by_lane};
 use crate::bvh::wide::{BlockTest, WideLanes};
 use crate::bvh::{BuildParams, Builder, Bvh, SignOrdered, TraversalCounters, WideBlockBvh};
 use crate::geometry::{GeometryError, Triangle};
 use crate::grid::{Bricked, Grid, GridCounters, GridParams, Insertion};
+use crate::hits::NO_HIT;
 use crate::kd::{KdParams, KdTree};
+use crate::packet::RayChunk;
 use crate::ray::{Hit, Ray};
+use crate::simd::{Lanes, Mask};
 use std::time::Instant;
 
 /// The lanes of an object's wide BVH: 16 children per node where the build
@@ -296,6 +299,45 @@ impl<I: BlockTest> SceneObject<I> {
             ObjectAccel::Wide16(w) => each(w, self.first_id, rays, hits, first),
             ObjectAccel::Kd(k) => each(k, self.first_id, rays, hits, first),
             ObjectAccel::Grid(g) => each(g, self.first_id, rays, hits, first),
+        }
+    }
+}
+
+/// A binary BVH object traces packets by its packet kernel; the other
+/// structures trace each lane alone, the structure matched once per
+/// packet.
+impl<I: BlockTest> PacketObject for SceneObject<I> {
+    fn traces_packets(&self) -> bool {
+        matches!(self.accel, ObjectAccel::Bvh2(_))
+    }
+
+    #[inline]
+    fn trace_chunks<K: Lanes, const R: usize, const ANY: bool>(
+        &self,
+        chunks: &mut [RayChunk<K>; R],
+    ) {
+        let scene = |h: Hit| self.to_scene(h);
+        match &self.accel {
+            ObjectAccel::Bvh2(b) => {
+                b.trace_chunks::<K, R, ANY>(chunks);
+                for c in chunks.iter_mut() {
+                    let mut bits = c.valid.bits();
+                    while bits != 0 {
+                        let i = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        let prim = K::ids_lane(c.prim, i);
+                        if prim != NO_HIT {
+                            K::ids_set_lane(&mut c.prim, i, prim + self.first_id);
+                        }
+                    }
+                }
+            }
+            ObjectAccel::Wide(w) | ObjectAccel::Sbvh(w) => {
+                lane_by_lane(chunks, |r| w.trace::<ANY>(r).map(scene))
+            }
+            ObjectAccel::Wide16(w) => lane_by_lane(chunks, |r| w.trace::<ANY>(r).map(scene)),
+            ObjectAccel::Kd(k) => lane_by_lane(chunks, |r| k.trace::<ANY>(r).map(scene)),
+            ObjectAccel::Grid(g) => lane_by_lane(chunks, |r| g.trace::<ANY>(r).map(scene)),
         }
     }
 }

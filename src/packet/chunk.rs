@@ -99,7 +99,7 @@ impl<K: Lanes> RayChunk<K> {
     /// `tmax`; invalid lanes already padding), with their per-ray constants
     /// and no hit yet.
     #[inline(always)]
-    fn from_columns(col: [K; 8]) -> Self {
+    pub(crate) fn from_columns(col: [K; 8]) -> Self {
         // A valid ray has `tmin <= tmax` (`Ray::validate`); invalid rays and
         // padding hold the empty interval `+inf > -inf`.
         let valid = col[6].le(col[7]);

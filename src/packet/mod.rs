@@ -27,10 +27,11 @@ mod tests;
 pub use chunk::RayChunk;
 pub use schedule::{PacketGroups, for_each_packet, for_each_tile, group_rays, tile_shape};
 pub(crate) use schedule::{for_each_tile_pixels, prefetch_rows};
+pub(crate) use soa::PAD;
 #[cfg(test)]
 use soa::band_position;
 pub use soa::{BAND_ROWS, BLOCK, IMAGE_BAND_ROWS, MAX_LANES, RaySoA, RayStream};
-use soa::{PAD, band_position_xy, gather_rays};
+use soa::{band_position_xy, gather_rays};
 
 use crate::ray::{NO_HIT, Ray};
 use crate::scene::CameraBasis;

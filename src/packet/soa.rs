@@ -73,7 +73,7 @@ pub(super) fn band_position_xy(x: usize, y: usize, width: usize, height: usize) 
 }
 
 /// Padding values of an inert lane, per [`RaySoA`] column.
-pub(super) const PAD: [f32; 8] = [
+pub(crate) const PAD: [f32; 8] = [
     0.0,
     0.0,
     0.0,

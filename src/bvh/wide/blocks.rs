@@ -12,8 +12,8 @@
 use super::node::{Handle, WideLanes, WideNode};
 use crate::bvh::leaf::{LeafTest, PrimLeaves};
 use crate::geometry::{
-    Intersector, LaneHit, MollerTrumbore, PacketIntersector, Plucker, Triangle, Watertight,
-    WatertightLanes, moller_trumbore_edge_lanes, plucker_lanes, watertight_lanes,
+    LaneHit, MollerTrumbore, PacketIntersector, Plucker, Triangle, Watertight, WatertightLanes,
+    moller_trumbore_edge_lanes, plucker_lanes, watertight_lanes,
 };
 use crate::ray::{Hit, Ray};
 use crate::simd::{Lanes, Mask, V3};
@@ -50,7 +50,7 @@ const _: () = assert!(std::mem::size_of::<Block<wide::f32x16>>() == 14 * 64);
 
 /// A triangle test that tests a whole [`Block`] in one pass, each lane
 /// computing bit for bit what the test's one-triangle form computes.
-pub trait BlockTest: Intersector<Triangle> + 'static {
+pub trait BlockTest: PacketIntersector<Triangle> + 'static {
     /// The ray's constants in every lane.
     type BlockRay<K: Lanes>: Copy;
     /// What a block stores of a triangle of vertices `v` in its three
