@@ -372,6 +372,15 @@ fn packets_through_two_level_scenes_hit_exactly_the_scalar_hits() {
         .count();
     assert!(hits > rays.len() / 4, "the rays hit the scene ({hits})");
     check_packets_against_scalar("transformed", &scene, &rays);
+    // One instance per top-level leaf: the duplicates sit in leaves of
+    // their own, entered in either order, so their ties are decided by the
+    // rule and not by the order of a leaf's instances.
+    let one_per_leaf = BuildParams {
+        max_leaf_size: 1,
+        ..BuildParams::default()
+    };
+    let scene = TwoLevel::build(built(&meshes), &instances, one_per_leaf).unwrap();
+    check_packets_against_scalar("one instance per leaf", &scene, &rays);
 
     // An empty scene: every packet misses.
     let empty = TwoLevel::build(built(&meshes), &[], BuildParams::default()).unwrap();

@@ -147,9 +147,19 @@ impl<S: Object> InstanceLeaves<S> {
                 let (lo, hi) = self.object_boxes[placed.object as usize];
                 let offset = rebase_distance(lo, hi, o, d, ray.tmin as f64, tmax as f64);
                 if offset > 0.0 {
-                    // Widened by an ulp so that rounding cannot cut off a
-                    // hit at exactly `tmax`; hits past it are dropped.
-                    let local_tmax = ((tmax as f64 - offset) as f32).next_up();
+                    // Every local `t'` whose distance in the scene,
+                    // `offset + t'` rounded to f32, is at most `tmax`: up to
+                    // half an ulp of `tmax` past it, rounded up; hits past
+                    // `tmax` are dropped. Less would lose, where `offset`
+                    // is large, a hit at exactly the `tmax` another
+                    // instance's hit set, and make ties between instances
+                    // depend on the order they are entered in.
+                    let slack = if tmax.is_finite() {
+                        0.5 * (tmax.next_up() - tmax) as f64
+                    } else {
+                        0.0
+                    };
+                    let local_tmax = ((tmax as f64 - offset + slack) as f32).next_up();
                     let origin = (o + d * offset).as_vec3();
                     (Ray::new(origin, d.as_vec3(), 0.0, local_tmax), offset)
                 } else {
