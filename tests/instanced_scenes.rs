@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::Rng;
+use common::{Rng, assert_batch_calls_give};
 use glam::{Affine3A, Quat, Vec3};
 use volley::accel::{AccelError, build_accelerator};
 use volley::bvh::BuildParams;
@@ -174,6 +174,11 @@ fn every_structure_traces_instances_as_the_reference_does() {
             batch, hits,
             "{name}: the batch call gives the single-ray hits"
         );
+        for shape in ["packet64x8", "packet256x16"] {
+            let packets = name.replace("-wt", &format!("-{shape}-wt"));
+            let p = build_accelerator(&packets, &scene, BuildParams::default()).unwrap();
+            assert_batch_calls_give(&packets, p.as_ref(), &rays, &hits);
+        }
         for (k, (ray, h)) in rays.iter().zip(&hits).enumerate() {
             assert_eq!(
                 accel.any_hit(ray),

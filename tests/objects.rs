@@ -179,6 +179,14 @@ fn every_choice_hits_what_the_flat_bvh_hits() {
     ] {
         let a = build_accelerator(name, &scene, BuildParams::default()).unwrap();
         assert_eq!(a.name(), name);
+        // Packets through the objects give the one-ray hits, bit for bit.
+        let want: Vec<Option<Hit>> = rays.iter().map(|r| a.closest_hit(r)).collect();
+        for shape in ["packet64x8", "packet256x16"] {
+            let packets = name.replace("-wt", &format!("-{shape}-wt"));
+            let p = build_accelerator(&packets, &scene, BuildParams::default()).unwrap();
+            assert_eq!(p.name(), packets);
+            assert_batch_calls_give(&packets, p.as_ref(), &rays, &want);
+        }
         assert_same(
             name,
             tris,
@@ -496,6 +504,25 @@ fn the_dielectric_shortcut_gives_the_full_traversals_hits() {
         build_accelerator("objects-auto-full-wt", &scene, BuildParams::default()).unwrap();
     let flat =
         build_accelerator("bvh2-sah-sign-scalar-wt", &scene, BuildParams::default()).unwrap();
+    // Packets: the shortcut's rays are taken out of the packets, and the
+    // others traced in packets, all with the one-ray hits.
+    let want: Vec<Option<Hit>> = rays.iter().map(|r| with.closest_hit(r)).collect();
+    for name in [
+        "objects-auto-packet64x8-wt",
+        "objects-auto-full-packet256x8-wt",
+    ] {
+        let p = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+        assert_batch_calls_give(name, p.as_ref(), &rays, &want);
+        // Half the batch starts inside the slab, the other half does not.
+        let mixed: Vec<Ray> = rays
+            .iter()
+            .skip(refracted - 500)
+            .take(1000)
+            .copied()
+            .collect();
+        let mixed_want: Vec<Option<Hit>> = mixed.iter().map(|r| with.closest_hit(r)).collect();
+        assert_batch_calls_give(name, p.as_ref(), &mixed, &mixed_want);
+    }
     let mut exits = 0;
     for (i, r) in rays.iter().enumerate() {
         let (a, full, f) = (

@@ -365,3 +365,49 @@ pub fn inside_rays(b: &volley::aabb::Aabb, n: usize, seed: u64) -> Vec<Ray> {
         })
         .collect()
 }
+
+/// Every batch call of `accel` (its rays as a list, as an image, as a
+/// stream with its SoA form, and occlusion) gives `want`, the single-ray
+/// hits: same instance, triangle and `t`, `u`, `v` bits.
+pub fn assert_batch_calls_give(
+    what: &str,
+    accel: &dyn volley::accel::Accelerator,
+    rays: &[Ray],
+    want: &[Option<volley::ray::Hit>],
+) {
+    use volley::packet::{RaySoA, RayStream};
+    let bits = |h: &Option<volley::ray::Hit>| {
+        h.map(|h| {
+            (
+                h.instance,
+                h.prim,
+                h.t.to_bits(),
+                h.u.to_bits(),
+                h.v.to_bits(),
+            )
+        })
+    };
+    let check = |call: &str, got: &[Option<volley::ray::Hit>]| {
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
+            assert_eq!(bits(g), bits(w), "{what}, {call}: ray {i}");
+        }
+    };
+    let mut got = vec![None; rays.len()];
+    accel.trace(rays, &mut got);
+    check("trace", &got);
+    let width = (2..=64)
+        .rev()
+        .find(|w| rays.len().is_multiple_of(*w))
+        .unwrap_or(1);
+    accel.trace_image(rays, width, &mut got);
+    check("trace_image", &got);
+    let soa = RaySoA::new(rays, None);
+    let stream = RayStream::new(rays, &soa);
+    accel.trace_stream(&stream, None, &mut got);
+    check("trace_stream", &got);
+    let mut occluded = vec![false; rays.len()];
+    accel.occluded_stream(&stream, None, &mut occluded);
+    for (i, (o, w)) in occluded.iter().zip(want).enumerate() {
+        assert_eq!(*o, w.is_some(), "{what}, occluded_stream: ray {i}");
+    }
+}
