@@ -31,13 +31,18 @@ pub struct ObjectsAccelerator<I: BlockTest> {
     name: String,
 }
 
+/// A scene of objects under its top level.
+type Scene<I> = TwoLevel<SceneObject<I>>;
+
 /// The two-level scene's packet kernels at one packet shape, chosen when
 /// the accelerator is built: a batch makes one call through them.
 pub struct Packets<I: BlockTest> {
     /// Rays per packet and lanes per register.
     pub shape: (usize, usize),
-    pub trace: fn(&TwoLevel<SceneObject<I>>, &RayStream, &mut [Option<Hit>], Option<usize>),
-    pub occluded: fn(&TwoLevel<SceneObject<I>>, &RayStream, &mut [bool], Option<usize>),
+    /// [`TwoLevel::trace_packets`] at that shape.
+    pub trace: fn(&Scene<I>, &RayStream, &mut [Option<Hit>], Option<usize>),
+    /// [`TwoLevel::occluded_packets`] at that shape.
+    pub occluded: fn(&Scene<I>, &RayStream, &mut [bool], Option<usize>),
 }
 
 impl<I: BlockTest> Packets<I> {
