@@ -33,6 +33,10 @@ pub struct ObjectsAccelerator<I: BlockTest> {
 
 /// A scene of objects under its top level.
 type Scene<I> = TwoLevel<SceneObject<I>>;
+/// A packet kernel's closest-hit call: rays, one hit each, image width.
+type TraceCall<I> = fn(&Scene<I>, &RayStream, &mut [Option<Hit>], Option<usize>);
+/// A packet kernel's occlusion call: rays, one answer each, image width.
+type OccludedCall<I> = fn(&Scene<I>, &RayStream, &mut [bool], Option<usize>);
 
 /// The two-level scene's packet kernels at one packet shape, chosen when
 /// the accelerator is built: a batch makes one call through them.
@@ -40,9 +44,9 @@ pub struct Packets<I: BlockTest> {
     /// Rays per packet and lanes per register.
     pub shape: (usize, usize),
     /// [`TwoLevel::trace_packets`] at that shape.
-    pub trace: fn(&Scene<I>, &RayStream, &mut [Option<Hit>], Option<usize>),
+    pub trace: TraceCall<I>,
     /// [`TwoLevel::occluded_packets`] at that shape.
-    pub occluded: fn(&Scene<I>, &RayStream, &mut [bool], Option<usize>),
+    pub occluded: OccludedCall<I>,
 }
 
 impl<I: BlockTest> Packets<I> {
