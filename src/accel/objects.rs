@@ -10,7 +10,7 @@ use crate::bvh::wide::BlockTest;
 use crate::bvh::{BuildParams, SignOrdered};
 use crate::geometry::Triangle;
 use crate::objects::choose::{CostModel, ObjectsError, build_objects};
-use crate::objects::{ObjectChoice, ObjectsBuild, Partition, SceneObject};
+use crate::objects::{ObjectChoice, ObjectsBuild, PACKET_LANES, Partition, SceneObject};
 use crate::packet::RayStream;
 use crate::ray::{Hit, NO_INSTANCE, Ray};
 use crate::scene::ObjectSpan;
@@ -91,7 +91,7 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
             packets.as_ref().map(|p| p.shape),
             "the packet kernels of the named shape"
         );
-        let build = build_objects::<I>(
+        let mut build = build_objects::<I>(
             tris,
             spans,
             instances,
@@ -99,6 +99,17 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
             params,
             &CostModel::FITTED,
         )?;
+        if packets.is_some() {
+            let start = std::time::Instant::now();
+            for (k, o) in build.scene.leaves.objects.iter_mut().enumerate() {
+                o.keep_packet_tree(tris, params)
+                    .map_err(|source| ObjectsError::Geometry {
+                        object: format!("structure {k}'s tree for packets"),
+                        source,
+                    })?;
+            }
+            build.build_ms += start.elapsed().as_secs_f64() * 1e3;
+        }
         let name = AccelSpec::Objects(ObjectsSpec {
             test: I::TEST,
             ..spec
@@ -412,7 +423,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
                 .objects
                 .iter()
                 .chain(self.build.shortcuts.iter().map(|c| &c.object))
-                .map(|o| o.accel.bytes())
+                .map(|o| o.bytes())
                 .sum::<usize>()
     }
 
@@ -466,11 +477,16 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
                 match &self.packets {
                     None => "one ray at a time".to_string(),
                     Some(p) => format!(
-                        "packets of {} rays in registers of {}; {} of {} structures trace packets, the others each lane alone",
+                        "packets of {} rays in registers of {}; {} of {} structures trace chunks that {} or more lanes enter by a binary tree's packets ({} kept beside another tree), the others each lane alone",
                         p.shape.0,
                         p.shape.1,
-                        objects.iter().filter(|o| o.traces_packets()).count(),
-                        objects.len()
+                        objects
+                            .iter()
+                            .filter(|o| o.packet_lanes() != u32::MAX)
+                            .count(),
+                        objects.len(),
+                        PACKET_LANES,
+                        objects.iter().filter(|o| o.packet_tree.is_some()).count(),
                     ),
                 },
             ),

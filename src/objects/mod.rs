@@ -239,10 +239,22 @@ pub struct SceneObject<I: BlockTest> {
     pub accel: ObjectAccel<I>,
     /// Added to the structure's primitive ids to make the scene's.
     pub first_id: u32,
+    /// Its triangles: the scene's `first_id..first_id + primitives`.
+    pub primitives: u32,
+    /// For packets, where the structure has no packet kernel: the binary
+    /// SAH BVH over the same triangles, which traces the chunks that enough
+    /// lanes enter ([`SceneObject::keep_packet_tree`]).
+    pub packet_tree: Option<Bvh<Triangle, I>>,
     bounds: Aabb,
     /// Building this object's structure, in milliseconds.
     pub build_ms: f64,
 }
+
+/// The fewest lanes of a chunk entering an object that its packet kernel
+/// traces; chunks with fewer trace each lane alone by the object's own
+/// structure: the hybrid of Benthin, Wald, Woop, Ernst and Mark 2012, at
+/// an object's entry.
+pub const PACKET_LANES: u32 = 3;
 
 impl<I: BlockTest> SceneObject<I> {
     /// `structure` over the scene's triangles `tris[first_id..]`, `tris`
@@ -258,9 +270,41 @@ impl<I: BlockTest> SceneObject<I> {
         Ok(SceneObject {
             accel,
             first_id,
+            primitives: tris.len() as u32,
+            packet_tree: None,
             bounds: crate::geometry::bounds_of(tris),
             build_ms: start.elapsed().as_secs_f64() * 1e3,
         })
+    }
+
+    /// Builds the binary tree packets trace, where the structure is
+    /// another tree: `tris` are the scene's triangles (the object's from
+    /// `first_id`). Every tree finds the binary tree's closest hits, bit
+    /// for bit, with the same triangle test; a grid may not (a closer hit
+    /// on a triangle whose box the ray misses, which the grid's padded
+    /// cells reach), so a grid object keeps none and traces each lane
+    /// alone.
+    pub fn keep_packet_tree(
+        &mut self,
+        tris: &[Triangle],
+        params: BuildParams,
+    ) -> Result<(), GeometryError> {
+        if matches!(
+            self.accel,
+            ObjectAccel::Wide(_)
+                | ObjectAccel::Sbvh(_)
+                | ObjectAccel::Wide16(_)
+                | ObjectAccel::Kd(_)
+        ) {
+            let (lo, n) = (self.first_id as usize, self.primitives as usize);
+            self.packet_tree = Some(Bvh::build(&tris[lo..lo + n], params)?);
+        }
+        Ok(())
+    }
+
+    /// Bytes of its structure and of the packets' tree.
+    pub fn bytes(&self) -> usize {
+        self.accel.bytes() + self.packet_tree.as_ref().map_or(0, |b| b.bytes())
     }
 
     #[inline(always)]
@@ -303,12 +347,15 @@ impl<I: BlockTest> SceneObject<I> {
     }
 }
 
-/// A binary BVH object traces packets by its packet kernel; the other
-/// structures trace each lane alone, the structure matched once per
-/// packet.
+/// Packets are traced by the binary BVH's packet kernel: the object's own
+/// structure, or the tree kept for packets. Without either, each lane is
+/// traced alone.
 impl<I: BlockTest> PacketObject for SceneObject<I> {
-    fn traces_packets(&self) -> bool {
-        matches!(self.accel, ObjectAccel::Bvh2(_))
+    fn packet_lanes(&self) -> u32 {
+        match (&self.accel, &self.packet_tree) {
+            (ObjectAccel::Bvh2(_), _) | (_, Some(_)) => PACKET_LANES,
+            _ => u32::MAX,
+        }
     }
 
     #[inline]
@@ -316,28 +363,21 @@ impl<I: BlockTest> PacketObject for SceneObject<I> {
         &self,
         chunks: &mut [RayChunk<K>; R],
     ) {
-        let scene = |h: Hit| self.to_scene(h);
-        match &self.accel {
-            ObjectAccel::Bvh2(b) => {
-                b.trace_chunks::<K, R, ANY>(chunks);
-                for c in chunks.iter_mut() {
-                    let mut bits = c.valid.bits();
-                    while bits != 0 {
-                        let i = bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
-                        let prim = K::ids_lane(c.prim, i);
-                        if prim != NO_HIT {
-                            K::ids_set_lane(&mut c.prim, i, prim + self.first_id);
-                        }
-                    }
+        let tree = match (&self.accel, &self.packet_tree) {
+            (ObjectAccel::Bvh2(b), _) | (_, Some(b)) => b,
+            _ => return lane_by_lane(chunks, |r| self.trace::<ANY>(r)),
+        };
+        tree.trace_chunks::<K, R, ANY>(chunks);
+        for c in chunks.iter_mut() {
+            let mut bits = c.valid.bits();
+            while bits != 0 {
+                let i = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let prim = K::ids_lane(c.prim, i);
+                if prim != NO_HIT {
+                    K::ids_set_lane(&mut c.prim, i, prim + self.first_id);
                 }
             }
-            ObjectAccel::Wide(w) | ObjectAccel::Sbvh(w) => {
-                lane_by_lane(chunks, |r| w.trace::<ANY>(r).map(scene))
-            }
-            ObjectAccel::Wide16(w) => lane_by_lane(chunks, |r| w.trace::<ANY>(r).map(scene)),
-            ObjectAccel::Kd(k) => lane_by_lane(chunks, |r| k.trace::<ANY>(r).map(scene)),
-            ObjectAccel::Grid(g) => lane_by_lane(chunks, |r| g.trace::<ANY>(r).map(scene)),
         }
     }
 }

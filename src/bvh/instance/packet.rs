@@ -35,10 +35,12 @@ use std::ops::Range;
 
 /// An object that traces packets of rays in its own frame.
 pub trait PacketObject: Object {
-    /// Whether [`PacketObject::trace_chunks`] is a packet kernel (else each
-    /// lane is traced alone).
-    fn traces_packets(&self) -> bool {
-        false
+    /// The fewest entering lanes of a chunk that
+    /// [`PacketObject::trace_chunks`] traces; chunks with fewer trace each
+    /// lane alone by [`Object::trace`]. `u32::MAX` (the default): the
+    /// object has no packet kernel.
+    fn packet_lanes(&self) -> u32 {
+        u32::MAX
     }
 
     /// Traces the valid lanes of `chunks` (rays in the object's frame, with
@@ -86,8 +88,9 @@ fn set_hit<K: Lanes>(c: &mut RayChunk<K>, i: usize, h: &Hit) {
 /// A one-level BVH traces an object's packets by its packet kernel, in the
 /// notes' sign order.
 impl<P: Primitive, I: PacketIntersector<P>> PacketObject for Bvh<P, I> {
-    fn traces_packets(&self) -> bool {
-        true
+    /// Every chunk a lane enters.
+    fn packet_lanes(&self) -> u32 {
+        1
     }
 
     #[inline]
@@ -130,11 +133,12 @@ impl<P: Primitive, I: PacketIntersector<P>> PacketObject for Bvh<P, I> {
 
 impl<S: PacketObject> InstanceLeaves<S> {
     /// Instance `k` tested against the lanes `masks` of the chunks `hit`
-    /// (lanes that entered the leaf's box): their rays traced through its
-    /// object as one packet, each lane keeping the closer of its hit and
-    /// the one it held (its instance in `slot`). With `ANY`, a lane's hit
-    /// empties its interval, and chunks left with no live lane leave
-    /// `alive`.
+    /// (lanes that entered the leaf's box), each lane keeping the closer of
+    /// its hit there and the one it held (its instance in `slot`). Chunks
+    /// that at least [`PacketObject::packet_lanes`] lanes enter are traced
+    /// through the object as one packet, the lanes of the others one by one
+    /// by the scalar leaf test. With `ANY`, a lane's hit empties its
+    /// interval, and chunks left with no live lane leave `alive`.
     #[inline(always)]
     fn enter_packet<K: Lanes, const R: usize, const ANY: bool>(
         &self,
@@ -144,6 +148,69 @@ impl<S: PacketObject> InstanceLeaves<S> {
         hit: u32,
         alive: &mut u32,
     ) {
+        let object = &self.objects[self.placed[k].object as usize];
+        let threshold = object.packet_lanes();
+        let mut dense = 0u32;
+        let mut rest = hit;
+        while rest != 0 {
+            let c = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            let lanes = masks[c] & chunks[c].valid;
+            if lanes.bits().count_ones() >= threshold {
+                dense |= 1 << c;
+            } else {
+                self.enter_lanes::<K, ANY>(k, &mut chunks[c], lanes.bits());
+            }
+        }
+        if dense != 0 {
+            self.enter_chunks::<K, R, ANY>(k, chunks, masks, dense);
+        }
+        if ANY {
+            let mut rest = hit;
+            while rest != 0 {
+                let c = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                if chunks[c].tmin.le(chunks[c].tmax).none() {
+                    *alive &= !(1 << c);
+                }
+            }
+        }
+    }
+
+    /// The lanes `bits` of a chunk tested against instance `k` one at a
+    /// time, by the scalar leaf test.
+    #[inline(always)]
+    fn enter_lanes<K: Lanes, const ANY: bool>(&self, k: usize, ch: &mut RayChunk<K>, bits: u32) {
+        let mut bits = bits;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let ray = lane_ray(ch, i);
+            let held = Hit::from_lane(ch.prim, ch.tmax, ch.u, ch.v, i)
+                .map(|b| b.in_instance(K::ids_lane(ch.slot, i)));
+            let (mut best, mut tmax) = (held, ray.tmax);
+            let found = self.test_with::<ANY>(&ray, k..k + 1, &mut best, &mut tmax, |o, r| {
+                o.trace::<ANY>(r)
+            });
+            if ANY && found {
+                ch.tmin.set_lane(i, f32::INFINITY);
+            }
+            if let Some(h) = best.filter(|_| best != held) {
+                set_hit(ch, i, &h);
+            }
+        }
+    }
+
+    /// The lanes `masks` of the chunks `dense` taken into instance `k`'s
+    /// frame and traced through its object as one packet.
+    #[inline(always)]
+    fn enter_chunks<K: Lanes, const R: usize, const ANY: bool>(
+        &self,
+        k: usize,
+        chunks: &mut [RayChunk<K>; R],
+        masks: &[K::Mask; R],
+        dense: u32,
+    ) {
         let placed = &self.placed[k];
         let object = &self.objects[placed.object as usize];
         let id = self.ids[k];
@@ -152,7 +219,7 @@ impl<S: PacketObject> InstanceLeaves<S> {
         let mut offsets = [[0.0f64; MAX_LANES]; R];
         let mut local: [RayChunk<K>; R] = std::array::from_fn(|c| {
             let ch = &chunks[c];
-            let m = if hit >> c & 1 != 0 {
+            let m = if dense >> c & 1 != 0 {
                 masks[c] & ch.valid
             } else {
                 K::mask_splat(false)
@@ -189,7 +256,10 @@ impl<S: PacketObject> InstanceLeaves<S> {
             }
         });
         object.trace_chunks::<K, R, ANY>(&mut local);
-        for c in 0..R {
+        let mut rest = dense;
+        while rest != 0 {
+            let c = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
             let (ch, lc) = (&mut chunks[c], &local[c]);
             let mut bits = lc.valid.bits();
             while bits != 0 {
@@ -202,19 +272,13 @@ impl<S: PacketObject> InstanceLeaves<S> {
                 if ANY {
                     // The packet's first hit has no distance to check
                     // against the scene's interval: a moved ray's verdict
-                    // is its scalar kernel's.
+                    // is its scalar leaf test's.
                     if offset > 0.0 {
-                        let ray = lane_ray(ch, i);
-                        let mut best = None;
-                        let mut tmax = ray.tmax;
-                        if !self.test_with::<true>(&ray, k..k + 1, &mut best, &mut tmax, |o, r| {
-                            o.trace::<true>(r)
-                        }) {
-                            continue;
-                        }
+                        self.enter_lanes::<K, true>(k, ch, 1 << i);
+                    } else {
+                        set_hit(ch, i, &h.in_instance(id));
+                        ch.tmin.set_lane(i, f32::INFINITY);
                     }
-                    set_hit(ch, i, &h.in_instance(id));
-                    ch.tmin.set_lane(i, f32::INFINITY);
                     continue;
                 }
                 if offset > 0.0 {
@@ -229,9 +293,6 @@ impl<S: PacketObject> InstanceLeaves<S> {
                 if best.is_none_or(|b| h.closer_than(&b)) {
                     set_hit(ch, i, &h);
                 }
-            }
-            if ANY && ch.tmin.le(ch.tmax).none() {
-                *alive &= !(1 << c);
             }
         }
     }
