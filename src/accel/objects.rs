@@ -177,7 +177,8 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
     /// Closest hits of `stream` by the packet kernels `p`. Rays that start
     /// inside a proven dielectric take the shortcut, and the others are
     /// traced in packets: as the stream holds them (image tiles for an
-    /// image) when no ray took it, else gathered into a list of their own.
+    /// image) when no ray took it, else gathered into a list of their own
+    /// (nothing is copied when every ray or none takes it).
     fn trace_packets(
         &self,
         p: &Packets<I>,
@@ -187,17 +188,23 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
     ) {
         assert_eq!(stream.len(), hits.len(), "one hit per ray");
         if self.shortcut && !self.build.shortcuts.is_empty() {
-            let (mut rest, mut at) = (Vec::new(), Vec::new());
+            // The rays that take the shortcut, in order.
+            let mut taken = Vec::new();
             for (k, r) in stream.rays.iter().enumerate() {
-                match self.shortcut_hit(r) {
-                    Some(h) => hits[k] = Some(h),
-                    None => {
-                        rest.push(*r);
+                if let Some(h) = self.shortcut_hit(r) {
+                    hits[k] = Some(h);
+                    taken.push(k);
+                }
+            }
+            if !taken.is_empty() {
+                let mut next = taken.iter().copied().peekable();
+                let mut at = Vec::with_capacity(stream.len() - taken.len());
+                for k in 0..stream.len() {
+                    if next.next_if_eq(&k).is_none() {
                         at.push(k);
                     }
                 }
-            }
-            if rest.len() < stream.len() {
+                let rest: Vec<Ray> = at.iter().map(|&k| stream.rays[k]).collect();
                 let mut traced = vec![None; rest.len()];
                 (p.trace)(
                     &self.build.scene,

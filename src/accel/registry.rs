@@ -295,6 +295,9 @@ pub fn build_spec(
 /// - three uniform grids: exact and bounding-box insertion, and a bricked
 ///   nested grid, the latter also by coherent grid traversal of 64-ray
 ///   tiles (its best packet shape on primary rays);
+/// - the kd-tree one ray at a time and in 8-lane packets;
+/// - the scene of objects with each structure chosen, one ray at a time
+///   and in packets of 64 rays in registers of 8;
 /// - obvhs's BVH2 and CWBVH at its fast, medium and slow presets;
 /// - with feature `embree`, Embree's four query calls at build quality
 ///   high, its 16-ray packets at medium and with the robust scene flag, and
@@ -369,7 +372,12 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                 )
         }
         AccelSpec::List(_) => false,
-        AccelSpec::Objects(o) => o.forced.is_none() && o.shortcut && o.test == Test::Watertight,
+        AccelSpec::Objects(o) => {
+            o.forced.is_none()
+                && o.shortcut
+                && o.test == Test::Watertight
+                && matches!(o.packets, None | Some((64, 8)))
+        }
         AccelSpec::Obvhs(o) => matches!(
             o.preset,
             ObvhsPreset::Fast | ObvhsPreset::Medium | ObvhsPreset::Slow
