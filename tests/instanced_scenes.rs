@@ -174,7 +174,7 @@ fn every_structure_traces_instances_as_the_reference_does() {
             batch, hits,
             "{name}: the batch call gives the single-ray hits"
         );
-        for shape in ["packet64x8", "packet256x16"] {
+        for shape in ["packet64x8", "packet256x16", "stream16384x8"] {
             let packets = name.replace("-wt", &format!("-{shape}-wt"));
             let p = build_accelerator(&packets, &scene, BuildParams::default()).unwrap();
             assert_batch_calls_give(&packets, p.as_ref(), &rays, &hits);

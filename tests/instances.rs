@@ -242,9 +242,10 @@ fn one_level_hits_name_no_instance() {
     assert_eq!(h.instance, NO_INSTANCE);
 }
 
-/// Every ray's two-level packet hit against its scalar hit, bits and all,
-/// and its packet occlusion against its scalar any-hit, for packets of one
-/// and of several registers, from a ray list and as image tiles.
+/// Every ray's two-level packet and stream hit against its scalar hit,
+/// bits and all, and its packet and stream occlusion against its scalar
+/// any-hit: packets of one and of several registers, from a ray list and
+/// as image tiles, and streams of several sizes.
 fn check_packets_against_scalar(label: &str, scene: &TwoLevel<Mesh>, rays: &[Ray]) {
     use volley::packet::{RaySoA, RayStream};
     use wide::{f32x4, f32x8, f32x16};
@@ -294,6 +295,28 @@ fn check_packets_against_scalar(label: &str, scene: &TwoLevel<Mesh>, rays: &[Ray
             |s, r, o, w| s.occluded_packets::<f32x16, 16>(r, o, w),
         ),
     ];
+    // Streams: of the whole list and of short streams, thinned to one
+    // ray at a time early and late, their leaf tests 8 and 16 lanes wide.
+    for (stream_rays, single_below) in [(rays.len(), 8), (100, 1), (1000, 64)] {
+        let mut got = vec![None; rays.len()];
+        let mut occ = vec![false; rays.len()];
+        for lanes in [8, 16] {
+            if lanes == 8 {
+                scene.trace_streams::<f32x8>(rays, &mut got, stream_rays, single_below);
+                scene.occluded_streams::<f32x8>(rays, &mut occ, stream_rays, single_below);
+            } else {
+                scene.trace_streams::<f32x16>(rays, &mut got, stream_rays, single_below);
+                scene.occluded_streams::<f32x16>(rays, &mut occ, stream_rays, single_below);
+            }
+            for i in 0..rays.len() {
+                let what = format!(
+                    "{label}, streams of {stream_rays} ({single_below}, {lanes} lanes): ray {i}"
+                );
+                assert_eq!(bits(&got[i]), bits(&want[i]), "{what}");
+                assert_eq!(occ[i], any[i], "{what} occlusion");
+            }
+        }
+    }
     for (shape, trace, occluded) in shapes {
         for (s, stream) in streams.iter().enumerate() {
             for image_width in [None, width] {
@@ -318,7 +341,7 @@ fn check_packets_against_scalar(label: &str, scene: &TwoLevel<Mesh>, rays: &[Ray
 }
 
 #[test]
-fn packets_through_two_level_scenes_hit_exactly_the_scalar_hits() {
+fn packets_and_streams_through_two_level_scenes_hit_exactly_the_scalar_hits() {
     let meshes = meshes();
     let mut rng = Rng::new(23);
     // Transformed instances of both objects, some overlapping, and exact

@@ -181,7 +181,7 @@ fn every_choice_hits_what_the_flat_bvh_hits() {
         assert_eq!(a.name(), name);
         // Packets through the objects give the one-ray hits, bit for bit.
         let want: Vec<Option<Hit>> = rays.iter().map(|r| a.closest_hit(r)).collect();
-        for shape in ["packet64x8", "packet256x16"] {
+        for shape in ["packet64x8", "packet256x16", "stream16384x8"] {
             let packets = name.replace("-wt", &format!("-{shape}-wt"));
             let p = build_accelerator(&packets, &scene, BuildParams::default()).unwrap();
             assert_eq!(p.name(), packets);
@@ -510,6 +510,7 @@ fn the_dielectric_shortcut_gives_the_full_traversals_hits() {
     for name in [
         "objects-auto-packet64x8-wt",
         "objects-auto-full-packet256x8-wt",
+        "objects-auto-stream16384x16-wt",
     ] {
         let p = build_accelerator(name, &scene, BuildParams::default()).unwrap();
         assert_batch_calls_give(name, p.as_ref(), &rays, &want);

@@ -78,13 +78,13 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // blocks in 2 arities × 4 orders × 3 builders with the watertight test; kd-trees: 3 tests × (1 scalar + 3 packet
     // names); 4 lists; scenes of objects: 2 tests × 9 choices (auto and
     // eight structures) × with and without the dielectric shortcut × one
-    // ray at a time and 3 packet shapes.
+    // ray at a time, 3 packet shapes and 2 stream widths.
     let bvh = 3 * 4 * 3 + 3 * 3 * 3 * (8 + 6) + 2 * 3 * 2 * 3 + 4 * 3;
     let wide = 3 * 4 * 3 * (3 + 3) + 2 * 4 * 3;
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
     let kd = 3 * (1 + 3);
-    let objects = 2 * 9 * 2 * 4;
+    let objects = 2 * 9 * 2 * 6;
     assert_eq!(volley.count(), bvh + wide + grid + kd + 4 + objects);
 }
 

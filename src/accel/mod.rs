@@ -20,14 +20,14 @@ pub mod spec;
 mod wide;
 
 pub use bvh::{BvhAccelerator, BvhPacketAccelerator, BvhStreamAccelerator};
-pub use objects::{Decision, ObjectsAccelerator, Packets};
+pub use objects::{Batches, Decision, ObjectsAccelerator};
 pub use registry::{
     AccelError, Entry, Registry, Set, build_accelerator, build_spec, names_for, parse_accelerator,
     registry, takes_instances,
 };
 pub use spec::{
     AccelSpec, BvhSpec, BvhTraversal, Family, GridSpec, GridTraversal, ObjectStructure,
-    ObjectsSpec, PrimKind, Test,
+    ObjectsSpec, ObjectsTraversal, PrimKind, Test,
 };
 pub use wide::{WideAccelerator, WideBlockAccelerator};
 

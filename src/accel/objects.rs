@@ -4,10 +4,11 @@
 //! ([`crate::bvh::instance::PacketObject`]).
 
 use super::Accelerator;
-use super::spec::{AccelSpec, ObjectStructure, ObjectsSpec};
+use super::spec::{AccelSpec, ObjectStructure, ObjectsSpec, ObjectsTraversal};
 use crate::bvh::instance::{Instance, Object, PacketObject, TwoLevel};
 use crate::bvh::wide::BlockTest;
 use crate::bvh::{BuildParams, SignOrdered};
+use crate::bvh::{DEFAULT_SINGLE_BELOW, DEFAULT_STREAM_RAYS};
 use crate::geometry::Triangle;
 use crate::objects::choose::{CostModel, ObjectsError, build_objects};
 use crate::objects::{ObjectChoice, ObjectsBuild, PACKET_LANES, Partition, SceneObject};
@@ -26,8 +27,8 @@ pub struct ObjectsAccelerator<I: BlockTest> {
     pub shortcut: bool,
     /// Whether the scene is instanced: hits keep their instance.
     instanced: bool,
-    /// The packet kernels, for a name that traces packets.
-    packets: Option<Packets<I>>,
+    /// The batch kernels, for a name that traces packets or streams.
+    batches: Option<Batches<I>>,
     name: String,
 }
 
@@ -38,24 +39,47 @@ type TraceCall<I> = fn(&Scene<I>, &RayStream, &mut [Option<Hit>], Option<usize>)
 /// A packet kernel's occlusion call: rays, one answer each, image width.
 type OccludedCall<I> = fn(&Scene<I>, &RayStream, &mut [bool], Option<usize>);
 
-/// The two-level scene's packet kernels at one packet shape, chosen when
-/// the accelerator is built: a batch makes one call through them.
-pub struct Packets<I: BlockTest> {
-    /// Rays per packet and lanes per register.
-    pub shape: (usize, usize),
-    /// [`TwoLevel::trace_packets`] at that shape.
+/// The two-level scene's batch kernels (packets or streams) at one shape,
+/// chosen when the accelerator is built: a batch makes one call through
+/// them.
+pub struct Batches<I: BlockTest> {
+    pub traversal: ObjectsTraversal,
+    /// Closest hits: [`TwoLevel::trace_packets`] or
+    /// [`TwoLevel::trace_streams`] at that shape.
     pub trace: TraceCall<I>,
-    /// [`TwoLevel::occluded_packets`] at that shape.
+    /// Occlusion: [`TwoLevel::occluded_packets`] or
+    /// [`TwoLevel::occluded_streams`].
     pub occluded: OccludedCall<I>,
 }
 
-impl<I: BlockTest> Packets<I> {
-    /// The kernels for packets of `R` registers of `K`.
-    pub fn of<K: Lanes, const R: usize>() -> Self {
-        Packets {
-            shape: (R * K::LANES, K::LANES),
+impl<I: BlockTest> Batches<I> {
+    /// Packets of `R` registers of `K`.
+    pub fn packets<K: Lanes, const R: usize>() -> Self {
+        Batches {
+            traversal: ObjectsTraversal::Packet {
+                rays: R * K::LANES,
+                lanes: K::LANES,
+            },
             trace: |s, rays, hits, w| s.trace_packets::<K, R>(rays, hits, w),
             occluded: |s, rays, occluded, w| s.occluded_packets::<K, R>(rays, occluded, w),
+        }
+    }
+
+    /// Streams of [`DEFAULT_STREAM_RAYS`] rays, leaf tests `K::LANES` at a
+    /// time, streams below [`DEFAULT_SINGLE_BELOW`] rays one ray at a time.
+    pub fn streams<K: Lanes>() -> Self {
+        const BELOW: usize = DEFAULT_SINGLE_BELOW as usize;
+        Batches {
+            traversal: ObjectsTraversal::Stream {
+                rays: DEFAULT_STREAM_RAYS,
+                lanes: K::LANES,
+            },
+            trace: |s, rays, hits, _| {
+                s.trace_streams::<K>(rays.rays, hits, DEFAULT_STREAM_RAYS, BELOW)
+            },
+            occluded: |s, rays, occluded, _| {
+                s.occluded_streams::<K>(rays.rays, occluded, DEFAULT_STREAM_RAYS, BELOW)
+            },
         }
     }
 }
@@ -76,20 +100,22 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
     /// `instances` places the objects of an instanced scene (empty: each
     /// object once, where it lies); its hits then name their instance.
     ///
-    /// `packets` are the kernels of the shape `spec` names, if it names
-    /// packets.
+    /// `batches` are the kernels of the traversal `spec` names, if it names
+    /// packets or streams.
     pub fn build(
         tris: &[Triangle],
         spans: &[ObjectSpan],
         instances: &[Instance],
         spec: ObjectsSpec,
-        packets: Option<Packets<I>>,
+        batches: Option<Batches<I>>,
         params: BuildParams,
     ) -> Result<Self, ObjectsError> {
         assert_eq!(
-            spec.packets,
-            packets.as_ref().map(|p| p.shape),
-            "the packet kernels of the named shape"
+            spec.traversal,
+            batches
+                .as_ref()
+                .map_or(ObjectsTraversal::Scalar, |b| b.traversal),
+            "the batch kernels of the named traversal"
         );
         let mut build = build_objects::<I>(
             tris,
@@ -99,7 +125,7 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
             params,
             &CostModel::FITTED,
         )?;
-        if packets.is_some() {
+        if batches.is_some() {
             let start = std::time::Instant::now();
             for (k, o) in build.scene.leaves.objects.iter_mut().enumerate() {
                 o.keep_packet_tree(tris, params)
@@ -117,7 +143,7 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
         .to_string();
         Ok(ObjectsAccelerator {
             instanced: !instances.is_empty(),
-            packets,
+            batches,
             build,
             shortcut: spec.shortcut,
             name,
@@ -181,7 +207,7 @@ impl<I: BlockTest> ObjectsAccelerator<I> {
     /// (nothing is copied when every ray or none takes it).
     fn trace_packets(
         &self,
-        p: &Packets<I>,
+        p: &Batches<I>,
         stream: &RayStream,
         image_width: Option<usize>,
         hits: &mut [Option<Hit>],
@@ -324,7 +350,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     }
 
     fn trace(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
-        if let Some(p) = &self.packets {
+        if let Some(p) = &self.batches {
             return self.trace_packets(p, &RayStream::of_rays(rays), None, hits);
         }
         let shortcuts = self.shortcut && !self.build.shortcuts.is_empty();
@@ -341,7 +367,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     }
 
     fn trace_image(&self, rays: &[Ray], width: usize, hits: &mut [Option<Hit>]) {
-        match &self.packets {
+        match &self.batches {
             Some(p) => self.trace_packets(p, &RayStream::of_rays(rays), Some(width), hits),
             None => self.trace(rays, hits),
         }
@@ -353,7 +379,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
         image_width: Option<usize>,
         hits: &mut [Option<Hit>],
     ) {
-        match (&self.packets, image_width) {
+        match (&self.batches, image_width) {
             (Some(p), _) => self.trace_packets(p, stream, image_width, hits),
             (None, Some(w)) => self.trace_image(stream.rays, w, hits),
             (None, None) => self.trace(stream.rays, hits),
@@ -368,7 +394,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
         image_width: Option<usize>,
         occluded: &mut [bool],
     ) {
-        match &self.packets {
+        match &self.batches {
             Some(p) => (p.occluded)(&self.build.scene, stream, occluded, image_width),
             None => {
                 for (o, r) in occluded.iter_mut().zip(stream.rays) {
@@ -392,7 +418,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     /// Packet names do not count their work: the scalar path's counts
     /// would not be what the packets did.
     fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<RayWork> {
-        if self.packets.is_some() {
+        if self.batches.is_some() {
             return None;
         }
         let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
@@ -405,7 +431,7 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
     }
 
     fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
-        if self.packets.is_some() {
+        if self.batches.is_some() {
             return WorkSummary::default();
         }
         let (steps, prims) = stream
@@ -481,12 +507,17 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
             ("top wide nodes", b.scene.wide.len().to_string()),
             (
                 "traversal",
-                match &self.packets {
-                    None => "one ray at a time".to_string(),
-                    Some(p) => format!(
-                        "packets of {} rays in registers of {}; {} of {} structures trace chunks that {} or more lanes enter by a binary tree's packets ({} kept beside another tree), the others each lane alone",
-                        p.shape.0,
-                        p.shape.1,
+                match self.batches.as_ref().map(|b| b.traversal) {
+                    None | Some(ObjectsTraversal::Scalar) => "one ray at a time".to_string(),
+                    Some(t) => format!(
+                        "{}; {} of {} structures trace chunks that {} or more lanes enter by a binary tree's packets ({} kept beside another tree), the others each lane alone",
+                        match t {
+                            ObjectsTraversal::Stream { rays, lanes } =>
+                                format!("streams of {rays} rays, leaves {lanes} rays at a time"),
+                            ObjectsTraversal::Packet { rays, lanes } =>
+                                format!("packets of {rays} rays in registers of {lanes}"),
+                            ObjectsTraversal::Scalar => unreachable!(),
+                        },
                         objects
                             .iter()
                             .filter(|o| o.packet_lanes() != u32::MAX)

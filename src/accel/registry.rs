@@ -20,10 +20,11 @@
 
 use super::Accelerator;
 use super::bvh::{BvhAccelerator, BvhPacketAccelerator, BvhStreamAccelerator};
-use super::objects::{ObjectsAccelerator, Packets};
+use super::objects::{Batches, ObjectsAccelerator};
 use super::spec::{
     AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, KdSpec, KdTraversal, Layout,
-    ListSpec, ObjectStructure, ObjectsSpec, Order, PrimKind, Test, WideSpec, WideTraversal,
+    ListSpec, ObjectStructure, ObjectsSpec, ObjectsTraversal, Order, PrimKind, Test, WideSpec,
+    WideTraversal,
 };
 use super::wide::{WideAccelerator, WideBlockAccelerator};
 use crate::bvh::wide::{BlockTest, NodeFormat, QuantLanes, QuantNode, WideLanes, WideNode};
@@ -376,7 +377,10 @@ fn in_report_default(spec: &AccelSpec) -> bool {
             o.forced.is_none()
                 && o.shortcut
                 && o.test == Test::Watertight
-                && matches!(o.packets, None | Some((64, 8)))
+                && matches!(
+                    o.traversal,
+                    ObjectsTraversal::Scalar | ObjectsTraversal::Packet { rays: 64, lanes: 8 }
+                )
         }
         AccelSpec::Obvhs(o) => matches!(
             o.preset,
@@ -971,20 +975,33 @@ fn build_grid_packet<
 }
 
 /// Two-level scenes over the scene's objects: `auto` and each forced
-/// structure, one ray at a time and in packets of 64 rays in registers of
-/// 8 and 256 rays in registers of 8 and 16; Möller–Trumbore with the full
-/// matrix only.
+/// structure, one ray at a time, in packets of 64 rays in registers of 8
+/// and 256 rays in registers of 8 and 16, and as ray streams with leaf
+/// tests of 8 and 16 lanes; Möller–Trumbore with the full matrix only.
 fn objects<I: BlockTest>(r: &mut Vec<Entry>) {
-    objects_traced::<I>(r, None, build_objects::<I>);
-    objects_traced::<I>(r, Some((64, 8)), build_objects_packets::<I, f32x8, 8>);
-    objects_traced::<I>(r, Some((256, 8)), build_objects_packets::<I, f32x8, 32>);
-    objects_traced::<I>(r, Some((256, 16)), build_objects_packets::<I, f32x16, 16>);
+    use ObjectsTraversal::{Packet, Scalar};
+    objects_traced::<I>(r, Scalar, build_objects::<I>);
+    let packets = |rays, lanes| Packet { rays, lanes };
+    objects_traced::<I>(r, packets(64, 8), build_objects_batches::<I, f32x8, 8>);
+    objects_traced::<I>(r, packets(256, 8), build_objects_batches::<I, f32x8, 32>);
+    objects_traced::<I>(r, packets(256, 16), build_objects_batches::<I, f32x16, 16>);
+    for lanes in [8, 16] {
+        let stream = ObjectsTraversal::Stream {
+            rays: crate::bvh::DEFAULT_STREAM_RAYS,
+            lanes,
+        };
+        let build: Constructor = match lanes {
+            8 => build_objects_batches::<I, f32x8, 0>,
+            _ => build_objects_batches::<I, f32x16, 0>,
+        };
+        objects_traced::<I>(r, stream, build);
+    }
 }
 
-/// The objects names traced as `packets` says, built by `build`.
+/// The objects names traced as `traversal` says, built by `build`.
 fn objects_traced<I: BlockTest>(
     r: &mut Vec<Entry>,
-    packets: Option<(usize, usize)>,
+    traversal: ObjectsTraversal,
     build: Constructor,
 ) {
     let by_default = I::TEST == Test::Watertight;
@@ -995,7 +1012,7 @@ fn objects_traced<I: BlockTest>(
             AccelSpec::Objects(ObjectsSpec {
                 forced,
                 shortcut,
-                packets,
+                traversal,
                 test: I::TEST,
             })
         })
@@ -1011,26 +1028,33 @@ fn build_objects<I: BlockTest>(
     build_objects_with::<I>(spec, scene, params, None)
 }
 
-fn build_objects_packets<I: BlockTest, K: Lanes, const R: usize>(
+/// Packets of `R` registers of `K`, or (`R` = 0) streams with leaf tests
+/// of `K`.
+fn build_objects_batches<I: BlockTest, K: Lanes, const R: usize>(
     spec: &AccelSpec,
     scene: &Scene,
     params: BuildParams,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
-    build_objects_with::<I>(spec, scene, params, Some(Packets::of::<K, R>()))
+    let batches = if R == 0 {
+        Batches::streams::<K>()
+    } else {
+        Batches::packets::<K, R>()
+    };
+    build_objects_with::<I>(spec, scene, params, Some(batches))
 }
 
 fn build_objects_with<I: BlockTest>(
     spec: &AccelSpec,
     scene: &Scene,
     params: BuildParams,
-    packets: Option<Packets<I>>,
+    batches: Option<Batches<I>>,
 ) -> Result<Box<dyn Accelerator>, AccelError> {
     let AccelSpec::Objects(s) = *spec else {
         return Err(mismatch(spec));
     };
     let tris = prims::<Triangle>(spec, scene)?;
     let spans = scene.object_spans();
-    let built = ObjectsAccelerator::<I>::build(tris, &spans, &scene.instances, s, packets, params)
+    let built = ObjectsAccelerator::<I>::build(tris, &spans, &scene.instances, s, batches, params)
         .map_err(|e| AccelError::Objects {
             name: spec.to_string(),
             reason: e.to_string(),

@@ -20,11 +20,12 @@
 //!   one ray at a time or in packets of K lanes ([`KdSpec`],
 //!   [`crate::kd`]);
 //! - `list-scalar-{test}`: every primitive against every ray ([`ListSpec`]);
-//! - `objects-{auto|bvh2|wide|wide16|kd|grid|nested|adaptive}[-full][-packet{R}x{K}]-{test}`:
+//! - `objects-{auto|bvh2|wide|wide16|kd|grid|nested|adaptive}[-full][-{packet|stream}{R}x{K}]-{test}`:
 //!   a two-level scene over the scene's objects, each object's structure
 //!   chosen from measured figures or forced, `full` for no dielectric
 //!   shortcut, `packet{R}x{K}` traced in packets of R rays in registers of
-//!   K lanes ([`ObjectsSpec`], [`crate::objects`]);
+//!   K lanes, `stream{R}x{K}` as ray streams of R rays
+//!   ([`ObjectsSpec`], [`ObjectsTraversal`], [`crate::objects`]);
 //! - `obvhs-{bvh2|cwbvh}-{preset}` and `embree-{quality}[-robust]-{call}`:
 //!   the comparison rows.
 //!
@@ -325,7 +326,7 @@ pub struct ListSpec {
 }
 
 /// A two-level scene over the scene's objects:
-/// `objects-{auto|structure}[-full][-packet{R}x{K}]-{test}`. `auto` chooses each object's
+/// `objects-{auto|structure}[-full][-{packet|stream}{R}x{K}]-{test}`. `auto` chooses each object's
 /// structure, and whether to keep the objects apart at all, from figures
 /// measured at build time; a structure name forces it for every object.
 /// Rays that start inside a proven dielectric are traced against it alone
@@ -336,11 +337,55 @@ pub struct ObjectsSpec {
     pub forced: Option<ObjectStructure>,
     /// The dielectric shortcut.
     pub shortcut: bool,
-    /// `None`: one ray at a time; `Some((rays, lanes))`: packets of `rays`
-    /// rays in registers of `lanes`, through the top level and into each
-    /// object ([`crate::bvh::instance::PacketObject`]).
-    pub packets: Option<(usize, usize)>,
+    pub traversal: ObjectsTraversal,
     pub test: Test,
+}
+
+/// How a scene of objects is traced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ObjectsTraversal {
+    /// One ray at a time (no word in the name).
+    Scalar,
+    /// `packet{R}x{K}`: packets of `rays` rays in registers of `lanes`,
+    /// through the top level and into each object
+    /// ([`crate::bvh::instance::PacketObject`]).
+    Packet { rays: usize, lanes: usize },
+    /// `stream{R}x{K}`: ray streams of `rays` rays through the top level,
+    /// whose leaf tests enter the instances `lanes` rays at a time.
+    Stream { rays: usize, lanes: usize },
+}
+
+impl ObjectsTraversal {
+    /// `packet{R}x{K}` (`R` a whole number of registers of `K`) or
+    /// `stream{R}x{K}`.
+    fn parse(s: &str) -> Option<Self> {
+        let (packet, body) = match (s.strip_prefix("packet"), s.strip_prefix("stream")) {
+            (Some(b), _) => (true, b),
+            (_, Some(b)) => (false, b),
+            _ => return None,
+        };
+        let (rays, lanes) = body.split_once('x')?;
+        let (rays, lanes): (usize, usize) = (number(rays)?, number(lanes)?);
+        if lanes == 0 || rays == 0 {
+            return None;
+        }
+        Some(if packet {
+            rays.is_multiple_of(lanes)
+                .then_some(ObjectsTraversal::Packet { rays, lanes })?
+        } else {
+            ObjectsTraversal::Stream { rays, lanes }
+        })
+    }
+}
+
+impl fmt::Display for ObjectsTraversal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ObjectsTraversal::Scalar => Ok(()),
+            ObjectsTraversal::Packet { rays, lanes } => write!(f, "-packet{rays}x{lanes}"),
+            ObjectsTraversal::Stream { rays, lanes } => write!(f, "-stream{rays}x{lanes}"),
+        }
+    }
 }
 
 /// obvhs's BVH2 or CWBVH: `obvhs-{tree}-{preset}`.
@@ -540,14 +585,6 @@ fn shape(s: &str) -> Option<(usize, usize)> {
     }
 }
 
-/// `packet{R}x{K}` of an objects name: `R` rays, a whole number of
-/// registers of `K` lanes.
-fn objects_packets(s: &str) -> Option<(usize, usize)> {
-    let (rays, lanes) = s.strip_prefix("packet")?.split_once('x')?;
-    let (rays, lanes): (usize, usize) = (number(rays)?, number(lanes)?);
-    (lanes > 0 && rays > 0 && rays.is_multiple_of(lanes)).then_some((rays, lanes))
-}
-
 impl BvhTraversal {
     fn parse(s: &str) -> Option<Self> {
         if s == "scalar" {
@@ -742,15 +779,16 @@ fn parse_name(name: &str, kind: Option<PrimKind>) -> Option<AccelSpec> {
         }
         "objects" => {
             let (body, test) = split_test(rest, kind)?;
-            let (choice, shortcut, packets) = match body {
-                [choice] => (choice, true, None),
-                [choice, "full"] => (choice, false, None),
-                [choice, p] => (choice, true, Some(objects_packets(p)?)),
-                [choice, "full", p] => (choice, false, Some(objects_packets(p)?)),
+            let scalar = ObjectsTraversal::Scalar;
+            let (choice, shortcut, traversal) = match body {
+                [choice] => (choice, true, scalar),
+                [choice, "full"] => (choice, false, scalar),
+                [choice, t] => (choice, true, ObjectsTraversal::parse(t)?),
+                [choice, "full", t] => (choice, false, ObjectsTraversal::parse(t)?),
                 _ => return None,
             };
             AccelSpec::Objects(ObjectsSpec {
-                packets,
+                traversal,
                 forced: match *choice {
                     "auto" => None,
                     s => Some(ObjectStructure::from_name(s)?),
@@ -826,10 +864,7 @@ impl fmt::Display for AccelSpec {
                     s.forced.map_or("auto", |k| k.name()),
                     if s.shortcut { "" } else { "-full" },
                 )?;
-                if let Some((rays, lanes)) = s.packets {
-                    write!(f, "-packet{rays}x{lanes}")?;
-                }
-                write!(f, "-{}", s.test)
+                write!(f, "{}-{}", s.traversal, s.test)
             }
             AccelSpec::Obvhs(s) => write!(f, "obvhs-{}-{}", s.tree, s.preset),
             AccelSpec::Embree(s) => write!(

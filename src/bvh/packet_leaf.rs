@@ -18,6 +18,10 @@ pub(crate) trait PacketLeafTest: LeafTest {
     type LanePrepared<K: Lanes>: Copy;
     /// `true` when [`PacketLeafTest::finalize`] does work.
     const FINALIZES: bool;
+    /// `true` when a lane's `slot` holds its hit's instance (the leaves are
+    /// instances, whose hits are final when found), not the item slot
+    /// [`PacketLeafTest::finalize`] reads.
+    const SLOT_IS_INSTANCE: bool = false;
     fn prepare_lanes<K: Lanes>(&self, origin: &V3<K>, dir: &V3<K>) -> Self::LanePrepared<K>;
     /// Makes the per-ray constants of the chunks `hit` not yet in `pre`
     /// (marked in `prepared`): on a chunk's first leaf, so chunks that

@@ -332,7 +332,11 @@ fn test_leaf<T: PacketLeafTest, K: Lanes, const ANY: bool>(
                 inv_dir.z.sign_negative(),
             ],
             prim: ids_from_fn::<K>(|k| best(k).map_or(NO_HIT, |h| h.prim)),
-            slot: ids_from_fn::<K>(|k| lane(k).map_or(u32::MAX, |r| s.slot[r])),
+            slot: ids_from_fn::<K>(|k| match lane(k) {
+                Some(r) if T::SLOT_IS_INSTANCE => hits[r].map_or(u32::MAX, |h| h.instance),
+                Some(r) => s.slot[r],
+                None => u32::MAX,
+            }),
             u: K::from_fn(|k| best(k).map_or(0.0, |h| h.u)),
             v: K::from_fn(|k| best(k).map_or(0.0, |h| h.v)),
         }];
@@ -357,9 +361,15 @@ fn test_leaf<T: PacketLeafTest, K: Lanes, const ANY: bool>(
                 s.tmax[r] = f32::NEG_INFINITY;
             } else if prim != NO_HIT {
                 let t = c.tmax.lane(k);
-                hits[r] = Some(Hit::new(prim, t, c.u.lane(k), c.v.lane(k)));
+                let hit = Hit::new(prim, t, c.u.lane(k), c.v.lane(k));
+                let slot = K::ids_lane(c.slot, k);
+                hits[r] = Some(if T::SLOT_IS_INSTANCE {
+                    hit.in_instance(slot)
+                } else {
+                    hit
+                });
                 s.tmax[r] = t;
-                s.slot[r] = K::ids_lane(c.slot, k);
+                s.slot[r] = slot;
             }
         }
     }

@@ -25,6 +25,7 @@ use crate::bvh::leaf::PrimLeaves;
 use crate::bvh::order::SignOrdered;
 use crate::bvh::packet::{PacketOptions, TreePacketCount, lane_ray, load_packet, trace_chunks};
 use crate::bvh::packet_leaf::{PackScratch, PacketLeafTest};
+use crate::bvh::stream::{StreamScratch, trace_stream};
 use crate::count::NoCount;
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::hits::NO_HIT;
@@ -298,11 +299,13 @@ impl<S: PacketObject> InstanceLeaves<S> {
     }
 }
 
-/// The instances as the top level's packet leaf test. Hits are final when
-/// found (the instance in `slot`), so nothing is finalized.
+/// The instances as the top level's packet leaf test, for packets and for
+/// ray streams ([`crate::bvh::stream`]). Hits are final when found (the
+/// instance in `slot`), so nothing is finalized.
 impl<S: PacketObject> PacketLeafTest for InstanceLeaves<S> {
     type LanePrepared<K: Lanes> = ();
     const FINALIZES: bool = false;
+    const SLOT_IS_INSTANCE: bool = true;
 
     #[inline(always)]
     fn prepare_lanes<K: Lanes>(&self, _: &V3<K>, _: &V3<K>) {}
@@ -420,5 +423,65 @@ impl<S: PacketObject> TwoLevel<S> {
             );
             done(&chunks, ids);
         });
+    }
+}
+
+impl<S: PacketObject> TwoLevel<S> {
+    /// Closest hits of `rays` traced as streams of `stream_rays` rays
+    /// through the binary top level (dynamic ray stream traversal,
+    /// [`crate::bvh::stream`]), their leaf tests `K::LANES` rays at a time
+    /// into each instance: exactly [`TwoLevel::closest_hit`]'s hits.
+    /// Streams thinned below `single_below` rays finish one ray at a time.
+    pub fn trace_streams<K: Lanes>(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Option<Hit>],
+        stream_rays: usize,
+        single_below: usize,
+    ) {
+        assert_eq!(rays.len(), hits.len(), "one hit per ray");
+        let mut scratch = StreamScratch::default();
+        let n = stream_rays.max(1);
+        for (r, h) in rays.chunks(n).zip(hits.chunks_mut(n)) {
+            trace_stream::<_, SignOrdered, K, _, false>(
+                &self.nodes,
+                &self.leaves,
+                r,
+                h,
+                single_below,
+                &mut scratch,
+                &mut NoCount,
+            );
+        }
+    }
+
+    /// Occlusion of `rays` traced as streams, as in
+    /// [`TwoLevel::trace_streams`]: exactly [`TwoLevel::any_hit`] per ray.
+    pub fn occluded_streams<K: Lanes>(
+        &self,
+        rays: &[Ray],
+        occluded: &mut [bool],
+        stream_rays: usize,
+        single_below: usize,
+    ) {
+        assert_eq!(rays.len(), occluded.len(), "one answer per ray");
+        let mut scratch = StreamScratch::default();
+        let n = stream_rays.max(1);
+        let mut hits = vec![None; n.min(rays.len())];
+        for (r, o) in rays.chunks(n).zip(occluded.chunks_mut(n)) {
+            let h = &mut hits[..r.len()];
+            trace_stream::<_, SignOrdered, K, _, true>(
+                &self.nodes,
+                &self.leaves,
+                r,
+                h,
+                single_below,
+                &mut scratch,
+                &mut NoCount,
+            );
+            for (o, h) in o.iter_mut().zip(h.iter()) {
+                *o = h.is_some();
+            }
+        }
     }
 }
