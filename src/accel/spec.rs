@@ -883,6 +883,45 @@ mod tests {
     use super::*;
 
     #[test]
+    fn objects_names_take_a_traversal_after_the_shortcut() {
+        let parse = |n: &str| match AccelSpec::parse(n, PrimKind::Triangle) {
+            Some(AccelSpec::Objects(s)) => Some((s.shortcut, s.traversal)),
+            _ => None,
+        };
+        use ObjectsTraversal::{Packet, Scalar, Stream};
+        assert_eq!(parse("objects-auto-wt"), Some((true, Scalar)));
+        assert_eq!(
+            parse("objects-wide-full-packet64x8-wt"),
+            Some((false, Packet { rays: 64, lanes: 8 }))
+        );
+        assert_eq!(
+            parse("objects-auto-stream16384x16-wt"),
+            Some((
+                true,
+                Stream {
+                    rays: 16384,
+                    lanes: 16
+                }
+            ))
+        );
+        // Packets are whole registers; no empty shapes; the shortcut word
+        // comes first.
+        for bad in [
+            "objects-auto-packet63x8-wt",
+            "objects-auto-packet0x8-wt",
+            "objects-auto-stream64x0-wt",
+            "objects-auto-packet64x8-full-wt",
+            "objects-auto-packet64-wt",
+            "objects-auto-packet64x8-stream64x8-wt",
+        ] {
+            assert_eq!(parse(bad), None, "{bad}");
+        }
+        let name = "objects-kd-full-stream16384x8-wt";
+        let spec = AccelSpec::parse(name, PrimKind::Triangle).unwrap();
+        assert_eq!(spec.to_string(), name);
+    }
+
+    #[test]
     fn names_without_a_test_take_the_kinds_default() {
         let tri = AccelSpec::parse("bvh2-sah-sign-packet16", PrimKind::Triangle).unwrap();
         assert_eq!(tri.to_string(), "bvh2-sah-sign-packet16-wt");
