@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{Rng, assert_batch_calls_give};
+use common::{Rng, assert_batch_calls_give, hit_bits};
 use glam::{Affine3A, Quat, Vec3};
 use volley::accel::{AccelError, build_accelerator};
 use volley::bvh::BuildParams;
@@ -193,17 +193,7 @@ fn every_structure_traces_instances_as_the_reference_does() {
             None => first = Some(hits.clone()),
             Some(f) => {
                 for (k, (a, b)) in f.iter().zip(&hits).enumerate() {
-                    let bits = |h: &Option<Hit>| {
-                        h.map(|h| {
-                            (
-                                h.instance,
-                                h.prim,
-                                h.t.to_bits(),
-                                h.u.to_bits(),
-                                h.v.to_bits(),
-                            )
-                        })
-                    };
+                    let bits = hit_bits;
                     assert_eq!(bits(a), bits(b), "{name} against {}: ray {k}", names[0]);
                 }
             }

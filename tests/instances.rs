@@ -249,17 +249,7 @@ fn one_level_hits_name_no_instance() {
 fn check_packets_against_scalar(label: &str, scene: &TwoLevel<Mesh>, rays: &[Ray]) {
     use volley::packet::{RaySoA, RayStream};
     use wide::{f32x4, f32x8, f32x16};
-    let bits = |h: &Option<Hit>| {
-        h.map(|h| {
-            (
-                h.instance,
-                h.prim,
-                h.t.to_bits(),
-                h.u.to_bits(),
-                h.v.to_bits(),
-            )
-        })
-    };
+    let bits = hit_bits;
     let want: Vec<_> = rays
         .iter()
         .map(|r| scene.closest_hit::<SignOrdered>(r))

@@ -516,6 +516,64 @@ pub const DEFAULT_STREAM_RAYS: usize = 16384;
 /// rays finish one ray at a time (papers.md, "Ray streams").
 pub const DEFAULT_SINGLE_BELOW: u32 = 8;
 
+/// Closest hits of `rays` in the binary tree `nodes` with leaves `leaves`,
+/// traced as streams of `stream_rays` rays ([`trace_stream`] on each
+/// batch, one scratch for all).
+pub(crate) fn trace_in_streams<T: PacketLeafTest, O: ChildOrder, K: Lanes>(
+    nodes: &[Node],
+    leaves: &T,
+    rays: &[Ray],
+    hits: &mut [Option<Hit>],
+    stream_rays: usize,
+    single_below: usize,
+) {
+    assert_eq!(rays.len(), hits.len(), "one hit per ray");
+    let mut scratch = StreamScratch::default();
+    let n = stream_rays.max(1);
+    for (r, h) in rays.chunks(n).zip(hits.chunks_mut(n)) {
+        trace_stream::<_, O, K, _, false>(
+            nodes,
+            leaves,
+            r,
+            h,
+            single_below,
+            &mut scratch,
+            &mut NoCount,
+        );
+    }
+}
+
+/// Occlusion of `rays` in `nodes` with `leaves`, traced as streams as in
+/// [`trace_in_streams`]: `occluded[i]` is whether ray `i` hits anything.
+pub(crate) fn occluded_in_streams<T: PacketLeafTest, O: ChildOrder, K: Lanes>(
+    nodes: &[Node],
+    leaves: &T,
+    rays: &[Ray],
+    occluded: &mut [bool],
+    stream_rays: usize,
+    single_below: usize,
+) {
+    assert_eq!(rays.len(), occluded.len(), "one answer per ray");
+    let mut scratch = StreamScratch::default();
+    let n = stream_rays.max(1);
+    let mut hits = vec![None; n.min(rays.len())];
+    for (r, o) in rays.chunks(n).zip(occluded.chunks_mut(n)) {
+        let h = &mut hits[..r.len()];
+        trace_stream::<_, O, K, _, true>(
+            nodes,
+            leaves,
+            r,
+            h,
+            single_below,
+            &mut scratch,
+            &mut NoCount,
+        );
+        for (o, h) in o.iter_mut().zip(h.iter()) {
+            *o = h.is_some();
+        }
+    }
+}
+
 impl<P: crate::geometry::Primitive, I: crate::geometry::PacketIntersector<P>> super::Bvh<P, I> {
     /// Closest hits of `rays` traced as streams of `stream_rays` rays
     /// (dynamic ray stream traversal, [`self`](mod@self)), children in order
@@ -528,19 +586,14 @@ impl<P: crate::geometry::Primitive, I: crate::geometry::PacketIntersector<P>> su
         stream_rays: usize,
         single_below: usize,
     ) {
-        let mut scratch = StreamScratch::default();
-        let n = stream_rays.max(1);
-        for (r, h) in rays.chunks(n).zip(hits.chunks_mut(n)) {
-            trace_stream::<_, O, K, _, false>(
-                &self.nodes,
-                &self.leaves,
-                r,
-                h,
-                single_below,
-                &mut scratch,
-                &mut NoCount,
-            );
-        }
+        trace_in_streams::<_, O, K>(
+            &self.nodes,
+            &self.leaves,
+            rays,
+            hits,
+            stream_rays,
+            single_below,
+        )
     }
 
     /// Occlusion of `rays` traced as streams: `occluded[i]` is
@@ -552,25 +605,14 @@ impl<P: crate::geometry::Primitive, I: crate::geometry::PacketIntersector<P>> su
         stream_rays: usize,
         single_below: usize,
     ) {
-        assert_eq!(rays.len(), occluded.len(), "one answer per ray");
-        let mut scratch = StreamScratch::default();
-        let n = stream_rays.max(1);
-        let mut hits = vec![None; n.min(rays.len())];
-        for (r, o) in rays.chunks(n).zip(occluded.chunks_mut(n)) {
-            let h = &mut hits[..r.len()];
-            trace_stream::<_, O, K, _, true>(
-                &self.nodes,
-                &self.leaves,
-                r,
-                h,
-                single_below,
-                &mut scratch,
-                &mut NoCount,
-            );
-            for (o, h) in o.iter_mut().zip(h.iter()) {
-                *o = h.is_some();
-            }
-        }
+        occluded_in_streams::<_, O, K>(
+            &self.nodes,
+            &self.leaves,
+            rays,
+            occluded,
+            stream_rays,
+            single_below,
+        )
     }
 
     /// [`super::Bvh::trace_streams`], also counting each ray's work into

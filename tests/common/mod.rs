@@ -366,6 +366,20 @@ pub fn inside_rays(b: &volley::aabb::Aabb, n: usize, seed: u64) -> Vec<Ray> {
         .collect()
 }
 
+/// A hit as the bits that must agree: instance, triangle, and `t`, `u`,
+/// `v` bit for bit.
+pub fn hit_bits(h: &Option<volley::ray::Hit>) -> Option<(u32, u32, u32, u32, u32)> {
+    h.map(|h| {
+        (
+            h.instance,
+            h.prim,
+            h.t.to_bits(),
+            h.u.to_bits(),
+            h.v.to_bits(),
+        )
+    })
+}
+
 /// Every batch call of `accel` (its rays as a list, as an image, as a
 /// stream with its SoA form, and occlusion) gives `want`, the single-ray
 /// hits: same instance, triangle and `t`, `u`, `v` bits.
@@ -376,17 +390,7 @@ pub fn assert_batch_calls_give(
     want: &[Option<volley::ray::Hit>],
 ) {
     use volley::packet::{RaySoA, RayStream};
-    let bits = |h: &Option<volley::ray::Hit>| {
-        h.map(|h| {
-            (
-                h.instance,
-                h.prim,
-                h.t.to_bits(),
-                h.u.to_bits(),
-                h.v.to_bits(),
-            )
-        })
-    };
+    let bits = hit_bits;
     let check = |call: &str, got: &[Option<volley::ray::Hit>]| {
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
             assert_eq!(bits(g), bits(w), "{what}, {call}: ray {i}");

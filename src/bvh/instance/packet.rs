@@ -25,7 +25,7 @@ use crate::bvh::leaf::PrimLeaves;
 use crate::bvh::order::SignOrdered;
 use crate::bvh::packet::{PacketOptions, TreePacketCount, lane_ray, load_packet, trace_chunks};
 use crate::bvh::packet_leaf::{PackScratch, PacketLeafTest};
-use crate::bvh::stream::{StreamScratch, trace_stream};
+use crate::bvh::stream::{occluded_in_streams, trace_in_streams};
 use crate::count::NoCount;
 use crate::geometry::{PacketIntersector, Primitive};
 use crate::hits::NO_HIT;
@@ -439,20 +439,14 @@ impl<S: PacketObject> TwoLevel<S> {
         stream_rays: usize,
         single_below: usize,
     ) {
-        assert_eq!(rays.len(), hits.len(), "one hit per ray");
-        let mut scratch = StreamScratch::default();
-        let n = stream_rays.max(1);
-        for (r, h) in rays.chunks(n).zip(hits.chunks_mut(n)) {
-            trace_stream::<_, SignOrdered, K, _, false>(
-                &self.nodes,
-                &self.leaves,
-                r,
-                h,
-                single_below,
-                &mut scratch,
-                &mut NoCount,
-            );
-        }
+        trace_in_streams::<_, SignOrdered, K>(
+            &self.nodes,
+            &self.leaves,
+            rays,
+            hits,
+            stream_rays,
+            single_below,
+        )
     }
 
     /// Occlusion of `rays` traced as streams, as in
@@ -464,24 +458,13 @@ impl<S: PacketObject> TwoLevel<S> {
         stream_rays: usize,
         single_below: usize,
     ) {
-        assert_eq!(rays.len(), occluded.len(), "one answer per ray");
-        let mut scratch = StreamScratch::default();
-        let n = stream_rays.max(1);
-        let mut hits = vec![None; n.min(rays.len())];
-        for (r, o) in rays.chunks(n).zip(occluded.chunks_mut(n)) {
-            let h = &mut hits[..r.len()];
-            trace_stream::<_, SignOrdered, K, _, true>(
-                &self.nodes,
-                &self.leaves,
-                r,
-                h,
-                single_below,
-                &mut scratch,
-                &mut NoCount,
-            );
-            for (o, h) in o.iter_mut().zip(h.iter()) {
-                *o = h.is_some();
-            }
-        }
+        occluded_in_streams::<_, SignOrdered, K>(
+            &self.nodes,
+            &self.leaves,
+            rays,
+            occluded,
+            stream_rays,
+            single_below,
+        )
     }
 }
