@@ -415,12 +415,10 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
 
     /// Steps are nodes: the top level's, the objects' tree nodes, and a
     /// grid object's cells.
-    /// Packet names do not count their work: the scalar path's counts
-    /// would not be what the packets did.
+    /// Each ray's nodes and primitive tests along its one-ray path, also
+    /// for a name that traces packets or streams: which lanes a packet
+    /// carried idle is not counted.
     fn work_per_ray(&self, stream: &RayStream, _: Option<usize>) -> Option<RayWork> {
-        if self.batches.is_some() {
-            return None;
-        }
         let mut work = RayWork::zeros(stream.len(), "nodes", WorkBasis::Ray, false);
         for (k, r) in stream.rays.iter().enumerate() {
             let (steps, prims) = self.ray_work(r);
@@ -430,10 +428,8 @@ impl<I: BlockTest> Accelerator for ObjectsAccelerator<I> {
         Some(work)
     }
 
+    /// As [`Accelerator::work_per_ray`]: the one-ray path's work.
     fn work(&self, stream: &RayStream, _: Option<usize>) -> WorkSummary {
-        if self.batches.is_some() {
-            return WorkSummary::default();
-        }
         let (steps, prims) = stream
             .rays
             .iter()

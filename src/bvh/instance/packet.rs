@@ -1,12 +1,16 @@
-//! Packets through two-level scenes.
+//! Packets and ray streams through two-level scenes.
 //!
 //! The top level is walked by the binary tree's packet kernel
 //! ([`trace_chunks`], the "first active ray" traversal of Wald, Boulos
-//! and Shirley 2007) with the instances as its leaf test. At an instance
-//! leaf, the lanes whose rays entered the leaf's box are taken into the
-//! instance's frame and traced through its object as one packet
-//! ([`PacketObject`]), as Embree's instance intersector hands the active
-//! lanes of a packet to the instanced scene's packet kernel.
+//! and Shirley 2007), or by dynamic ray stream traversal
+//! ([`crate::bvh::stream`]), with the instances as its leaf test. At an
+//! instance leaf, a chunk whose entering lanes reach the object's
+//! [`PacketObject::packet_lanes`] is taken into the instance's frame and
+//! traced through its object as one packet, as Embree's instance
+//! intersector hands the active lanes of a packet to the instanced scene's
+//! packet kernel; the lanes of a sparser chunk are traced one by one by the
+//! scalar leaf test (the hybrid of Benthin, Wald, Woop, Ernst and Mark
+//! 2012, at the object's entry).
 //!
 //! Each lane's local ray is the scalar path's, bit for bit: an untransformed
 //! instance takes the lane as it is, a transformed one makes the lane's
