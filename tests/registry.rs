@@ -75,12 +75,14 @@ fn every_name_round_trips_through_its_spec_and_is_unique() {
     // grids: 2 layouts × 2 insertions × 2 nestings × (2 scalar + 11 packet
     // names); wide BVHs in 3 arities × 4 orders × 3 builders × (3 tests +
     // triangle blocks with 3 tests), and quantized nodes over triangle
-    // blocks in 2 arities × 4 orders × 3 builders with the watertight test; kd-trees: 3 tests × (1 scalar + 3 packet
+    // blocks in 2 arities × 4 orders × 3 builders with the watertight test,
+    // and packets of 8 rays on 2 arities × 3 builders in the sign order
+    // (blocks with 2 tests, primitive leaves with 2); kd-trees: 3 tests × (1 scalar + 3 packet
     // names); 4 lists; scenes of objects: 2 tests × 9 choices (auto and
     // eight structures) × with and without the dielectric shortcut × one
     // ray at a time, 3 packet shapes and 2 stream widths.
     let bvh = 3 * 4 * 3 + 3 * 3 * 3 * (8 + 6) + 2 * 3 * 2 * 3 + 4 * 3;
-    let wide = 3 * 4 * 3 * (3 + 3) + 2 * 4 * 3;
+    let wide = 3 * 4 * 3 * (3 + 3) + 2 * 4 * 3 + 2 * 3 * 4;
     let grid = 3 * 2 * 2 * 2 * (2 + 11);
     let volley = entries.iter().filter(|e| !e.spec.family().is_comparison());
     let kd = 3 * (1 + 3);

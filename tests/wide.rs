@@ -351,3 +351,103 @@ fn quantized_node_hits_are_the_full_precision_trees_bit_for_bit() {
         None
     );
 }
+
+/// Packets on the wide trees (`bvh{4,8}-…-soa-packet8[h{T}]`): with the
+/// watertight test, every batch call (rays as a list and as an image, a
+/// stream, occlusion) gives the one-ray walk's hits bit for bit, whatever
+/// the hybrid threshold: 0 (packets to the leaves), 8 (any packet short of
+/// a lane goes to single rays), and between. Möller–Trumbore's closest hit
+/// may depend on the visit order (see `blocks_agree`), so its packets are
+/// held to the one-ray walk where the packet's octant is each lane's own:
+/// the list and stream calls, which group rays by octant.
+#[test]
+fn wide_packets_hit_exactly_the_one_ray_walk() {
+    use volley::accel::build_accelerator;
+    use volley::packet::{RaySoA, RayStream};
+    use volley::scene::{Geometry, Scene, auto_camera};
+    let mut scenes: Vec<(String, Vec<Triangle>, Vec<Ray>)> = cases(StressSize::Small)
+        .into_iter()
+        .map(|c| (c.name, c.tris, c.rays))
+        .collect();
+    let tris = soup(4000, 8.0, 31);
+    let bounds = tris
+        .iter()
+        .fold(volley::aabb::Aabb::EMPTY, |b, t| b.union(&t.bounds()));
+    let mut rays = auto_camera(&bounds).basis(48, 32).rays();
+    rays.extend(random_rays(1024, 32));
+    rays.extend(axis_rays(512, 33));
+    rays.extend(invalid_rays());
+    scenes.push(("soup".into(), tris, rays));
+    let names = [
+        "bvh8-sah-sign-soa-packet8-wt",
+        "bvh8-sah-sign-soa-packet8h0-wt",
+        "bvh8-sah-sign-soa-packet8h5-wt",
+        "bvh8-sah-sign-soa-packet8h8-wt",
+        "bvh4-sah-sign-soa-packet8-wt",
+        "bvh4-sah-sign-soa-packet8h0-wt",
+        "bvh8-sbvh-sign-soa-packet8h2-wt",
+        "bvh4-mid-sign-soa-packet8h1-wt",
+        "bvh4-sah-sign-scalar-packet8-wt",
+        "bvh4-sah-sign-scalar-packet8h0-wt",
+        "bvh8-sah-sign-scalar-packet8h0-wt",
+        "bvh8-sbvh-sign-scalar-packet8h6-wt",
+    ];
+    for (what, tris, rays) in &scenes {
+        let scene = Scene::new(
+            what.clone(),
+            Geometry::Triangles(tris.clone()),
+            auto_camera(&bounds),
+        );
+        for name in names {
+            let accel = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+            assert_eq!(accel.name(), name);
+            let want: Vec<_> = rays.iter().map(|r| accel.closest_hit(r)).collect();
+            assert_batch_calls_give(&format!("{what}, {name}"), accel.as_ref(), rays, &want);
+        }
+        for name in [
+            "bvh8-sah-sign-soa-packet8h0-mt",
+            "bvh4-sah-sign-soa-packet8-mt",
+        ] {
+            let accel = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+            let want: Vec<_> = rays.iter().map(|r| accel.closest_hit(r)).collect();
+            let check = |call: &str, got: &[Option<volley::ray::Hit>]| {
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(hit_bits(g), hit_bits(w), "{what}, {name}, {call}: ray {i}");
+                }
+            };
+            let mut got = vec![None; rays.len()];
+            accel.trace(rays, &mut got);
+            check("trace", &got);
+            let soa = RaySoA::new(rays, None);
+            accel.trace_stream(&RayStream::new(rays, &soa), None, &mut got);
+            check("trace_stream", &got);
+        }
+    }
+}
+
+/// Packets on wide trees of spheres (primitive leaves, each sphere against
+/// every lane, hits finalized from their lanes): every batch call gives the
+/// one-ray walk's hits bit for bit.
+#[test]
+fn wide_sphere_packets_hit_exactly_the_one_ray_walk() {
+    use volley::accel::build_accelerator;
+    use volley::scene::{Geometry, Scene, auto_camera, sphere_flake};
+    let spheres = sphere_flake(2);
+    let bounds = spheres
+        .iter()
+        .fold(volley::aabb::Aabb::EMPTY, |b, s| b.union(&s.bounds()));
+    let mut rays = auto_camera(&bounds).basis(40, 24).rays();
+    rays.extend(random_rays(800, 41));
+    rays.extend(axis_rays(400, 42));
+    let scene = Scene::new("flake", Geometry::Spheres(spheres), auto_camera(&bounds));
+    for name in [
+        "bvh4-sah-sign-scalar-packet8-sphere",
+        "bvh8-sah-sign-scalar-packet8h0-sphere",
+        "bvh4-mid-sign-scalar-packet8h8-sphere",
+    ] {
+        let accel = build_accelerator(name, &scene, BuildParams::default()).unwrap();
+        let want: Vec<_> = rays.iter().map(|r| accel.closest_hit(r)).collect();
+        assert!(want.iter().filter(|h| h.is_some()).count() > rays.len() / 10);
+        assert_batch_calls_give(name, accel.as_ref(), &rays, &want);
+    }
+}

@@ -23,10 +23,12 @@ use super::bvh::{BvhAccelerator, BvhPacketAccelerator, BvhStreamAccelerator};
 use super::objects::{Batches, ObjectsAccelerator};
 use super::spec::{
     AccelSpec, BvhSpec, BvhTraversal, GridSpec, GridTraversal, KdSpec, KdTraversal, Layout,
-    ListSpec, ObjectStructure, ObjectsSpec, ObjectsTraversal, Order, PrimKind, Test, WideSpec,
-    WideTraversal,
+    ListSpec, ObjectStructure, ObjectsSpec, ObjectsTraversal, Order, PrimKind, Test, WidePacket,
+    WideSpec, WideTraversal,
 };
-use super::wide::{WideAccelerator, WideBlockAccelerator};
+use super::wide::{WideAccelerator, WideBlockAccelerator, WidePacketAccelerator};
+use crate::bvh::PrimLeaves;
+use crate::bvh::wide::blocks::TriangleBlocks;
 use crate::bvh::wide::{BlockTest, NodeFormat, QuantLanes, QuantNode, WideLanes, WideNode};
 use crate::bvh::{
     BuildParams, Builder, ChildOrder, DistanceOrdered, LeftFirst, PacketOrder, ReversedSign,
@@ -145,6 +147,8 @@ impl Registry {
         wide_blocks::<f32x4>(&mut r);
         wide_blocks::<f32x8>(&mut r);
         wide_blocks::<f32x16>(&mut r);
+        wide_packets::<f32x4>(&mut r);
+        wide_packets::<f32x8>(&mut r);
         plucker_bvh(&mut r);
         quantized_blocks::<f32x8>(&mut r);
         quantized_blocks::<f32x16>(&mut r);
@@ -337,6 +341,20 @@ fn in_report_default(spec: &AccelSpec) -> bool {
                         }
                 }
             }
+        }
+        AccelSpec::Wide(WideSpec {
+            packet: Some(p),
+            arity,
+            builder,
+            traversal,
+            test,
+            ..
+        }) => {
+            arity == 4
+                && builder == Builder::Sah
+                && traversal == WideTraversal::Scalar
+                && test == Test::Watertight
+                && p.lanes == 8
         }
         AccelSpec::Wide(w) => {
             w.builder == Builder::Sah
@@ -754,6 +772,7 @@ fn wide_order<P: ScenePrimitive, I: PacketIntersector<P>, O: ChildOrder, K: Wide
             builder,
             order: O::ORDER,
             traversal: WideTraversal::Scalar,
+            packet: None,
             test: I::TEST,
         })
     });
@@ -797,10 +816,88 @@ fn wide_block<O: ChildOrder, K: WideLanes, T: BlockTest, N: NodeFormat<K>>(r: &m
             builder,
             order: O::ORDER,
             traversal,
+            packet: None,
             test: T::TEST,
         })
     });
     add(r, specs, by_default, build);
+}
+
+/// Packets of one register of 8 rays on the wide trees of `K::LANES`
+/// children, in the sign order: over SoA triangle blocks with the
+/// watertight test and Möller–Trumbore, and over primitive leaves with the
+/// watertight test and spheres. The threshold the name gives is read at
+/// run time.
+fn wide_packets<K: WideLanes>(r: &mut Vec<Entry>) {
+    use WideTraversal::{Scalar, Soa};
+    let blocks_wt = build_wide_block_packets::<K, f32x8, Watertight>;
+    let blocks_mt = build_wide_block_packets::<K, f32x8, MollerTrumbore>;
+    let prims_wt = build_wide_prim_packets::<Triangle, Watertight, K, f32x8>;
+    let spheres = build_wide_prim_packets::<Sphere, SphereIntersector, K, f32x8>;
+    wide_packet::<K, f32x8>(r, Soa, Test::Watertight, blocks_wt);
+    wide_packet::<K, f32x8>(r, Soa, Test::MollerTrumbore, blocks_mt);
+    wide_packet::<K, f32x8>(r, Scalar, Test::Watertight, prims_wt);
+    wide_packet::<K, f32x8>(r, Scalar, Test::Sphere, spheres);
+}
+
+fn wide_packet<K: WideLanes, L: Lanes>(
+    r: &mut Vec<Entry>,
+    leaves: WideTraversal,
+    test: Test,
+    build: Constructor,
+) {
+    let specs = Builder::ALL.into_iter().map(|builder| {
+        AccelSpec::Wide(WideSpec {
+            arity: K::LANES,
+            builder,
+            order: Order::Sign,
+            traversal: leaves,
+            packet: Some(WidePacket {
+                lanes: L::LANES,
+                threshold: None,
+            }),
+            test,
+        })
+    });
+    add(r, specs, true, Some(build));
+}
+
+/// The threshold a wide packet name gives.
+fn wide_threshold(spec: &AccelSpec) -> Option<u32> {
+    match *spec {
+        AccelSpec::Wide(WideSpec { packet, .. }) => packet.and_then(|p| p.threshold),
+        _ => None,
+    }
+}
+
+fn build_wide_block_packets<K: WideLanes, L: Lanes, T: BlockTest>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let (params, tris) = wide_parts::<Triangle>(spec, scene, params)?;
+    Ok(Box::new(WidePacketAccelerator::<
+        K,
+        L,
+        TriangleBlocks<K::BlockLanes, T>,
+    >::build_blocks(
+        tris, params, wide_threshold(spec)
+    )?))
+}
+
+fn build_wide_prim_packets<P: ScenePrimitive, I: PacketIntersector<P>, K: WideLanes, L: Lanes>(
+    spec: &AccelSpec,
+    scene: &Scene,
+    params: BuildParams,
+) -> Result<Box<dyn Accelerator>, AccelError> {
+    let (params, prims) = wide_parts::<P>(spec, scene, params)?;
+    Ok(Box::new(
+        WidePacketAccelerator::<K, L, PrimLeaves<P, I>>::build_prims(
+            prims,
+            params,
+            wide_threshold(spec),
+        )?,
+    ))
 }
 
 /// The Plücker test's one-ray binary BVH in every order (the sign order by

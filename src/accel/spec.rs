@@ -8,11 +8,14 @@
 //!   lanes), `packet{K}h{T}` (with hybrid threshold T) or
 //!   `packet{R}x{K}[p]` (large packets of R rays in registers of K lanes,
 //!   `p` for packed leaves);
-//! - `bvh{N}-{builder}-{order}-{scalar|soa|soaq}-{test}`, `N` 4, 8 or 16:
-//!   a wide BVH collapsed from the binary one ([`WideSpec`]), its leaves
-//!   tested one primitive at a time or as SoA triangle blocks, `soaq` with
-//!   the nodes' boxes quantized to 8 bits a plane; order `sign`
-//!   is the octant order that generalizes the notes' sign order;
+//! - `bvh{N}-{builder}-{order}-{scalar|soa|soaq}[-packet{K}[h{T}]]-{test}`,
+//!   `N` 4, 8 or 16: a wide BVH collapsed from the binary one
+//!   ([`WideSpec`]), its leaves tested one primitive at a time or as SoA
+//!   triangle blocks, `soaq` with the nodes' boxes quantized to 8 bits a
+//!   plane; order `sign` is the octant order that generalizes the notes'
+//!   sign order; `packet{K}` traces packets of one register of K rays,
+//!   `h{T}` handing nodes that fewer than T lanes reach to single rays
+//!   ([`WidePacket`]);
 //! - `grid-{insertion}-{layout}-{flat|nested}-{traversal}-{test}[-mbox]`: a
 //!   uniform grid ([`GridSpec`]); traversal `scalar`, `packet{K}`,
 //!   `packet{K}u`, `cgt{K}` or `cgt{R}x{K}`;
@@ -261,15 +264,51 @@ pub struct BvhSpec {
     pub test: Test,
 }
 
-/// A wide BVH: `bvh{arity}-{builder}-{order}-{traversal}-{test}`.
+/// A wide BVH:
+/// `bvh{arity}-{builder}-{order}-{traversal}[-packet{K}[h{T}]]-{test}`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct WideSpec {
     /// 4, 8 or 16 children per node.
     pub arity: usize,
     pub builder: Builder,
     pub order: Order,
+    /// The leaves (and node format) the tree is made of.
     pub traversal: WideTraversal,
+    /// `None`: one ray at a time; else packets of one register of rays.
+    pub packet: Option<WidePacket>,
     pub test: Test,
+}
+
+/// Packets on a wide tree (`packet{lanes}[h{threshold}]`): one register
+/// of `lanes` rays, each child tested against every lane, handing its
+/// lanes to the one-ray walk at nodes that fewer than `threshold` reach
+/// ([`crate::bvh::wide::packet`](mod@crate::bvh::wide)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct WidePacket {
+    pub lanes: usize,
+    /// `None`: the default ([`crate::accel::wide::DEFAULT_WIDE_THRESHOLD`]).
+    pub threshold: Option<u32>,
+}
+
+impl WidePacket {
+    fn parse(s: &str) -> Option<Self> {
+        let body = s.strip_prefix("packet")?;
+        let (lanes, threshold) = match body.split_once('h') {
+            Some((l, t)) => (number(l)?, Some(number(t)?)),
+            None => (number(body)?, None),
+        };
+        (threshold.unwrap_or(0) as usize <= lanes).then_some(WidePacket { lanes, threshold })
+    }
+}
+
+impl fmt::Display for WidePacket {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "packet{}", self.lanes)?;
+        match self.threshold {
+            Some(t) => write!(f, "h{t}"),
+            None => Ok(()),
+        }
+    }
 }
 
 keywords! {
@@ -552,6 +591,18 @@ impl AccelSpec {
                 },
                 ..s
             }),
+            AccelSpec::Wide(
+                s @ WideSpec {
+                    packet: Some(WidePacket { lanes, .. }),
+                    ..
+                },
+            ) => AccelSpec::Wide(WideSpec {
+                packet: Some(WidePacket {
+                    lanes,
+                    threshold: None,
+                }),
+                ..s
+            }),
             s => s,
         }
     }
@@ -724,14 +775,17 @@ fn parse_name(name: &str, kind: Option<PrimKind>) -> Option<AccelSpec> {
         }
         "bvh4" | "bvh8" | "bvh16" => {
             let (body, test) = split_test(rest, kind)?;
-            let [builder, order, traversal] = body else {
-                return None;
+            let (builder, order, traversal, packet) = match body {
+                [b, o, t] => (b, o, t, None),
+                [b, o, t, p] => (b, o, t, Some(WidePacket::parse(p)?)),
+                _ => return None,
             };
             AccelSpec::Wide(WideSpec {
                 arity: number(&structure[3..])?,
                 builder: Builder::from_name(builder)?,
                 order: Order::from_name(order)?,
                 traversal: WideTraversal::from_name(traversal)?,
+                packet,
                 test,
             })
         }
@@ -833,15 +887,20 @@ impl fmt::Display for AccelSpec {
                 s.traversal,
                 s.test
             ),
-            AccelSpec::Wide(s) => write!(
-                f,
-                "bvh{}-{}-{}-{}-{}",
-                s.arity,
-                s.builder.name(),
-                s.order,
-                s.traversal,
-                s.test
-            ),
+            AccelSpec::Wide(s) => {
+                write!(
+                    f,
+                    "bvh{}-{}-{}-{}",
+                    s.arity,
+                    s.builder.name(),
+                    s.order,
+                    s.traversal,
+                )?;
+                if let Some(p) = s.packet {
+                    write!(f, "-{p}")?;
+                }
+                write!(f, "-{}", s.test)
+            }
             AccelSpec::Grid(s) => write!(
                 f,
                 "grid-{}-{}-{}-{}-{}{}",
@@ -919,6 +978,45 @@ mod tests {
         let name = "objects-kd-full-stream16384x8-wt";
         let spec = AccelSpec::parse(name, PrimKind::Triangle).unwrap();
         assert_eq!(spec.to_string(), name);
+    }
+
+    #[test]
+    fn wide_names_take_a_packet_after_the_leaves() {
+        let parse = |n: &str| match AccelSpec::parse(n, PrimKind::Triangle) {
+            Some(AccelSpec::Wide(s)) => Some((s.traversal, s.packet)),
+            _ => None,
+        };
+        let packet = |lanes, threshold| Some(WidePacket { lanes, threshold });
+        assert_eq!(
+            parse("bvh8-sah-sign-soa-wt"),
+            Some((WideTraversal::Soa, None))
+        );
+        assert_eq!(
+            parse("bvh4-sah-sign-scalar-packet8-wt"),
+            Some((WideTraversal::Scalar, packet(8, None)))
+        );
+        assert_eq!(
+            parse("bvh8-sah-sign-soa-packet8h8-wt"),
+            Some((WideTraversal::Soa, packet(8, Some(8))))
+        );
+        // The threshold is at most the lanes, numbers are canonical, and
+        // the packet comes after the leaves.
+        for bad in [
+            "bvh8-sah-sign-soa-packet8h9-wt",
+            "bvh8-sah-sign-soa-packet08-wt",
+            "bvh8-sah-sign-packet8-soa-wt",
+            "bvh8-sah-sign-soa-packet8x8-wt",
+            "bvh8-sah-sign-soa-packet8-packet8-wt",
+        ] {
+            assert_eq!(parse(bad), None, "{bad}");
+        }
+        let spec = AccelSpec::parse("bvh8-sah-sign-soa-packet8h5", PrimKind::Triangle).unwrap();
+        assert_eq!(spec.to_string(), "bvh8-sah-sign-soa-packet8h5-wt");
+        assert_eq!(
+            spec.code_key().to_string(),
+            "bvh8-sah-sign-soa-packet8-wt",
+            "the threshold is read at run time"
+        );
     }
 
     #[test]

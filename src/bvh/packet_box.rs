@@ -22,6 +22,14 @@ impl<K: Lanes> RayChunk<K> {
     /// with no NaN about, both give the same values.
     #[inline(always)]
     pub fn box_mask(&self, planes: &BoxPlanes<K>, finite_inv: bool) -> K::Mask {
+        self.box_entry(planes, finite_inv).1
+    }
+
+    /// [`RayChunk::box_mask`] with each lane's entry distance, the `near`
+    /// of the scalar test (the wide packets cull a stacked child by it, as
+    /// the one-ray walk does).
+    #[inline(always)]
+    pub fn box_entry(&self, planes: &BoxPlanes<K>, finite_inv: bool) -> (K, K::Mask) {
         let slab = |a: usize| -> (K, K) {
             let (lo, hi) = (planes.near[a], planes.far[a]);
             if planes.ordered {
@@ -48,14 +56,14 @@ impl<K: Lanes> RayChunk<K> {
         if finite_inv {
             let near = tx0.fast_max(ty0).fast_max(tz0).fast_max(self.tmin);
             let far = tx1.fast_min(ty1).fast_min(tz1).fast_min(self.tmax) * scale;
-            return near.le(far);
+            return (near, near.le(far));
         }
         // Same operand order as the scalar test: NaN plane distances drop out.
         let near = K::splat(f32::NEG_INFINITY).max(tx0).max(ty0).max(tz0);
         let far = K::splat(f32::INFINITY).min(tx1).min(ty1).min(tz1);
         let t0 = near.max(self.tmin);
         let t1 = far.min(self.tmax) * scale;
-        t0.le(t1)
+        (t0, t0.le(t1))
     }
 }
 

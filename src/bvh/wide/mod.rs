@@ -10,6 +10,9 @@
 //! - [`blocks`]: leaves as SoA blocks of triangles (as many as the node
 //!   has children, at most 8), one ray against a whole block
 //!   ([`WideBlockBvh`]);
+//! - [`packet`]: one register of rays walking the tree together, each
+//!   child against every lane, handing its lanes to the one-ray walk when
+//!   few are left ([`PacketWide`]);
 //! - [`quantized`]: the node with its children's boxes in 8-bit steps,
 //!   half the bytes ([`QuantNode`]), a [`NodeFormat`] of the block BVH.
 //!
@@ -21,10 +24,12 @@
 pub mod blocks;
 pub mod collapse;
 pub mod node;
+pub mod packet;
 pub mod quantized;
 
 pub use blocks::BlockTest;
 pub use node::{Handle, WideLanes, WideNode};
+pub use packet::PacketWide;
 pub use quantized::{QuantLanes, QuantNode};
 
 use super::leaf::PrimLeaves;
