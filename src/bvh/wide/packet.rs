@@ -384,10 +384,36 @@ pub(crate) fn trace_wide_chunk<M: WideLanes, L: WidePacketLeaves, K: Lanes, cons
     }
 }
 
-/// Traces every packet of `K::LANES` rays of `stream` (image tiles when
-/// `image_width` is given, else octant groups) through the wide tree
-/// `nodes` with leaves `leaves`, each hit stored in `hits` at its ray's
-/// SoA position.
+/// Loads and traces every packet of `K::LANES` rays of `stream` (image
+/// tiles when `image_width` is given, else octant groups) through the wide
+/// tree `nodes` with leaves `leaves`, then hands its chunk, ray ids and SoA
+/// positions to `done`.
+fn each_wide_packet<M: WideLanes, L: WidePacketLeaves, K: Lanes, const ANY: bool>(
+    nodes: &[WideNode<M>],
+    leaves: &L,
+    stream: &RayStream,
+    image_width: Option<usize>,
+    threshold: u32,
+    mut done: impl FnMut(&RayChunk<K>, &[u32], &[u32]),
+) {
+    let mut chunk = [RayChunk::<K>::load(stream, &[])];
+    let mut scratch = WideScratch::new(leaves, M::LANES);
+    for_each_packet(stream, K::LANES, image_width, |ids, positions| {
+        let info = load_packet(&mut chunk, stream, positions);
+        trace_wide_chunk::<M, L, K, ANY>(
+            nodes,
+            leaves,
+            &mut chunk[0],
+            &info,
+            threshold,
+            &mut scratch,
+        );
+        done(&chunk[0], ids, positions);
+    });
+}
+
+/// Closest hits of every packet of `stream` ([`each_wide_packet`]), each
+/// stored in `hits` at its ray's SoA position.
 pub(crate) fn trace_wide_packets<
     M: WideLanes,
     L: WidePacketLeaves,
@@ -401,19 +427,7 @@ pub(crate) fn trace_wide_packets<
     image_width: Option<usize>,
     threshold: u32,
 ) {
-    let mut chunk = [RayChunk::<K>::load(stream, &[])];
-    let mut scratch = WideScratch::new(leaves, M::LANES);
-    for_each_packet(stream, K::LANES, image_width, |ids, positions| {
-        let info = load_packet(&mut chunk, stream, positions);
-        trace_wide_chunk::<M, L, K, false>(
-            nodes,
-            leaves,
-            &mut chunk[0],
-            &info,
-            threshold,
-            &mut scratch,
-        );
-        let c = &chunk[0];
+    let done = |c: &RayChunk<K>, ids: &[u32], positions: &[u32]| {
         if !L::FINALIZES {
             hits.store_lanes::<K>(ids, positions, c.prim, c.tmax, c.u, c.v);
             return;
@@ -423,11 +437,12 @@ pub(crate) fn trace_wide_packets<
                 .map(|h| leaves.finalize(K::ids_lane(c.slot, i), &stream.rays[ray as usize], h));
             hits.set_hit(ray as usize, position as usize, hit);
         }
-    });
+    };
+    each_wide_packet::<M, L, K, false>(nodes, leaves, stream, image_width, threshold, done);
 }
 
-/// Occlusion for `stream` in packets as [`trace_wide_packets`] groups
-/// them: `occluded[i]` is whether ray `i` hits anything in its interval.
+/// Occlusion for `stream` in packets ([`each_wide_packet`]): `occluded[i]`
+/// is whether ray `i` hits anything in its interval.
 pub(crate) fn occluded_wide_packets<M: WideLanes, L: WidePacketLeaves, K: Lanes>(
     nodes: &[WideNode<M>],
     leaves: &L,
@@ -437,22 +452,12 @@ pub(crate) fn occluded_wide_packets<M: WideLanes, L: WidePacketLeaves, K: Lanes>
     threshold: u32,
 ) {
     assert_eq!(stream.len(), occluded.len(), "one answer per ray");
-    let mut chunk = [RayChunk::<K>::load(stream, &[])];
-    let mut scratch = WideScratch::new(leaves, M::LANES);
-    for_each_packet(stream, K::LANES, image_width, |ids, positions| {
-        let info = load_packet(&mut chunk, stream, positions);
-        trace_wide_chunk::<M, L, K, true>(
-            nodes,
-            leaves,
-            &mut chunk[0],
-            &info,
-            threshold,
-            &mut scratch,
-        );
+    let done = |c: &RayChunk<K>, ids: &[u32], _: &[u32]| {
         for (i, &ray) in ids.iter().enumerate() {
-            occluded[ray as usize] = K::ids_lane(chunk[0].prim, i) != NO_HIT;
+            occluded[ray as usize] = K::ids_lane(c.prim, i) != NO_HIT;
         }
-    });
+    };
+    each_wide_packet::<M, L, K, true>(nodes, leaves, stream, image_width, threshold, done);
 }
 
 /// A wide tree's full-precision nodes and its leaves, as packets walk
