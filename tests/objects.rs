@@ -3,7 +3,8 @@
 //! chosen or forced. With the watertight test, their hits are the flat
 //! BVH's over the same triangles: same triangle, same `t` bits, ties to the
 //! lower id, across objects as within one. The chooser's record is held to
-//! what it says: the chosen candidate has the lowest estimate, a nested
+//! what it says: the chosen candidate is the first whose estimate is
+//! within the model's error of the lowest, a nested
 //! grid is left out exactly when no cell is dense.
 
 mod common;
@@ -13,7 +14,7 @@ use glam::Vec3;
 use volley::accel::{Accelerator, ObjectStructure, build_accelerator};
 use volley::bvh::BuildParams;
 use volley::geometry::{Primitive, Triangle, Watertight};
-use volley::objects::choose::{CostModel, ObjectsError, build_objects};
+use volley::objects::choose::{CostModel, NEAR_TIE, ObjectsError, build_objects};
 use volley::objects::{ObjectChoice, Partition};
 use volley::ray::{Hit, NO_INSTANCE, Ray};
 use volley::reference::Reference;
@@ -257,11 +258,16 @@ fn the_record_holds_the_choice_to_its_estimates() {
             .iter()
             .find(|k| k.structure == c.chosen)
             .unwrap();
+        // Estimates within the model's error of the lowest tie, and ties
+        // go to the earliest candidate.
+        let tie = best * (1.0 + NEAR_TIE);
+        let first_tied = built_candidates(c).find(|k| k.estimate_ns <= tie).unwrap();
         assert_eq!(
-            chosen.estimate_ns, best,
-            "{}: the chosen has the lowest estimate",
+            c.chosen, first_tied.structure,
+            "{}: the chosen is the first candidate within {NEAR_TIE} of the lowest estimate",
             c.name
         );
+        assert!(chosen.estimate_ns <= tie);
         assert!(chosen.left_out.is_none());
         assert!(
             c.samples > 0 && best.is_finite() && best > 0.0,

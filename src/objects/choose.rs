@@ -9,8 +9,11 @@
 //! surface areas). The work each ray did in the candidate's own units
 //! (nodes, grids, cells, primitive tests) is counted and weighed by the
 //! [`CostModel`], per-unit times of the kernels measured on the protocol
-//! scenes. The lowest estimate wins; ties go to the earlier candidate of
-//! [`CANDIDATES`]. Counting rather than timing keeps the choice the same
+//! scenes. The lowest estimate wins, but the model cannot order candidates
+//! closer than its own error: every candidate within [`NEAR_TIE`] of the
+//! lowest estimate is a tie, and ties go to the earliest of them in
+//! [`CANDIDATES`] (the wide tree first: the quickest to build of the
+//! trees). Counting rather than timing keeps the choice the same
 //! from run to run and machine load to machine load; unlike an SAH cost,
 //! the count includes where each kernel stops (a grid's walk ends at its
 //! first hit's cell, which no expected-cost formula without termination
@@ -60,6 +63,12 @@ pub const CANDIDATES: [ObjectStructure; 8] = [
     ObjectStructure::Nested,
     ObjectStructure::Adaptive,
 ];
+
+/// How far above the lowest estimate a candidate still ties with it: the
+/// refitted model's error on held-out rows is 13–17% (papers.md), and where
+/// the split BVH's estimate was 3–8% under the wide tree's (the stadiums,
+/// the bunny, the ogre) the two measured the same or the wide tree faster.
+pub const NEAR_TIE: f64 = 0.10;
 
 /// Whether the `wide` candidate is itself 16 wide (AVX-512 builds), so
 /// that `wide16` would build the same tree again.
@@ -666,13 +675,17 @@ fn choose<I: BlockTest>(
         })
         .collect();
     let mut built = built.into_iter().collect::<Result<Vec<_>, _>>()?;
-    let best = (0..built.len())
+    let lowest = (0..built.len())
         .filter(|&i| built[i].1.is_some())
         .fold(None::<usize>, |b, i| match b {
             Some(j) if built[j].0.estimate_ns <= built[i].0.estimate_ns => Some(j),
             _ => Some(i),
         })
         .expect("at least one candidate is built");
+    let tie = built[lowest].0.estimate_ns * (1.0 + NEAR_TIE);
+    let best = (0..built.len())
+        .find(|&i| built[i].1.is_some() && built[i].0.estimate_ns <= tie)
+        .unwrap_or(lowest);
     let chosen = built[best].0.structure;
     let reason = match forced {
         Some(_) => "forced by the accelerator's name".to_string(),
@@ -682,8 +695,18 @@ fn choose<I: BlockTest>(
                 .filter(|(c, o)| o.is_some() && c.structure != chosen)
                 .map(|(c, _)| format!("{} {:.1}", c.structure, c.estimate_ns))
                 .collect();
+            let why = if best == lowest {
+                "lowest estimate".to_string()
+            } else {
+                format!(
+                    "the first candidate within {:.0}% of the lowest estimate ({} {:.1})",
+                    100.0 * NEAR_TIE,
+                    built[lowest].0.structure,
+                    built[lowest].0.estimate_ns
+                )
+            };
             format!(
-                "lowest estimate, {:.1} ns per ray (others: {})",
+                "{why}, {:.1} ns per ray (others: {})",
                 built[best].0.estimate_ns,
                 others.join(", ")
             )

@@ -332,7 +332,12 @@ impl<I: BlockTest> SceneObject<I> {
             first: impl Fn(&Ray) -> Option<Hit>,
         ) {
             for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                *h = first(r).or_else(|| s.trace::<false>(r).map(|h| to_scene(h, base)));
+                // A `match`, not `Option::or_else`, which the compiler kept
+                // as a call per ray around the whole traversal.
+                *h = match first(r) {
+                    Some(hit) => Some(hit),
+                    None => s.trace::<false>(r).map(|h| to_scene(h, base)),
+                };
             }
         }
         match &self.accel {
