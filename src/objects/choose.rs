@@ -64,10 +64,10 @@ pub const CANDIDATES: [ObjectStructure; 8] = [
     ObjectStructure::Adaptive,
 ];
 
-/// How far above the lowest estimate a candidate still ties with it: the
-/// refitted model's error on held-out rows is 13–17% (papers.md), and where
-/// the split BVH's estimate was 3–8% under the wide tree's (the stadiums,
-/// the bunny, the ogre) the two measured the same or the wide tree faster.
+/// How far above the lowest estimate a candidate still ties with it: less
+/// than the model's error on held-out rows, so that estimates the model
+/// cannot tell apart go to the earlier candidate (papers.md, "On an AVX-512
+/// build: one loop, and near-ties to the wide tree").
 pub const NEAR_TIE: f64 = 0.10;
 
 /// Whether the `wide` candidate is itself 16 wide (AVX-512 builds), so
