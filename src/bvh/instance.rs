@@ -48,6 +48,9 @@ pub trait Object: Send + Sync {
     /// Its box, in its own frame.
     fn bounds(&self) -> Aabb;
     /// The closest hit of `ray` in `(tmin, tmax]` (with `ANY`, any hit).
+    /// The structures' implementations are `#[inline(always)]`: a scene
+    /// held as one object traces its rays in a loop over this call, which
+    /// must not stay a call per ray.
     fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit>;
 
     /// The closest hit with the work it took: traversal steps (nodes, or
@@ -64,7 +67,7 @@ impl<P: Primitive, I: Intersector<P>> Object for Bvh<P, I> {
         Bvh::bounds(self)
     }
 
-    #[inline]
+    #[inline(always)]
     fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
         traverse::<Node, PrimLeaves<P, I>, SignOrdered, ANY, _>(
             &self.nodes,

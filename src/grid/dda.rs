@@ -383,7 +383,7 @@ impl<P: Primitive, I: Intersector<P>, L: CellLayout> crate::bvh::instance::Objec
         Grid::bounds(self)
     }
 
-    #[inline]
+    #[inline(always)]
     fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
         self.query::<ANY, false, NoCount>(ray, &mut NoCount)
     }

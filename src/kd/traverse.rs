@@ -124,7 +124,7 @@ impl<P: Primitive, I: Intersector<P>> crate::bvh::instance::Object for KdTree<P,
         self.bounds
     }
 
-    #[inline]
+    #[inline(always)]
     fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
         KdTree::trace::<ANY>(self, ray)
     }

@@ -491,8 +491,6 @@ impl<K: WideLanes, T: blocks::BlockTest, N: NodeFormat<K>> super::instance::Obje
         WideBlockBvh::bounds(self)
     }
 
-    /// Inlined into the callers' loops (a scene held as one object traces
-    /// its rays through this call alone).
     #[inline(always)]
     fn trace<const ANY: bool>(&self, ray: &Ray) -> Option<Hit> {
         traverse::<_, _, super::SignOrdered, ANY, _>(&self.nodes, &self.blocks, ray, &mut NoCount)
