@@ -308,30 +308,32 @@ pub(crate) fn moller_trumbore_edge_lanes<K: Lanes>(
     };
     let p = d.cross(e2);
     let det = e1.dot(p);
-    // Exactly parallel (or degenerate) only: a fixed epsilon here would
-    // drop every hit on small triangles.
-    let zero = K::splat(0.0);
-    let one = K::splat(1.0);
-    let inv_det = one / det;
     let s = *o - v0;
-    let u = s.dot(p) * inv_det;
-    // Comparisons are false for NaN, so NaN rejects.
-    let mut m = !det.eq(zero) & u.ge(zero) & u.le(one);
+    let q = s.cross(e1);
+    let (u_det, v_det) = (s.dot(p), d.dot(q));
+    // The barycentric tests on `u · det` and `v · det` with the sign of
+    // `det` folded in (`0 <= u, v` and `u + v <= 1` as `0 <= u_s, v_s` and
+    // `u_s + v_s <= |det|`), as Embree's Möller–Trumbore kernels decide
+    // them: no reciprocal before a lane has passed, so the block's usual
+    // outcome, a miss, does not wait on a division. Exactly parallel (or
+    // degenerate) only: a fixed epsilon would drop every hit on small
+    // triangles. Comparisons are false for NaN, so NaN rejects.
+    let zero = K::splat(0.0);
+    let negative = det.sign_negative();
+    let folded = |x: K| K::select(negative, zero - x, x);
+    let (u_s, v_s) = (folded(u_det), folded(v_det));
+    let mut m = !det.eq(zero) & u_s.ge(zero) & v_s.ge(zero) & (u_s + v_s).le(det.abs());
     if m.none() {
         return miss;
     }
-    let q = s.cross(e1);
-    let v = d.dot(q) * inv_det;
-    m = m & v.ge(zero) & (u + v).le(one);
     // Zero-area triangles never hit (see `Triangle::is_degenerate`);
     // tested only here, once per triangle for lanes that passed so far.
-    if m.none() {
-        return miss;
-    }
     m = m & !degenerate();
     if m.none() {
         return miss;
     }
+    let inv_det = K::splat(1.0) / det;
+    let (u, v) = (u_det * inv_det, v_det * inv_det);
     let t = e2.dot(q) * inv_det;
     // `t < inf`: with `tmax = inf`, an overflowed t is no hit (found by
     // fuzzing: coordinates near f32::MAX gave hits at t = inf).
