@@ -134,7 +134,7 @@ fn tiny_and_empty_scenes_have_valid_wide_trees() {
 }
 
 #[test]
-fn leaves_are_capped_at_16_and_slots_fill() {
+fn leaves_are_capped_at_16_and_slots_mostly_fill() {
     let tris = soup(5000, 8.0, 7);
     let wide =
         WideBvh::<Triangle, Watertight, f32x8>::build(&tris, params(Builder::Sah, 64)).unwrap();
@@ -143,19 +143,9 @@ fn leaves_are_capped_at_16_and_slots_fill() {
     assert_eq!(wide.params.max_leaf_size, 16);
     assert!(s.max_leaf_size <= 16, "{s:?}");
     assert_eq!(s.node_bytes, 256);
-    // The collapse opens inner children until a node is full: a node with
-    // an empty slot has only leaves.
-    for (i, n) in wide.nodes.iter().enumerate() {
-        let occupied = n.slots().count();
-        let inner = n
-            .slots()
-            .filter(|&k| n.handle(k).leaf_range().is_none())
-            .count();
-        assert!(
-            occupied == 8 || inner == 0,
-            "node {i}: {occupied} slots, {inner} inner"
-        );
-    }
+    // The SAH collapse may leave a slot empty where filling it costs more
+    // (the unit tests in `collapse.rs` hold it to the optimum), but most
+    // slots hold a child.
     assert!(s.fill > 0.5, "{s:?}");
     assert!(
         s.max_depth < wide.binary.max_depth,

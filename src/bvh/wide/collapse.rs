@@ -1,9 +1,21 @@
-//! A wide BVH from a binary one: each wide node takes the binary node's two
-//! children and, while it has fewer than `N`, opens the inner child of
-//! largest surface area into its two (the widening of Embree's BVH4/BVH8
-//! builders, Wald et al. 2008, "Getting rid of packets"; the SAH tree it
-//! starts from already chose every split). Leaves stay the binary tree's
-//! leaves, so both trees test the same primitives in the same groups.
+//! A wide BVH from a binary one. Two ways to choose each wide node's
+//! children among the binary node's descendants:
+//!
+//! - [`collapse_by_sah`] (what [`super::WideBvh`] builds): the children
+//!   that minimise the SAH cost of the whole wide tree, found by dynamic
+//!   programming over the binary tree (Ylitie, Karras and Laine 2017,
+//!   "Efficient incoherent ray traversal on GPUs through compressed wide
+//!   BVHs", the collapse obvhs's CWBVH makes), here with the binary
+//!   tree's leaves kept as they are;
+//! - [`collapse`]: take the binary node's two children and, while there
+//!   are fewer than `N`, open the inner child of largest surface area into
+//!   its two (the widening of Embree's BVH4/BVH8 builders, Wald et al.
+//!   2008, "Getting rid of packets"), kept for the top level of two-level
+//!   scenes.
+//!
+//! Either way the SAH tree it starts from already chose every split, and
+//! leaves stay the binary tree's leaves, so both trees test the same
+//! primitives in the same groups.
 //!
 //! The children of a wide node are the leaves of a binary subtree, and
 //! each keeps its path down that subtree: at every level, the split axis
@@ -120,6 +132,157 @@ fn open(bin: &[Node], root: usize, arity: usize) -> Children {
     children
 }
 
+/// The costs the SAH collapse weighs: a wide node's test and a leaf's
+/// primitive tests, in the units of the binary build's SAH
+/// ([`crate::bvh::BuildParams`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct CollapseCosts {
+    /// One wide node's test (all its slots in one pass).
+    pub node: f32,
+    /// Primitives a leaf tests in one pass (1: each is a test of its own).
+    pub leaf_block: usize,
+}
+
+impl CollapseCosts {
+    fn leaf(&self, count: usize) -> f32 {
+        count.div_ceil(self.leaf_block.max(1)) as f32
+    }
+}
+
+/// For every binary node, the SAH cost of the cheapest way to stand for
+/// its subtree as at most `i` children of a wide node (`cost[n][i - 1]`),
+/// and how (Ylitie, Karras and Laine 2017, "Efficient incoherent ray
+/// traversal on GPUs through compressed wide BVHs", §3.1, with the
+/// binary tree's leaves kept as they are):
+///
+/// - a leaf is one child, whatever `i`: `A(n) · B(n)`, its area times its
+///   leaf tests;
+/// - an inner node as one child is a wide node of its own, `A(n) ·
+///   C_node` plus the cheapest distribution of its two subtrees over at
+///   most `N` slots;
+/// - as `i >= 2` children, the cheaper of `i - 1` children and a
+///   distribution over exactly `i`: `min_k cost(left, k) + cost(right,
+///   i - k)`.
+///
+/// Areas are absolute (not divided by the root's), so costs compare within
+/// one tree only.
+struct SahTable {
+    arity: usize,
+    /// `cost[n * arity + i - 1]`.
+    cost: Vec<f32>,
+    /// `split[n * arity + i - 1]`: the left subtree's share `k` of the
+    /// cheapest distribution behind `cost(n, i)` (`i >= 2`), or 0 when `n`
+    /// stays one child.
+    split: Vec<u8>,
+    /// Per inner node as a wide node (at least two children): the left
+    /// subtree's share `k` of its cheapest distribution, the right subtree
+    /// taking at most the rest of the `N` slots.
+    node_split: Vec<u8>,
+}
+
+impl SahTable {
+    fn new(bin: &[Node], arity: usize, costs: &CollapseCosts) -> SahTable {
+        let mut t = SahTable {
+            arity,
+            cost: vec![0.0; bin.len() * arity],
+            split: vec![0; bin.len() * arity],
+            node_split: vec![0; bin.len()],
+        };
+        // Children follow their parent (depth-first order): bottom up is
+        // from the back.
+        for n in (0..bin.len()).rev() {
+            let node = &bin[n];
+            let area = node.bounds().half_area();
+            if node.is_leaf() {
+                let c = area * costs.leaf(node.count() as usize);
+                t.cost[n * arity..(n + 1) * arity].fill(c);
+                continue;
+            }
+            let (l, r) = (n + 1, node.index as usize);
+            // The cheapest distribution over exactly `j` children, j >= 2.
+            let mut dist = [(f32::INFINITY, 0u8); 17];
+            for (j, d) in dist.iter_mut().enumerate().take(arity + 1).skip(2) {
+                for k in 1..j {
+                    let c = t.at(l, k) + t.at(r, j - k);
+                    if c < d.0 {
+                        *d = (c, k as u8);
+                    }
+                }
+            }
+            let (mut best, mut best_j) = (f32::INFINITY, 2);
+            for (j, d) in dist.iter().enumerate().take(arity + 1).skip(2) {
+                if d.0 < best {
+                    (best, best_j) = (d.0, j);
+                }
+            }
+            t.node_split[n] = dist[best_j].1;
+            t.cost[n * arity] = area * costs.node + best;
+            for i in 2..=arity {
+                let fewer = t.at(n, i - 1);
+                let (c, k) = dist[i];
+                let at = n * arity + i - 1;
+                if c < fewer {
+                    (t.cost[at], t.split[at]) = (c, k);
+                } else {
+                    (t.cost[at], t.split[at]) = (fewer, t.split[at - 1]);
+                }
+            }
+        }
+        t
+    }
+
+    fn at(&self, n: usize, i: usize) -> f32 {
+        self.cost[n * self.arity + i - 1]
+    }
+
+    /// The children that candidate `c` stands for as at most `i` of them,
+    /// appended in depth-first (left-first) order.
+    fn expand(&self, bin: &[Node], c: Candidate, i: usize, out: &mut Children) {
+        let node = &bin[c.node];
+        let k = if node.is_leaf() || i < 2 {
+            0
+        } else {
+            self.split[c.node * self.arity + i - 1] as usize
+        };
+        if k == 0 {
+            out.items[out.len] = c;
+            out.len += 1;
+            return;
+        }
+        // The left subtree as at most `k` children and the right as at
+        // most `i - k`: at most `i`, and no dearer than the distribution
+        // the table found (a subtree's cost falls with more children).
+        let axis = node.axis();
+        self.expand(bin, c.child(c.node + 1, axis, false), k, out);
+        self.expand(bin, c.child(node.index as usize, axis, true), i - k, out);
+    }
+
+    /// The children of the wide node over binary inner node `root`.
+    fn open(&self, bin: &[Node], root: usize) -> Children {
+        let base = Candidate {
+            node: root,
+            sides: 0,
+            axes: 0,
+            depth: 0,
+        };
+        let mut out = Children {
+            items: [base; 16],
+            len: 0,
+        };
+        let k = self.node_split[root] as usize;
+        let n = &bin[root];
+        let axis = n.axis();
+        self.expand(bin, base.child(root + 1, axis, false), k, &mut out);
+        self.expand(
+            bin,
+            base.child(n.index as usize, axis, true),
+            self.arity - k,
+            &mut out,
+        );
+        out
+    }
+}
+
 /// A wide node's children being formed, in place.
 struct Children {
     items: [Candidate; 16],
@@ -135,6 +298,25 @@ impl Children {
 /// The wide tree over the binary tree `bin` (depth-first, as the builders
 /// emit it), in depth-first order: a node's inner children come after it.
 pub(crate) fn collapse<K: WideLanes>(bin: &[Node]) -> Result<Vec<WideNode<K>>, CollapseError> {
+    collapse_with::<K>(bin, |b| open(bin, b, K::LANES))
+}
+
+/// The wide tree over `bin` whose nodes take the children that minimise
+/// the SAH cost of the whole wide tree ([`SahTable`]), with `costs`.
+pub(crate) fn collapse_by_sah<K: WideLanes>(
+    bin: &[Node],
+    costs: &CollapseCosts,
+) -> Result<Vec<WideNode<K>>, CollapseError> {
+    let table = SahTable::new(bin, K::LANES, costs);
+    collapse_with::<K>(bin, |b| table.open(bin, b))
+}
+
+/// The wide tree over `bin`, `open` giving the children of the wide node
+/// over each binary inner node.
+fn collapse_with<K: WideLanes>(
+    bin: &[Node],
+    open: impl Fn(usize) -> Children,
+) -> Result<Vec<WideNode<K>>, CollapseError> {
     let Some(root) = bin.first() else {
         return Ok(Vec::new());
     };
@@ -152,7 +334,7 @@ pub(crate) fn collapse<K: WideLanes>(bin: &[Node]) -> Result<Vec<WideNode<K>>, C
         if let Some((p, slot)) = parent {
             K::ids_set_lane(&mut out[p].child, slot, Handle::node(me).0);
         }
-        let children = open(bin, b, K::LANES);
+        let children = open(b);
         let children = children.as_slice();
         let mut node = WideNode::<K>::empty();
         for (slot, c) in children.iter().enumerate() {
@@ -227,6 +409,123 @@ mod tests {
             stack.push(c.child(2 * c.node + 1, axis, false));
         }
         out
+    }
+
+    /// The SAH cost of a wide tree as [`SahTable`] counts it: every wide
+    /// node's box area times `costs.node`, every leaf slot's area times its
+    /// leaf tests.
+    fn wide_cost<K: WideLanes>(nodes: &[WideNode<K>], costs: &CollapseCosts) -> f64 {
+        let mut sum = 0.0;
+        for n in nodes {
+            let b = n
+                .slots()
+                .fold(crate::aabb::Aabb::EMPTY, |b, s| b.union(&n.slot_bounds(s)));
+            sum += f64::from(b.half_area() * costs.node);
+            for s in n.slots() {
+                if let Some(r) = n.handle(s).leaf_range() {
+                    sum += f64::from(n.slot_bounds(s).half_area() * costs.leaf(r.len()));
+                }
+            }
+        }
+        sum
+    }
+
+    /// The cheapest wide tree over binary node `n`'s subtree, found by
+    /// trying every set of at most `arity` descendants that covers it (a
+    /// frontier) at every wide node: the optimum the table must reach.
+    fn brute_force(bin: &[Node], n: usize, arity: usize, costs: &CollapseCosts) -> f64 {
+        // Every frontier of `n`'s subtree of at most `cap` members.
+        fn frontiers(bin: &[Node], n: usize, cap: usize) -> Vec<Vec<usize>> {
+            let mut out = vec![vec![n]];
+            if !bin[n].is_leaf() && cap >= 2 {
+                let (l, r) = (n + 1, bin[n].index as usize);
+                for a in frontiers(bin, l, cap - 1) {
+                    for b in frontiers(bin, r, cap - a.len()) {
+                        out.push(a.iter().chain(&b).copied().collect());
+                    }
+                }
+            }
+            out
+        }
+        let (l, r) = (n + 1, bin[n].index as usize);
+        let mut best = f64::INFINITY;
+        for a in frontiers(bin, l, arity - 1) {
+            for b in frontiers(bin, r, arity - a.len()) {
+                let children: f64 = a
+                    .iter()
+                    .chain(&b)
+                    .map(|&c| {
+                        let node = &bin[c];
+                        if node.is_leaf() {
+                            f64::from(node.bounds().half_area() * costs.leaf(node.count() as usize))
+                        } else {
+                            brute_force(bin, c, arity, costs)
+                        }
+                    })
+                    .sum();
+                best = best.min(children);
+            }
+        }
+        f64::from(bin[n].bounds().half_area() * costs.node) + best
+    }
+
+    /// Binary trees over random boxes, one to three per leaf.
+    fn random_trees() -> Vec<Vec<Node>> {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        (0..40)
+            .map(|i| {
+                let count = 6 + i % 14;
+                let boxes: Vec<crate::aabb::Aabb> = (0..count)
+                    .map(|_| {
+                        let c = glam::Vec3::new(next(), next(), next()) * 10.0;
+                        let e = glam::Vec3::new(next(), next(), next()) * (0.1 + next());
+                        crate::aabb::Aabb::new(c - e, c + e)
+                    })
+                    .collect();
+                let params = crate::bvh::BuildParams {
+                    max_leaf_size: 1 + i % 3,
+                    ..crate::bvh::BuildParams::default()
+                };
+                crate::bvh::build::build_over_boxes(boxes.into_iter(), &params).nodes
+            })
+            .collect()
+    }
+
+    /// The SAH collapse reaches the optimum that trying every choice of
+    /// children finds, for arities 4 and 8 and leaf blocks of 1 and 4, and
+    /// is never dearer than the widening by largest area.
+    #[test]
+    fn the_sah_collapse_is_the_cheapest_wide_tree() {
+        fn check<K: WideLanes>(bin: &[Node], costs: &CollapseCosts) {
+            let sah = collapse_by_sah::<K>(bin, costs).unwrap();
+            let greedy = collapse::<K>(bin).unwrap();
+            let (got, worst) = (wide_cost(&sah, costs), wide_cost(&greedy, costs));
+            let want = brute_force(bin, 0, K::LANES, costs);
+            assert!(
+                (got - want).abs() <= 1e-5 * want,
+                "{} wide: SAH collapse {got}, optimum {want}",
+                K::LANES
+            );
+            assert!(
+                got <= worst * (1.0 + 1e-6),
+                "SAH collapse {got} over greedy {worst}"
+            );
+        }
+        for bin in random_trees().iter().filter(|b| !b[0].is_leaf()) {
+            for leaf_block in [1, 4] {
+                for node in [0.5, 1.0, 3.0] {
+                    let costs = CollapseCosts { node, leaf_block };
+                    check::<wide::f32x4>(bin, &costs);
+                    check::<wide::f32x8>(bin, &costs);
+                }
+            }
+        }
     }
 
     #[test]

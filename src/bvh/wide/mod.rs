@@ -105,7 +105,12 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
     /// Widens a built binary tree, keeping its leaves.
     pub fn from_binary(bvh: Bvh<P, I>) -> Result<Self, GeometryError> {
         let start = Instant::now();
-        let nodes = collapse::collapse::<K>(&bvh.nodes).map_err(|e| match e {
+        // The binary SAH's own costs: a node step and a leaf's tests.
+        let costs = collapse::CollapseCosts {
+            node: bvh.params.traversal_cost,
+            leaf_block: bvh.params.leaf_block,
+        };
+        let nodes = collapse::collapse_by_sah::<K>(&bvh.nodes, &costs).map_err(|e| match e {
             CollapseError::LeafTooLarge { count } => GeometryError::WideLeafTooLarge {
                 count,
                 limit: Handle::MAX_LEAF,
@@ -553,14 +558,26 @@ mod tests {
     /// the sign order (the octant ranks), the left-first and the reversed
     /// sign order.
     fn same_leaf_order<K: WideLanes>(bin: &[Node], rays: &[Ray]) {
-        let wide = collapse::collapse::<K>(bin).unwrap();
+        let costs = collapse::CollapseCosts {
+            node: 1.0,
+            leaf_block: 1,
+        };
+        for wide in [
+            collapse::collapse::<K>(bin).unwrap(),
+            collapse::collapse_by_sah::<K>(bin, &costs).unwrap(),
+        ] {
+            same_leaf_order_of(bin, &wide, rays);
+        }
+    }
+
+    fn same_leaf_order_of<K: WideLanes>(bin: &[Node], wide: &[WideNode<K>], rays: &[Ray]) {
         for r in rays {
             let expect = visits::<Node, SignOrdered>(bin, r);
-            assert_eq!(visits::<_, SignOrdered>(&wide, r), expect, "sign, {r:?}");
+            assert_eq!(visits::<_, SignOrdered>(wide, r), expect, "sign, {r:?}");
             let left = visits::<Node, LeftFirst>(bin, r);
-            assert_eq!(visits::<_, LeftFirst>(&wide, r), left, "left, {r:?}");
+            assert_eq!(visits::<_, LeftFirst>(wide, r), left, "left, {r:?}");
             let rsign = visits::<Node, ReversedSign>(bin, r);
-            assert_eq!(visits::<_, ReversedSign>(&wide, r), rsign, "rsign, {r:?}");
+            assert_eq!(visits::<_, ReversedSign>(wide, r), rsign, "rsign, {r:?}");
         }
     }
 
