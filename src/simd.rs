@@ -399,9 +399,11 @@ macro_rules! wide_lanes {
             }
             #[inline(always)]
             fn mask_from_bits(bits: u32) -> Self {
-                $f::from_bits($u::from(std::array::from_fn(|i| {
-                    if bits >> i & 1 != 0 { u32::MAX } else { 0 }
-                })))
+                // Each lane's bit picked out and compared with itself: a
+                // broadcast, an `and` and a compare, not a loop over the
+                // lanes.
+                let lane_bits = $u::from(std::array::from_fn(|i| 1u32 << i));
+                $f::from_bits(($u::splat(bits) & lane_bits).simd_eq(lane_bits))
             }
             #[inline(always)]
             fn select(m: Self, a: Self, b: Self) -> Self {
@@ -632,11 +634,25 @@ mod tests {
             assert_eq!(nan.min(a).lane(i), a.lane(i), "min drops NaN self");
         }
         assert!(nan.lt(a).none() && nan.ge(a).none(), "NaN compares false");
+        let all = ((1u64 << K::LANES) - 1) as u32;
+        for bits in [
+            0,
+            1,
+            0b1010_1010_1010_1010,
+            0x8000_0001,
+            0xffff_0f0f,
+            u32::MAX,
+        ] {
+            let m = K::mask_from_bits(bits);
+            assert_eq!(m.bits(), bits & all, "bits {bits:#x} on {} lanes", K::LANES);
+            // Every lane all ones or all zeros, as a comparison's.
+            let picked = K::select(m, K::splat(1.0), K::splat(2.0));
+            for i in 0..K::LANES {
+                let want = if bits >> i & 1 != 0 { 1.0 } else { 2.0 };
+                assert_eq!(picked.lane(i), want);
+            }
+        }
         let m = K::mask_from_bits(0b1010_1010_1010_1010);
-        assert_eq!(
-            m.bits(),
-            0b1010_1010_1010_1010 & ((1u64 << K::LANES) - 1) as u32
-        );
         assert_eq!(
             K::sign_negative(K::splat(-0.0)).bits().count_ones() as usize,
             K::LANES
