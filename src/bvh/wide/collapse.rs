@@ -217,9 +217,8 @@ impl SahTable {
             }
             t.node_split[n] = dist[best_j].1;
             t.cost[n * arity] = area * costs.node + best;
-            for i in 2..=arity {
+            for (i, &(c, k)) in dist.iter().enumerate().take(arity + 1).skip(2) {
                 let fewer = t.at(n, i - 1);
-                let (c, k) = dist[i];
                 let at = n * arity + i - 1;
                 if c < fewer {
                     (t.cost[at], t.split[at]) = (c, k);
