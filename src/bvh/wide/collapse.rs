@@ -41,6 +41,27 @@ struct Candidate {
 }
 
 impl Candidate {
+    /// Binary node `node` as the root of a wide node's subtree.
+    fn root(node: usize) -> Candidate {
+        Candidate {
+            node,
+            sides: 0,
+            axes: 0,
+            depth: 0,
+        }
+    }
+
+    /// The two children of this candidate's binary inner node, their paths
+    /// extended by its split.
+    fn split(&self, bin: &[Node]) -> [Candidate; 2] {
+        let n = &bin[self.node];
+        let axis = n.axis();
+        [
+            self.child(self.node + 1, axis, false),
+            self.child(n.index as usize, axis, true),
+        ]
+    }
+
     fn child(&self, node: usize, axis: usize, right: bool) -> Candidate {
         let d = self.depth as u32;
         Candidate {
@@ -91,25 +112,10 @@ fn leaf_handle(node: &Node) -> Result<Handle, CollapseError> {
 /// The children a wide node over binary inner node `root` takes, in
 /// depth-first (left-first) order: at most `arity` (at most 16).
 fn open(bin: &[Node], root: usize, arity: usize) -> Children {
-    let split = |c: &Candidate| {
-        let n = &bin[c.node];
-        let axis = n.axis();
-        [
-            c.child(c.node + 1, axis, false),
-            c.child(n.index as usize, axis, true),
-        ]
-    };
-    let base = Candidate {
-        node: root,
-        sides: 0,
-        axes: 0,
-        depth: 0,
-    };
-    let mut children = Children {
-        items: [base; 16],
-        len: 2,
-    };
-    children.items[..2].copy_from_slice(&split(&base));
+    let mut children = Children::EMPTY;
+    for c in Candidate::root(root).split(bin) {
+        children.push(c);
+    }
     while children.len < arity {
         // The inner child of largest surface area (the first on ties).
         let widest = children
@@ -123,7 +129,7 @@ fn open(bin: &[Node], root: usize, arity: usize) -> Children {
                 _ => Some((i, a)),
             });
         let Some((i, _)) = widest else { break };
-        let [l, r] = split(&children.items[i]);
+        let [l, r] = children.items[i].split(bin);
         children.items.copy_within(i + 1..children.len, i + 2);
         children.items[i] = l;
         children.items[i + 1] = r;
@@ -244,40 +250,24 @@ impl SahTable {
             self.split[c.node * self.arity + i - 1] as usize
         };
         if k == 0 {
-            out.items[out.len] = c;
-            out.len += 1;
+            out.push(c);
             return;
         }
         // The left subtree as at most `k` children and the right as at
         // most `i - k`: at most `i`, and no dearer than the distribution
         // the table found (a subtree's cost falls with more children).
-        let axis = node.axis();
-        self.expand(bin, c.child(c.node + 1, axis, false), k, out);
-        self.expand(bin, c.child(node.index as usize, axis, true), i - k, out);
+        let [left, right] = c.split(bin);
+        self.expand(bin, left, k, out);
+        self.expand(bin, right, i - k, out);
     }
 
     /// The children of the wide node over binary inner node `root`.
     fn open(&self, bin: &[Node], root: usize) -> Children {
-        let base = Candidate {
-            node: root,
-            sides: 0,
-            axes: 0,
-            depth: 0,
-        };
-        let mut out = Children {
-            items: [base; 16],
-            len: 0,
-        };
+        let mut out = Children::EMPTY;
         let k = self.node_split[root] as usize;
-        let n = &bin[root];
-        let axis = n.axis();
-        self.expand(bin, base.child(root + 1, axis, false), k, &mut out);
-        self.expand(
-            bin,
-            base.child(n.index as usize, axis, true),
-            self.arity - k,
-            &mut out,
-        );
+        let [left, right] = Candidate::root(root).split(bin);
+        self.expand(bin, left, k, &mut out);
+        self.expand(bin, right, self.arity - k, &mut out);
         out
     }
 }
@@ -289,6 +279,21 @@ struct Children {
 }
 
 impl Children {
+    const EMPTY: Children = Children {
+        items: [Candidate {
+            node: 0,
+            sides: 0,
+            axes: 0,
+            depth: 0,
+        }; 16],
+        len: 0,
+    };
+
+    fn push(&mut self, c: Candidate) {
+        self.items[self.len] = c;
+        self.len += 1;
+    }
+
     fn as_slice(&self) -> &[Candidate] {
         &self.items[..self.len]
     }
