@@ -350,9 +350,12 @@ pub struct Watertight;
 /// when `d[kz] < 0`), the shear that maps the ray to `+z`, and the
 /// reciprocal direction (the slab test's, for [`box_interval`]).
 ///
-/// When every lane has the same permutation (always for one lane, nearly
-/// always for a coherent packet) it is applied by index; otherwise lane by
-/// lane with selects. Both give the same values.
+/// The permutation is applied lane by lane with two selects per
+/// coordinate, even where every lane has the same one (always for one ray
+/// against a block of triangles): taking the coordinates by a run-time
+/// axis index instead, from registers or from the block's memory, was
+/// slower in the wide trees' watertight blocks (papers.md, "The watertight
+/// permutation by selects").
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightLanes<K: Lanes> {
     pub sx: K,
@@ -360,8 +363,6 @@ pub struct WatertightLanes<K: Lanes> {
     pub sz: K,
     /// `1 / d`; `sz` is its `kz` component.
     pub inv: V3<K>,
-    /// `[kx, ky, kz]` when all lanes agree.
-    pub uniform: Option<[usize; 3]>,
     /// Per-lane masks: `k?_is0`, `k?_is1` (else axis 2), for kx, ky, kz.
     pub is0: [K::Mask; 3],
     pub is1: [K::Mask; 3],
@@ -416,30 +417,12 @@ impl<K: Lanes> WatertightLanes<K> {
         let ky1 = (kz2 & pos) | (kz0 & neg);
         let is0 = [kx0, ky0, kz0];
         let is1 = [kx1, ky1, kz1];
-        let full = if K::LANES == 32 {
-            u32::MAX
-        } else {
-            (1u32 << K::LANES) - 1
-        };
-        let lane_axis = |i: usize| -> Option<usize> {
-            match (is0[i].bits(), is1[i].bits()) {
-                (b, 0) if b == full => Some(0),
-                (0, b) if b == full => Some(1),
-                (0, 0) => Some(2),
-                _ => None,
-            }
-        };
-        let uniform = match (lane_axis(0), lane_axis(1), lane_axis(2)) {
-            (Some(x), Some(y), Some(z)) => Some([x, y, z]),
-            _ => None,
-        };
         let zero = K::splat(0.0);
         WatertightLanes {
             sx: zero,
             sy: zero,
             sz: zero,
             inv: V3::new(zero, zero, zero),
-            uniform,
             is0,
             is1,
         }
@@ -448,13 +431,8 @@ impl<K: Lanes> WatertightLanes<K> {
     /// `(v[kx], v[ky], v[kz])` per lane.
     #[inline(always)]
     pub fn permute(&self, v: V3<K>) -> (K, K, K) {
-        match self.uniform {
-            Some([x, y, z]) => (v.get(x), v.get(y), v.get(z)),
-            None => {
-                let pick = |i: usize| K::select(self.is0[i], v.x, K::select(self.is1[i], v.y, v.z));
-                (pick(0), pick(1), pick(2))
-            }
-        }
+        let pick = |i: usize| K::select(self.is0[i], v.x, K::select(self.is1[i], v.y, v.z));
+        (pick(0), pick(1), pick(2))
     }
 }
 
@@ -607,10 +585,18 @@ pub(crate) fn watertight_lanes<K: Lanes>(
     if m.none() {
         return miss();
     }
-    let t = n.dot(rel[0]) / n.dot(*d);
     // The hit lies in the triangle's box, so its t in the ray's interval
-    // through the box.
+    // through the box. Every t below ends in that interval (or, where it
+    // is empty by rounding, at its `far` end): a lane whose interval lies
+    // wholly outside `(tmin, tmax]` cannot hit, and when no passing lane's
+    // does, the divisions are not taken. Lines that cross a triangle
+    // behind the origin, or beyond the closest hit so far, end here.
     let (near, far) = box_interval(&rel, &w.inv);
+    m = m & near.min(far).le(tmax) & far.gt(tmin);
+    if m.none() {
+        return miss();
+    }
+    let t = n.dot(rel[0]) / n.dot(*d);
     let off_triangle = m & !(t.ge(near) & t.le(far));
     let inv_det = K::splat(1.0) / det;
     let t_paper = (u * (w.sz * a2) + v * (w.sz * b2) + ww * (w.sz * c2)) * inv_det;
