@@ -27,6 +27,7 @@
 //! traversal would visit them, with no sorting by distance.
 
 use super::node::{Handle, RankWord, WideLanes, WideNode};
+use crate::bvh::BuildParams;
 use crate::bvh::node::Node;
 
 /// A child of a wide node being formed: a binary node and its path from the
@@ -138,23 +139,6 @@ fn open(bin: &[Node], root: usize, arity: usize) -> Children {
     children
 }
 
-/// The costs the SAH collapse weighs: a wide node's test and a leaf's
-/// primitive tests, in the units of the binary build's SAH
-/// ([`crate::bvh::BuildParams`]).
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct CollapseCosts {
-    /// One wide node's test (all its slots in one pass).
-    pub node: f32,
-    /// Primitives a leaf tests in one pass (1: each is a test of its own).
-    pub leaf_block: usize,
-}
-
-impl CollapseCosts {
-    fn leaf(&self, count: usize) -> f32 {
-        count.div_ceil(self.leaf_block.max(1)) as f32
-    }
-}
-
 /// For every binary node, the SAH cost of the cheapest way to stand for
 /// its subtree as at most `i` children of a wide node (`cost[n][i - 1]`),
 /// and how (Ylitie, Karras and Laine 2017, "Efficient incoherent ray
@@ -187,7 +171,7 @@ struct SahTable {
 }
 
 impl SahTable {
-    fn new(bin: &[Node], arity: usize, costs: &CollapseCosts) -> SahTable {
+    fn new(bin: &[Node], arity: usize, params: &BuildParams) -> SahTable {
         let mut t = SahTable {
             arity,
             cost: vec![0.0; bin.len() * arity],
@@ -200,7 +184,7 @@ impl SahTable {
             let node = &bin[n];
             let area = node.bounds().half_area();
             if node.is_leaf() {
-                let c = area * costs.leaf(node.count() as usize);
+                let c = area * params.leaf_tests(node.count() as usize);
                 t.cost[n * arity..(n + 1) * arity].fill(c);
                 continue;
             }
@@ -222,7 +206,7 @@ impl SahTable {
                 }
             }
             t.node_split[n] = dist[best_j].1;
-            t.cost[n * arity] = area * costs.node + best;
+            t.cost[n * arity] = area * params.traversal_cost + best;
             for (i, &(c, k)) in dist.iter().enumerate().take(arity + 1).skip(2) {
                 let fewer = t.at(n, i - 1);
                 let at = n * arity + i - 1;
@@ -306,12 +290,13 @@ pub(crate) fn collapse<K: WideLanes>(bin: &[Node]) -> Result<Vec<WideNode<K>>, C
 }
 
 /// The wide tree over `bin` whose nodes take the children that minimise
-/// the SAH cost of the whole wide tree ([`SahTable`]), with `costs`.
+/// the SAH cost of the whole wide tree ([`SahTable`]), at the costs of
+/// `params` (its node step and its leaf tests, [`BuildParams::leaf_tests`]).
 pub(crate) fn collapse_by_sah<K: WideLanes>(
     bin: &[Node],
-    costs: &CollapseCosts,
+    params: &BuildParams,
 ) -> Result<Vec<WideNode<K>>, CollapseError> {
-    let table = SahTable::new(bin, K::LANES, costs);
+    let table = SahTable::new(bin, K::LANES, params);
     collapse_with::<K>(bin, |b| table.open(bin, b))
 }
 
@@ -416,18 +401,18 @@ mod tests {
     }
 
     /// The SAH cost of a wide tree as [`SahTable`] counts it: every wide
-    /// node's box area times `costs.node`, every leaf slot's area times its
+    /// node's box area times `params.traversal_cost`, every leaf slot's area times its
     /// leaf tests.
-    fn wide_cost<K: WideLanes>(nodes: &[WideNode<K>], costs: &CollapseCosts) -> f64 {
+    fn wide_cost<K: WideLanes>(nodes: &[WideNode<K>], params: &BuildParams) -> f64 {
         let mut sum = 0.0;
         for n in nodes {
             let b = n
                 .slots()
                 .fold(crate::aabb::Aabb::EMPTY, |b, s| b.union(&n.slot_bounds(s)));
-            sum += f64::from(b.half_area() * costs.node);
+            sum += f64::from(b.half_area() * params.traversal_cost);
             for s in n.slots() {
                 if let Some(r) = n.handle(s).leaf_range() {
-                    sum += f64::from(n.slot_bounds(s).half_area() * costs.leaf(r.len()));
+                    sum += f64::from(n.slot_bounds(s).half_area() * params.leaf_tests(r.len()));
                 }
             }
         }
@@ -437,7 +422,7 @@ mod tests {
     /// The cheapest wide tree over binary node `n`'s subtree, found by
     /// trying every set of at most `arity` descendants that covers it (a
     /// frontier) at every wide node: the optimum the table must reach.
-    fn brute_force(bin: &[Node], n: usize, arity: usize, costs: &CollapseCosts) -> f64 {
+    fn brute_force(bin: &[Node], n: usize, arity: usize, params: &BuildParams) -> f64 {
         // Every frontier of `n`'s subtree of at most `cap` members.
         fn frontiers(bin: &[Node], n: usize, cap: usize) -> Vec<Vec<usize>> {
             let mut out = vec![vec![n]];
@@ -461,16 +446,19 @@ mod tests {
                     .map(|&c| {
                         let node = &bin[c];
                         if node.is_leaf() {
-                            f64::from(node.bounds().half_area() * costs.leaf(node.count() as usize))
+                            f64::from(
+                                node.bounds().half_area()
+                                    * params.leaf_tests(node.count() as usize),
+                            )
                         } else {
-                            brute_force(bin, c, arity, costs)
+                            brute_force(bin, c, arity, params)
                         }
                     })
                     .sum();
                 best = best.min(children);
             }
         }
-        f64::from(bin[n].bounds().half_area() * costs.node) + best
+        f64::from(bin[n].bounds().half_area() * params.traversal_cost) + best
     }
 
     /// Binary trees over random boxes, one to three per leaf.
@@ -506,11 +494,11 @@ mod tests {
     /// is never dearer than the widening by largest area.
     #[test]
     fn the_sah_collapse_is_the_cheapest_wide_tree() {
-        fn check<K: WideLanes>(bin: &[Node], costs: &CollapseCosts) {
-            let sah = collapse_by_sah::<K>(bin, costs).unwrap();
+        fn check<K: WideLanes>(bin: &[Node], params: &BuildParams) {
+            let sah = collapse_by_sah::<K>(bin, params).unwrap();
             let greedy = collapse::<K>(bin).unwrap();
-            let (got, worst) = (wide_cost(&sah, costs), wide_cost(&greedy, costs));
-            let want = brute_force(bin, 0, K::LANES, costs);
+            let (got, worst) = (wide_cost(&sah, params), wide_cost(&greedy, params));
+            let want = brute_force(bin, 0, K::LANES, params);
             assert!(
                 (got - want).abs() <= 1e-5 * want,
                 "{} wide: SAH collapse {got}, optimum {want}",
@@ -524,9 +512,13 @@ mod tests {
         for bin in random_trees().iter().filter(|b| !b[0].is_leaf()) {
             for leaf_block in [1, 4] {
                 for node in [0.5, 1.0, 3.0] {
-                    let costs = CollapseCosts { node, leaf_block };
-                    check::<wide::f32x4>(bin, &costs);
-                    check::<wide::f32x8>(bin, &costs);
+                    let params = BuildParams {
+                        traversal_cost: node,
+                        leaf_block,
+                        ..BuildParams::default()
+                    };
+                    check::<wide::f32x4>(bin, &params);
+                    check::<wide::f32x8>(bin, &params);
                 }
             }
         }

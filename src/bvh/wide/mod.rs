@@ -106,20 +106,17 @@ impl<P: Primitive, I: Intersector<P>, K: WideLanes> WideBvh<P, I, K> {
     pub fn from_binary(bvh: Bvh<P, I>) -> Result<Self, GeometryError> {
         let start = Instant::now();
         // The binary SAH's own costs: a node step and a leaf's tests.
-        let costs = collapse::CollapseCosts {
-            node: bvh.params.traversal_cost,
-            leaf_block: bvh.params.leaf_block,
-        };
-        let nodes = collapse::collapse_by_sah::<K>(&bvh.nodes, &costs).map_err(|e| match e {
-            CollapseError::LeafTooLarge { count } => GeometryError::WideLeafTooLarge {
-                count,
-                limit: Handle::MAX_LEAF,
-            },
-            CollapseError::TooManyPrimitives { .. } => GeometryError::TooManyForWide {
-                count: bvh.leaves.len(),
-                limit: Handle::MAX_FIRST,
-            },
-        })?;
+        let nodes =
+            collapse::collapse_by_sah::<K>(&bvh.nodes, &bvh.params).map_err(|e| match e {
+                CollapseError::LeafTooLarge { count } => GeometryError::WideLeafTooLarge {
+                    count,
+                    limit: Handle::MAX_LEAF,
+                },
+                CollapseError::TooManyPrimitives { .. } => GeometryError::TooManyForWide {
+                    count: bvh.leaves.len(),
+                    limit: Handle::MAX_FIRST,
+                },
+            })?;
         let collapse_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(WideBvh {
             nodes,
@@ -558,13 +555,14 @@ mod tests {
     /// the sign order (the octant ranks), the left-first and the reversed
     /// sign order.
     fn same_leaf_order<K: WideLanes>(bin: &[Node], rays: &[Ray]) {
-        let costs = collapse::CollapseCosts {
-            node: 1.0,
+        let params = BuildParams {
+            traversal_cost: 1.0,
             leaf_block: 1,
+            ..BuildParams::default()
         };
         for wide in [
             collapse::collapse::<K>(bin).unwrap(),
-            collapse::collapse_by_sah::<K>(bin, &costs).unwrap(),
+            collapse::collapse_by_sah::<K>(bin, &params).unwrap(),
         ] {
             same_leaf_order_of(bin, &wide, rays);
         }
